@@ -191,6 +191,122 @@ def model1(
     )
 
 
+def _error_cell(e: dict) -> str:
+    return f"{e['mse']:.4f} / {e['mae']:.4f}"
+
+
+@app.command()
+def amplitude(
+    train: Annotated[Path | None, typer.Option(
+        help="Folder of MoCap recordings (NAME.npz/json) to fit Models 1 and 2 on.")] = None,
+    test: Annotated[Path | None, typer.Option(
+        help="Folder of MoCap recordings to score on; omitted: leave-one-run-out over --train."
+    )] = None,
+    dataset: Annotated[Path | None, typer.Option(
+        help="Instead of --train: a dataset written by 'fosplan simulate', split by experiment "
+             "60/20/20 into train/validation/test (Table II).")] = None,
+    plot: Annotated[Path | None, typer.Option(
+        help="PNG of measured vs predicted envelope for one held-out run.")] = None,
+    plot_run: Annotated[str | None, typer.Option(
+        help="Run (or experiment id) to plot; default: the held-out run that swings most."
+    )] = None,
+    seed: Annotated[int, typer.Option(help="Seeds the split, subsampling and bootstrap.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Fit Models 1-2 and report Model 2's envelope errors (MSE rad^2, MAE rad) vs baselines."""
+    import numpy as np
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from fosplan.evaluation.amplitude import (
+        MODELS,
+        PAPER_TABLE_II,
+        evaluate_on_mocap,
+        evaluate_on_recordings,
+        prepare_mocap_run,
+    )
+
+    if (train is None) == (dataset is None):
+        raise _fail(ValueError("give exactly one of --train (MoCap recordings) and --dataset"))
+    if dataset is not None and test is not None:
+        raise _fail(ValueError("--test goes with --train; a --dataset is split by experiment"))
+    if plot is not None and plot.suffix.lower() != ".png":
+        raise _fail(ValueError(f"--plot {plot}: the figure is written as PNG (name it *.png)"))
+    try:
+        with Progress("[progress.description]{task.description}", BarColumn(),
+                      MofNCompleteColumn(), TimeElapsedColumn(), transient=True,
+                      console=_stderr_console()) as bar:
+            if dataset is not None:
+                from fosplan.data import read_dataset
+
+                task = bar.add_task("reading the dataset", total=None)
+                ds = read_dataset(dataset)
+                bar.update(task, description="fitting Models 1-2", total=1)
+                ev = evaluate_on_recordings(ds, seed=seed)
+                bar.update(task, completed=1)
+            else:
+                from fosplan.data.mocap import list_mocap_runs
+
+                paths = list_mocap_runs(train)
+                test_paths = list_mocap_runs(test) if test is not None else []
+                task = bar.add_task("curvature from markers", total=len(paths) + len(test_paths))
+                runs, test_runs = [], []
+                for p in paths:
+                    runs.append(prepare_mocap_run(p))
+                    bar.advance(task)
+                for p in test_paths:
+                    test_runs.append(prepare_mocap_run(p))
+                    bar.advance(task)
+                fit = bar.add_task("fitting Models 1-2", total=1 if test else len(runs))
+                ev = evaluate_on_mocap(runs, test_runs or None, seed=seed,
+                                       progress=lambda d, n: bar.update(fit, completed=d,
+                                                                        total=n))
+        report = ev.to_dict()
+        if plot is not None:
+            from fosplan.evaluation.plots import plot_envelope
+
+            if not ev.predictions:
+                raise ValueError("no held-out run to plot")
+            # default: the held-out run that swings most (largest mean measured envelope)
+            name = plot_run or max(ev.predictions,
+                                   key=lambda k: float(np.nanmean(ev.predictions[k][0].A)))
+            if name not in ev.predictions:
+                raise ValueError(f"--plot-run {name!r} is not a held-out run; choose one of "
+                                 f"{', '.join(sorted(ev.predictions))}")
+            rows, preds = ev.predictions[name]
+            plot_envelope(rows, preds, plot, f"{name}: amplitude envelope, held out")
+            report["plot"] = {"path": str(plot), "run": name}
+    except (FosplanError, ValueError, OSError) as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    m1 = report["model1"]
+    typer.echo(f"Model 1: κ = {m1['kappa']:.4f} (95% CI {m1['kappa_ci'][0]:.4f}.."
+               f"{m1['kappa_ci'][1]:.4f}), RMSE {m1['rmse_rad']:.4f} rad")
+    sd = report["sindy"]
+    typer.echo(f"Model 2: {sd['active_terms']} of {sd['library_terms']} terms active, "
+               f"λ = {sd['threshold']:g}, fit {sd['fit_seconds']:.1f} s")
+    if report["runs"]:
+        typer.echo(f"{'held-out run':14} " + " ".join(f"{m + ' MSE / MAE':>17}" for m in MODELS))
+        for r in report["runs"]:
+            typer.echo(f"{r['run']:14} " + " ".join(f"{_error_cell(r[m]):>17}" for m in MODELS))
+    typer.echo(f"{'split':14} " + " ".join(f"{m + ' MSE / MAE':>17}" for m in MODELS)
+               + f" {'paper (Table II)':>17}")
+    for split in report["table"]["sindy"]:
+        paper = (f"{PAPER_TABLE_II['mse'][split]:.4f} / {PAPER_TABLE_II['mae'][split]:.4f}"
+                 if split in PAPER_TABLE_II["mse"] else "")
+        typer.echo(f"{split:14} " + " ".join(f"{_error_cell(report['table'][m][split]):>17}"
+                                             for m in MODELS) + f" {paper:>17}")
+    if "plot" in report:
+        typer.echo(f"wrote {report['plot']['path']} ({report['plot']['run']})")
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
 @app.command()
 def calibrate(
     mocap_dir: Annotated[Path, typer.Option(help="Folder of MoCap recordings (NAME.npz/json).")],

@@ -138,27 +138,37 @@ def _known_system(n: int = 3000, seed: int = 0):
     return x, u, a + rng.normal(0, 0.005, size=n), rng
 
 
-def test_model_recovers_known_terms() -> None:
+# The two libraries name the product term x0·u1 in their own order.
+@pytest.mark.parametrize(("library", "product"), [("eq5", "x0 u1"), ("tensored", "u1 x0")])
+def test_model_recovers_known_terms(library: str, product: str) -> None:
     x, u, a, _ = _known_system()
-    model = AmplitudeModel(threshold=0.02, degree=2, random_state=0).fit(x, u, a)
-    assert sorted(model.active_terms_) == sorted(["x0", "sin(1 u0)", "x0 u1"])
+    # No ridge penalty: the default (for the nearly collinear waypoint columns of
+    # Eq. 4) would share each true term with its near-collinear twin (x0 and sin x0
+    # correlate at 0.98 on [0.2, 2]) and keep both above the threshold.
+    model = AmplitudeModel(threshold=0.02, alpha=1e-8, library=library,
+                           random_state=0).fit(x, u, a)
+    assert sorted(model.active_terms_) == sorted(["x0", "sin(1 u0)", product])
     coef = dict(zip(model.get_feature_names(), model.coef_, strict=True))
     # noise 0.005 rad on 3000 rows: standard errors ~1e-4, 3 % is generous
     assert coef["x0"] == pytest.approx(0.3, rel=0.03)
     assert coef["sin(1 u0)"] == pytest.approx(0.5, rel=0.03)
-    assert coef["x0 u1"] == pytest.approx(0.2, rel=0.03)
+    assert coef[product] == pytest.approx(0.2, rel=0.03)
     xt, ut, at, _ = _known_system(500, seed=1)
     assert model.score(xt, ut, at) < 0.01
+    # predict evaluates only the active terms; it must equal the full library's Θ Ξ
+    z = np.hstack([xt, ut])
+    np.testing.assert_allclose(model.predict(xt, ut), model._theta(z) @ model.coef_,
+                               rtol=1e-12, atol=1e-12)
 
 
 # The grid's largest λ (0.5 rad) removes every term on purpose: the validation must
-# reject it. pysindy says so with a UserWarning, which is expected here.
-@pytest.mark.filterwarnings("ignore:Sparsity parameter is too big:UserWarning")
+# reject it.
 def test_model_threshold_by_validation_and_subsampling() -> None:
     x, u, a, _ = _known_system()
     a[:50] = np.nan  # envelope ends: dropped
     model = AmplitudeModel(threshold=None, thresholds=(1e-5, 0.05, 0.5), max_samples=2000,
-                           random_state=0).fit(x, u, a, groups=np.arange(a.size) // 100)
+                           library="eq5", alpha=1e-8, random_state=0).fit(
+        x, u, a, groups=np.arange(a.size) // 100)
     assert model.n_samples_ == 2000
     assert model.threshold_ == 0.05   # 1e-5 keeps noise terms, 0.5 kills true ones
     assert set(model.validation_mse_) == {1e-5, 0.05, 0.5}
@@ -197,3 +207,37 @@ def test_model_on_eq4_features_names() -> None:
         xr, ur, rng.normal(size=60))
     names = model.get_feature_names()
     assert names[:4] == ["1", "m", "theta0", "l"] and "sin(1 ddgamma[0])" in names
+
+
+def test_tensored_library_size_and_eq5_memory_guard() -> None:
+    rng = np.random.default_rng(5)
+    n = 400
+    x = package_features(rng.uniform(0.5, 2, n), rng.uniform(0, 0.3, n), 0.09)
+    u = rng.normal(size=(n, 95))
+    a = 0.1 * x[:, 0] * u[:, 6] + rng.normal(0, 0.001, n)    # m · dx[0] (channel 6)
+    model = AmplitudeModel(threshold=0.01, alpha=1e-8).fit(x, u, a)
+    # 10 (1, X, X⊗X) + 95 U + 95 sin U + 3 sin X + 78 products of the 12 current rates
+    # and accelerations (their 12 linear terms are already in U) + 2·285 X⊗U, X⊗sin U
+    assert len(model.feature_names_) == 10 + 95 + 95 + 3 + 78 + 570
+    assert "dx[0] m" in model.active_terms_
+    # Eq. 5 taken literally has (1 + 196 + 196·197/2) terms for 98 inputs: 10,000 rows
+    # would need 1.5 GB, above the 1 GB guard, and fit refuses before building it
+    big = AmplitudeModel(library="eq5", max_samples=None)
+    with pytest.raises(ValidationError, match=r"19503 terms needs 1488 MB"):
+        big.fit(np.tile(x, (25, 1)), np.tile(u, (25, 1)), np.tile(a, 25))
+
+
+def test_threshold_chosen_on_held_out_validation_rows() -> None:
+    x, u, a, _ = _known_system()
+    xv, uv, av, _ = _known_system(600, seed=7)
+    grid = (1e-5, 0.05, 0.5)
+    model = AmplitudeModel(threshold=None, thresholds=grid, alpha=1e-8, library="eq5",
+                           random_state=0).fit(x, u, a, validation=(xv, uv, av))
+    # the validation MSE is computed on the held-out rows: refit by hand and compare
+    for lam in grid:
+        ref = AmplitudeModel(threshold=lam, alpha=1e-8, library="eq5").fit(x, u, a)
+        assert model.validation_mse_[lam] == pytest.approx(
+            np.mean((ref.predict(xv, uv) - av) ** 2), rel=1e-9)
+    assert model.threshold_ == 0.05
+    with pytest.raises(ShapeError, match="U has shape"):
+        AmplitudeModel(threshold=None).fit(x, u, a, validation=(xv, uv[:, :1], av))

@@ -5,13 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from fosplan.core.io import atomic_write
 
 if TYPE_CHECKING:
     from fosplan.data.mocap import MocapRun
+    from fosplan.models.training import AmplitudeRows
     from fosplan.perception.mocap import CurvatureSeries
 
-__all__ = ["plot_curvature_series"]
+__all__ = ["plot_curvature_series", "plot_envelope"]
 
 
 def _pyplot():
@@ -38,6 +41,42 @@ def plot_curvature_series(series: CurvatureSeries, run: MocapRun, out: Path) -> 
     ax2.set_ylabel("tool speed (m/s)")
     ax2.set_xlabel("time (s)")
     ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_write(out, "wb") as fh:
+        fig.savefig(fh, format=out.suffix.lstrip(".") or "png", dpi=120)
+    plt.close(fig)
+
+
+def plot_envelope(rows: AmplitudeRows, predictions: dict[str, np.ndarray], out: Path,
+                  title: str) -> None:
+    """Measured vs predicted envelope A over time, one panel per edge, written atomically.
+
+    Parameters
+    ----------
+    rows : AmplitudeRows
+        Rows of one experiment (``t``, ``edge``, measured ``A``).
+    predictions : dict of str to ndarray, shape (N,)
+        Predicted A per model name (``sindy``, ``ridge``, ``mean``), rad.
+    """
+    plt = _pyplot()
+    edges = sorted(set(rows.edge.tolist()))
+    fig, axes = plt.subplots(len(edges), 1, sharex=True, figsize=(9, 1.9 * len(edges) + 0.8),
+                             squeeze=False)
+    styles = {"sindy": ("C3", "-", "SINDy (Model 2)"), "ridge": ("C0", "--", "ridge"),
+              "mean": ("0.5", ":", "mean")}
+    for ax, j in zip(axes[:, 0], edges, strict=True):
+        m = rows.edge == j
+        order = np.argsort(rows.t[m])
+        t = rows.t[m][order]
+        ax.plot(t, rows.A[m][order], color="k", lw=1.2, label="measured (Hilbert)")
+        for name, pred in predictions.items():
+            color, ls, label = styles.get(name, ("C2", "-", name))
+            ax.plot(t, np.asarray(pred)[m][order], color=color, ls=ls, lw=1.0, label=label)
+        ax.set_ylabel(f"A, edge {j + 1} (rad)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(ncol=4, fontsize=8, loc="upper right")
+    axes[0, 0].set_title(title)
+    axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     with atomic_write(out, "wb") as fh:
         fig.savefig(fh, format=out.suffix.lstrip(".") or "png", dpi=120)

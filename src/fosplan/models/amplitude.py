@@ -17,6 +17,8 @@ Three pieces live here:
 from __future__ import annotations
 
 import logging
+import re
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -302,19 +304,50 @@ def _input_names(prefix: str, width: int) -> list[str]:
     return [f"{prefix}{i}" for i in range(width)]
 
 
+class _Chain:
+    """Θ = PolynomialLibrary(W) of W = base(Z): Eq. 5 literally (two PySINDy libraries)."""
+
+    def __init__(self, base, poly) -> None:
+        self.base, self.poly = base, poly
+
+    def fit(self, z: np.ndarray) -> _Chain:
+        self.base.fit(z)
+        self.poly.fit(np.asarray(self.base.transform(z)))
+        return self
+
+    def get_feature_names(self, names: list[str] | None = None) -> list[str]:
+        return self.poly.get_feature_names(self.base.get_feature_names(names))
+
+    def transform(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(self.poly.transform(np.asarray(self.base.transform(z))))
+
+
 class AmplitudeModel:
     """Model 2: sparse regression A = Ξ Θ(X, U) (Eq. 5-6), with PySINDy.
 
     Library (Eq. 5)
     ---------------
-    With Z = [X, U] (raw SI units, *not* standardised: sin of a z-score would have no
-    physical meaning, and Eq. 5 applies sin to the quantities themselves), the
-    augmented input is W = [Z, sin(k Z) for k = 1..``fourier_frequencies``] (PySINDy
-    ``IdentityLibrary() + FourierLibrary(include_cos=False)``; with ``include_cos``
-    also cos(k Z)), and Θ = ``PolynomialLibrary(degree)`` of W: 1, X, U, sin X, sin U
-    and, for degree 2, every pairwise product X⊗X, X⊗sin X, ..., sin X⊗sin U.
+    Z = [X, U] enters in raw SI units, *not* standardised: sin of a z-score would have
+    no physical meaning, and Eq. 5 applies sin to the quantities themselves. Two
+    libraries, both assembled from PySINDy's:
 
-    Regression (Eq. 6)
+    ``library="eq5"`` (Eq. 5 literally)
+        W = [Z, sin(k Z) for k = 1..``fourier_frequencies``] (``IdentityLibrary() +
+        FourierLibrary(include_cos=False)``) and Θ = ``PolynomialLibrary(degree)`` of
+        W: 1, X, U, sin X, sin U and every pairwise product. With n = 5 waypoints Z
+        has 98 columns and Θ about 19,500, too many to fit on a useful number of
+        rows; use it with few waypoints.
+    ``library="tensored"`` (default; the terms of Eq. 5 that scale with n linearly)
+        A ``GeneralizedLibrary`` of 1, X and X⊗X (``PolynomialLibrary(2)`` on X); U and
+        sin U (``IdentityLibrary``, ``FourierLibrary`` on U); sin X; the tensored
+        products X⊗U and X⊗sin U (package state times motion, the terms through which
+        mass and edge length scale the response); and, for ``degree=2``, the
+        products of the current waypoint's rates and accelerations (the 12 channels
+        dx..ddγ of waypoint 0) with each other, which let A grow with the size of the
+        acceleration whatever its sign. U⊗U across waypoints is left out. With n = 5
+        this is about 850 terms.
+
+        Regression (Eq. 6)
     ------------------
     Each column of Θ is scaled to unit root-mean-square on the training rows before
     ``ps.STLSQ(threshold, alpha)`` is fitted on (Θ, A), so that λ compares terms of
@@ -327,20 +360,32 @@ class AmplitudeModel:
     ----------
     threshold : float or None, default 1e-3
         STLSQ λ, rad of RMS contribution (>= 0). ``None``: chosen from ``thresholds``
-        by validation inside ``fit`` (lowest mean-squared error on a held-out
-        ``validation_fraction`` of the rows, or of the ``groups`` when given), then
-        refitted on all rows.
-    thresholds : sequence of float, default (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)
+        by validation inside ``fit``: the largest λ whose mean-squared error on the
+        held-out rows (``validation``, or a ``validation_fraction`` of the rows or of
+        the ``groups``) is within ``selection_tolerance`` of the lowest; then refitted
+        on all training rows.
+    selection_tolerance : float, default 0.05
+        Relative slack of that rule (>= 0; 0 picks the lowest validation MSE).
+    thresholds : sequence of float, default (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2)
         Grid for ``threshold=None``.
-    alpha : float, default 1e-6
-        Ridge penalty of STLSQ (>= 0), on the scaled columns.
+    alpha : float, default 0.01
+        Ridge penalty of STLSQ (>= 0) per training row, on the RMS-scaled columns
+        (STLSQ's ``alpha`` is ``alpha`` × rows, so the penalty does not change with
+        ``max_samples``). The waypoints are 0.02 s apart, so their columns are nearly
+        collinear; without the penalty STLSQ's ridge steps give large coefficients of
+        opposite sign that no threshold removes (on the training campaign, 0.01
+        lowered the validation MSE from 0.0118 to 0.0048 rad^2 at 56 instead of 777
+        terms). STLSQ's final least-squares refit on the kept terms is unpenalised.
+    library : {"tensored", "eq5"}, default "tensored"
+        Library layout (above).
     degree : {1, 2}, default 2
-        Degree of the polynomial library over W.
+        ``"eq5"``: degree of the polynomial over W. ``"tensored"``: 2 adds the
+        products of the current waypoint's rates and accelerations.
     fourier_frequencies : int, default 1
         Harmonics k of sin(k Z) (>= 0; 0 drops the trigonometric terms).
     include_cos : bool, default False
         Add cos(k Z) as well (Eq. 5 has sin only).
-    max_samples : int or None, default 20000
+    max_samples : int or None, default 10000
         Rows used by ``fit`` at most; more are subsampled without replacement
         (seeded by ``random_state``) to bound memory (the library matrix holds
         max_samples × n_terms float64 values).
@@ -375,19 +420,23 @@ class AmplitudeModel:
         self,
         *,
         threshold: float | None = 1e-3,
-        thresholds: Sequence[float] = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2),
-        alpha: float = 1e-6,
+        thresholds: Sequence[float] = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2),
+        selection_tolerance: float = 0.05,
+        alpha: float = 0.01,
+        library: str = "tensored",
         degree: int = 2,
         fourier_frequencies: int = 1,
         include_cos: bool = False,
-        max_samples: int | None = 20000,
+        max_samples: int | None = 10000,
         max_library_mb: float = 1024.0,
         validation_fraction: float = 0.2,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.threshold = threshold
         self.thresholds = thresholds
+        self.selection_tolerance = selection_tolerance
         self.alpha = alpha
+        self.library = library
         self.degree = degree
         self.fourier_frequencies = fourier_frequencies
         self.include_cos = include_cos
@@ -399,6 +448,8 @@ class AmplitudeModel:
     # -- validation ---------------------------------------------------------------
 
     def _validate_params(self) -> None:
+        if self.library not in ("tensored", "eq5"):
+            raise ValidationError(f"library = {self.library!r}; valid: 'tensored', 'eq5'")
         if self.degree not in (1, 2):
             raise ValidationError(f"degree = {self.degree!r}; valid: 1, 2")
         f = self.fourier_frequencies
@@ -410,6 +461,8 @@ class AmplitudeModel:
             if grid.ndim != 1 or grid.size == 0 or not np.isfinite(grid).all() or (grid < 0).any():
                 raise ValidationError(f"thresholds = {self.thresholds!r} must be a non-empty "
                                       "sequence of finite values >= 0 rad")
+            check_positive("selection_tolerance", self.selection_tolerance, unit="",
+                           strict=False)
             if not 0 < self.validation_fraction < 1:
                 raise ValidationError(
                     f"validation_fraction = {self.validation_fraction:g} is outside (0, 1)")
@@ -443,42 +496,142 @@ class AmplitudeModel:
 
     # -- library ------------------------------------------------------------------
 
-    def _build_library(self, z: np.ndarray, names: list[str]):
+    def _library(self, n_x: int, n_u: int):
+        """The (unfitted) PySINDy library over Z = [X, U] for this configuration."""
         import pysindy as ps
 
-        base = ps.IdentityLibrary()
-        if self.fourier_frequencies > 0:
-            base = base + ps.FourierLibrary(n_frequencies=int(self.fourier_frequencies),
-                                            include_cos=bool(self.include_cos))
-        base.fit(z)
-        w_names = base.get_feature_names(names)
-        poly = ps.PolynomialLibrary(degree=int(self.degree), include_bias=True)
-        poly.fit(np.zeros((1, len(w_names))))
-        return base, poly, poly.get_feature_names(w_names)
+        k = int(self.fourier_frequencies)
+        cos = bool(self.include_cos)
+        if self.library == "eq5":
+            base = ps.IdentityLibrary()
+            if k > 0:
+                base = base + ps.FourierLibrary(n_frequencies=k, include_cos=cos)
+            return _Chain(base, ps.PolynomialLibrary(degree=int(self.degree), include_bias=True))
+        xs = list(range(n_x))
+        us = list(range(n_x, n_x + n_u))
+        # Current-waypoint rates and accelerations: columns 6..17 of the first block.
+        now = [n_x + c for c in range(6, 18)] if n_u >= 18 else us
+        libs = [ps.PolynomialLibrary(degree=2, include_bias=True),   # 1, X, X⊗X
+                ps.IdentityLibrary(),                                # U
+                ps.IdentityLibrary()]                                # X (tensor factor only)
+        inputs = [xs, us, xs]
+        exclude = [2]
+        tensors = [[0, 1, 1]]                                        # X⊗U
+        if k > 0:
+            libs += [ps.FourierLibrary(n_frequencies=k, include_cos=cos),  # sin U
+                     ps.FourierLibrary(n_frequencies=k, include_cos=cos)]  # sin X
+            inputs += [us, xs]
+            tensors = [[0, 1, 1, 0, 0], [0, 0, 1, 1, 0]]             # X⊗U, X⊗sin U
+        if int(self.degree) == 2:
+            libs.append(ps.PolynomialLibrary(degree=2, include_bias=False))  # u_now⊗u_now
+            inputs.append(now)
+            tensors = [[*row, 0] for row in tensors]
+        return ps.GeneralizedLibrary(libs, tensor_array=tensors, inputs_per_library=inputs,
+                                     exclude_libraries=exclude)
+
+    def _build_library(self, z: np.ndarray, names: list[str]):
+        lib = self._library(self.n_features_x_, z.shape[1] - self.n_features_x_)
+        lib.fit(z[:1])
+        all_names = list(lib.get_feature_names(names))
+        # GeneralizedLibrary repeats a term that two sub-libraries both produce (the
+        # linear u_now terms); keep the first copy of each name.
+        seen: set[str] = set()
+        cols = []
+        for i, nm in enumerate(all_names):
+            if nm not in seen:
+                seen.add(nm)
+                cols.append(i)
+        return lib, np.asarray(cols), [all_names[i] for i in cols]
 
     def _theta(self, z: np.ndarray) -> np.ndarray:
-        w = np.asarray(self._base_lib_.transform(z))
-        return np.asarray(self._poly_lib_.transform(w))
+        return np.asarray(self._lib_.transform(z))[:, self._cols_]
 
-    def _n_terms(self, width: int) -> int:
-        w = width * (1 + int(self.fourier_frequencies) * (2 if self.include_cos else 1))
-        return 1 + w + (w * (w + 1) // 2 if self.degree == 2 else 0)
+    def _n_terms(self, n_x: int, n_u: int) -> int:
+        lib = self._library(n_x, n_u)
+        lib.fit(np.zeros((1, n_x + n_u)))
+        return len(set(lib.get_feature_names()))
+
+    def _compile_active(self, names: list[str], z_check: np.ndarray) -> None:
+        """Evaluate the active terms directly from Z, checked against the library.
+
+        Each PySINDy term name is a product of factors ``v``, ``v^p``, ``sin(k v)`` or
+        ``cos(k v)`` of the named inputs. :meth:`predict` evaluates only the active
+        terms: the factor columns F = [1, Z, sin(k Z), cos(k Z)] are computed once and
+        every term is a product of a few columns of F. The compiled terms are compared
+        with the library's own columns on ``z_check``; a mismatch (an unknown name
+        pattern) falls back to the full library transform.
+        """
+        index = {n: i for i, n in enumerate(names)}
+        width = len(names)
+        pat = re.compile(r"(sin|cos)\((\d+) ([^\s()]+)\)|([^\s^]+)(?:\^(\d+))?")
+        freqs = sorted({int(m.group(2)) for nm in self.active_terms_
+                        for m in pat.finditer(nm) if m.group(1)})
+        self._factor_freqs_ = freqs
+        terms: list[list[int]] = []
+        ok = True
+        for nm in self.active_terms_:
+            cols: list[int] = []
+            for m in ([] if nm == "1" else pat.finditer(nm)):
+                var = m.group(3) if m.group(1) else m.group(4)
+                if var not in index:
+                    ok = False
+                    break
+                if m.group(1):  # column of sin/cos(k v) in F
+                    k = freqs.index(int(m.group(2)))
+                    off = 1 + width * (1 + 2 * k + (m.group(1) == "cos"))
+                    cols.append(off + index[var])
+                else:
+                    cols.extend([1 + index[var]] * int(m.group(5) or 1))
+            terms.append(cols)
+        self._active_idx_ = np.flatnonzero(self.coef_)
+        slots = max((len(c) for c in terms), default=0)
+        # pad with column 0 of F (the constant 1)
+        self._active_factors_ = np.array([c + [0] * (slots - len(c)) for c in terms],
+                                         dtype=np.int64).reshape(len(terms), slots)
+        self._active_compiled_ = ok
+        if ok and z_check.size:
+            fast = self._active_theta(z_check)
+            full = self._theta(z_check)[:, self._active_idx_]
+            ok = np.allclose(fast, full, rtol=1e-12, atol=1e-12)
+        if not ok:
+            logger.warning("Model 2: active terms could not be compiled; predict uses the "
+                           "full library")
+        self._active_compiled_ = ok
+
+    def _active_theta(self, z: np.ndarray) -> np.ndarray:
+        parts = [np.ones((z.shape[0], 1)), z]
+        for k in self._factor_freqs_:
+            parts += [np.sin(k * z), np.cos(k * z)]
+        f = np.hstack(parts)
+        out = np.ones((z.shape[0], self._active_factors_.shape[0]))
+        for s in range(self._active_factors_.shape[1]):
+            out *= f[:, self._active_factors_[:, s]]
+        return out
 
     def _stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float) -> np.ndarray:
         import pysindy as ps
 
         rms = np.sqrt(np.mean(theta**2, axis=0))
         keep = rms > 1e-12 * max(float(rms.max()), 1.0)
-        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha))
-        opt.fit(theta[:, keep] / rms[keep], a[:, None])
+        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha) * theta.shape[0])
+        with warnings.catch_warnings():
+            # A λ that removes every term is a legitimate point of the validation grid
+            # (it scores as the zero model); say so in the log, not as a warning.
+            warnings.filterwarnings("ignore", message="Sparsity parameter is too big",
+                                    category=UserWarning)
+            opt.fit(theta[:, keep] / rms[keep], a[:, None])
         coef = np.zeros(theta.shape[1])
         coef[keep] = np.asarray(opt.coef_).ravel() / rms[keep]
+        if not coef.any():
+            logger.info("Model 2: λ = %.3g removes every term", lam)
         return coef
 
     # -- API ----------------------------------------------------------------------
 
     def fit(self, X: np.ndarray, U: np.ndarray, A: np.ndarray,
-            groups: np.ndarray | None = None) -> AmplitudeModel:
+            groups: np.ndarray | None = None,
+            validation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+            ) -> AmplitudeModel:
         """Fit Ξ on rows (X, U) -> A.
 
         Parameters
@@ -494,6 +647,10 @@ class AmplitudeModel:
         groups : ndarray, shape (N,), optional
             Run label per row: with ``threshold=None`` the validation split holds out
             whole runs (frames of one run are strongly correlated).
+        validation : tuple (X_val, U_val, A_val), optional
+            Held-out rows (other experiments) on which ``threshold=None`` picks λ;
+            the final fit then uses all the training rows and the held-out rows
+            stay out of it. Without it, λ is picked on a split of the training rows.
 
         Returns
         -------
@@ -523,7 +680,7 @@ class AmplitudeModel:
             logger.info("Model 2: subsampling %d of %d rows (max_samples)", idx.size, a.size)
             z, a = z[idx], a[idx]
             g = g[idx] if g is not None else None
-        n_terms = self._n_terms(z.shape[1])
+        n_terms = self._n_terms(xa.shape[1], ua.shape[1])
         mb = z.shape[0] * n_terms * 8 / 2**20
         if mb > self.max_library_mb:
             raise ValidationError(
@@ -534,19 +691,39 @@ class AmplitudeModel:
         if a.size < min_rows:
             raise ValidationError(f"{a.size} finite row(s) of A; fit needs at least {min_rows}")
         names = _input_names("x", xa.shape[1]) + _input_names("u", ua.shape[1])
-        self._base_lib_, self._poly_lib_, self.feature_names_ = self._build_library(z, names)
+        self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
+        self._lib_, self._cols_, self.feature_names_ = self._build_library(z, names)
         theta = self._theta(z)
 
         self.validation_mse_ = None
         if self.threshold is None:
-            val = self._split(a.size, g, rng)
-            tr = ~val
+            if validation is not None:
+                if len(validation) != 3:
+                    raise ValidationError("validation must be a tuple (X_val, U_val, A_val)")
+                xv, uv = self._check_inputs(validation[0], validation[1], xa.shape[1],
+                                            ua.shape[1])
+                av = np.asarray(validation[2], dtype=np.float64)
+                if av.shape != (xv.shape[0],):
+                    raise ShapeError.expected("A_val", av.shape, f"({xv.shape[0]},)")
+                okv = np.isfinite(av)
+                if not okv.any():
+                    raise ValidationError("validation holds no finite amplitude")
+                th_tr, a_tr = theta, a
+                th_val, a_val = self._theta(np.hstack([xv, uv])[okv]), av[okv]
+            else:
+                val = self._split(a.size, g, rng)
+                th_tr, a_tr, th_val, a_val = theta[~val], a[~val], theta[val], a[val]
             mse = {}
             for lam in np.asarray(self.thresholds, dtype=np.float64):
-                c = self._stlsq(theta[tr], a[tr], lam)
-                mse[float(lam)] = float(np.mean((theta[val] @ c - a[val]) ** 2))
+                c = self._stlsq(th_tr, a_tr, lam)
+                mse[float(lam)] = float(np.mean((th_val @ c - a_val) ** 2))
             self.validation_mse_ = mse
-            self.threshold_ = min(mse, key=lambda k: (mse[k], -k))  # ties: the sparser
+            # The largest λ (sparsest model) whose validation MSE is within
+            # selection_tolerance of the best: differences smaller than that are noise
+            # of the split, and the sparser model generalises better (a "1-SE"-type rule).
+            best = min(mse.values())
+            self.threshold_ = max(k for k, v in mse.items()
+                                  if v <= best * (1 + self.selection_tolerance))
             logger.info("Model 2: threshold %.3g chosen by validation (MSE %.3g rad^2)",
                         self.threshold_, mse[self.threshold_])
         else:
@@ -554,9 +731,12 @@ class AmplitudeModel:
         self.coef_ = self._stlsq(theta, a, self.threshold_)
         self.active_terms_ = [n for n, c in zip(self.feature_names_, self.coef_, strict=True)
                               if c != 0]
-        self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
         self.n_samples_ = int(a.size)
         self.rmse_ = float(np.sqrt(np.mean((theta @ self.coef_ - a) ** 2)))
+        self._compile_active(names, z[: min(64, z.shape[0])])
+        if not self.active_terms_:
+            logger.warning("Model 2: λ = %.3g removed every term; the model predicts 0 rad",
+                           self.threshold_)
         logger.info("Model 2: %d of %d terms active, RMSE %.4g rad on %d rows",
                     len(self.active_terms_), len(self.coef_), self.rmse_, self.n_samples_)
         return self
@@ -600,7 +780,10 @@ class AmplitudeModel:
         """
         self._check_fitted()
         xa, ua = self._check_inputs(X, U, self.n_features_x_, self.n_features_u_)
-        return self._theta(np.hstack([xa, ua])) @ self.coef_
+        z = np.hstack([xa, ua])
+        if not self._active_compiled_:
+            return self._theta(z) @ self.coef_
+        return self._active_theta(z) @ self.coef_[self._active_idx_]
 
     def score(self, X: np.ndarray, U: np.ndarray, A: np.ndarray) -> float:
         """Root-mean-square error of :meth:`predict` against ``A`` on its finite rows, rad."""

@@ -1,0 +1,67 @@
+"""Benchmark of Model 2: fit on the training campaign, prediction along one trajectory.
+
+The fit is timed once (it takes tens of seconds) with its peak traced memory; the
+prediction of the envelope for a 200-waypoint trajectory on four edges (control
+features of Eq. 4, package features, the active SINDy terms) is timed ``repeats`` times.
+"""
+
+from __future__ import annotations
+
+import time
+import tracemalloc
+
+import numpy as np
+from timing import row, time_call  # benchmarks/timing.py
+
+from fosplan.models import AmplitudeModel, control_features, package_features
+from fosplan.models.training import amplitude_rows, static_samples
+from fosplan.planning import min_jerk_move
+from fosplan.robot import Robot
+from fosplan.testbed.campaign import run_campaign
+
+WAYPOINTS = 200
+
+
+def run(repeats: int = 7) -> list[dict[str, object]]:
+    """Rows: Model 2 fit (one run) and prediction for 200 waypoints x 4 edges."""
+    recs = run_campaign("training", 0, workers=2)
+    model1 = static_samples(recs).fit(random_state=0)
+    t0 = time.perf_counter()
+    rows = amplitude_rows(recs, model1).finite()
+    t_rows = time.perf_counter() - t0
+    del recs
+    model = AmplitudeModel(threshold=None, random_state=0)
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    model.fit(rows.X, rows.U, rows.A, groups=rows.group)
+    t_fit = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    out = [row("Model 2 rows from the training campaign", [t_rows], rows=len(rows),
+               row_mb=round((rows.X.nbytes + rows.U.nbytes) / 2**20, 1)),
+           row("Model 2 fit (λ by validation, 6 values)", [t_fit],
+               peak_traced_mb=round(peak / 2**20), fit_rows=model.n_samples_,
+               active_terms=len(model.active_terms_), library_terms=len(model.feature_names_))]
+
+    robot = Robot()
+    q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), robot.limits)
+    t = np.linspace(0, traj.duration, WAYPOINTS)
+    q, qd, qdd = traj.sample(t)
+    tcp = robot.tcp_motion(q, qd, qdd)
+    theta0 = np.array([0.3, 0.1, 0.25, 0.12])
+    l_j = np.array([0.09, 0.065, 0.09, 0.065])
+
+    def predict() -> np.ndarray:
+        u = control_features(t, tcp)
+        x = package_features(1.4, theta0, l_j)
+        return model.predict(np.repeat(x, WAYPOINTS, axis=0), np.tile(u, (4, 1)))
+
+    out.append(row(f"Model 2 predict, {WAYPOINTS} waypoints x 4 edges",
+                   time_call(predict, repeats), target_s=0.002))
+    return out
+
+
+if __name__ == "__main__":
+    for r in run():
+        print(r)

@@ -1,0 +1,430 @@
+"""Model 2 evaluation: the paper's Table II on testbed campaigns and on real MoCap runs.
+
+Every split is by experiment (run), never by frame: frames of one experiment are
+strongly correlated, and a frame split would leak the test envelope into training.
+Two baselines are scored on the same rows: the mean training amplitude, and ridge
+regression on the raw features [X, U] (standardised, its penalty chosen on the same
+validation rows as SINDy's λ).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+
+from fosplan.core import TcpMotion
+from fosplan.data.mocap import MocapRun, read_mocap_run
+from fosplan.data.recording import Recording
+from fosplan.errors import ValidationError
+from fosplan.models.amplitude import AmplitudeModel
+from fosplan.models.static import StaticCurvatureModel
+from fosplan.models.training import (
+    AmplitudeRows,
+    amplitude_rows,
+    amplitude_rows_from_arrays,
+    static_samples,
+)
+from fosplan.perception.mocap import (
+    MocapLayout,
+    edge_reach,
+    mocap_curvature_series,
+    quasi_static_mask,
+)
+
+if TYPE_CHECKING:
+    from fosplan.data.dataset import Dataset
+
+__all__ = [
+    "MODELS",
+    "PAPER_TABLE_II",
+    "AmplitudeEvaluation",
+    "Errors",
+    "MeanBaseline",
+    "PreparedRun",
+    "RidgeBaseline",
+    "evaluate_on_mocap",
+    "evaluate_on_recordings",
+    "prepare_mocap_run",
+    "split_experiments",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Table II of the paper (Model 2, MSE in rad^2 and MAE in rad), for comparison only.
+PAPER_TABLE_II: Final = {
+    "mse": {"train": 0.0012, "test": 0.0020, "validation": 0.0015},
+    "mae": {"train": 0.0248, "test": 0.0331, "validation": 0.0274},
+}
+#: Names of the scored models, in table order.
+MODELS: Final = ("sindy", "mean", "ridge")
+
+
+@dataclass(frozen=True)
+class Errors:
+    """Mean squared (rad^2) and mean absolute (rad) error over ``n`` rows."""
+
+    mse: float
+    mae: float
+    n: int
+
+    @classmethod
+    def of(cls, pred: np.ndarray, a: np.ndarray) -> Errors:
+        ok = np.isfinite(a)
+        e = np.asarray(pred)[ok] - np.asarray(a)[ok]
+        if e.size == 0:
+            return cls(float("nan"), float("nan"), 0)
+        return cls(float(np.mean(e**2)), float(np.mean(np.abs(e))), int(e.size))
+
+    def to_dict(self) -> dict[str, float | int]:
+        return {"mse": self.mse, "mae": self.mae, "n": self.n}
+
+
+class MeanBaseline:
+    """Predicts the mean training amplitude everywhere."""
+
+    def fit(self, rows: AmplitudeRows) -> MeanBaseline:
+        a = rows.A[np.isfinite(rows.A)]
+        if a.size == 0:
+            raise ValidationError("no finite amplitude to average")
+        self.mean_ = float(a.mean())
+        return self
+
+    def predict(self, rows: AmplitudeRows) -> np.ndarray:
+        return np.full(len(rows), self.mean_)
+
+
+class RidgeBaseline:
+    """Ridge regression on the standardised raw features [X, U].
+
+    Parameters
+    ----------
+    alphas : sequence of float
+        Penalties tried; the one with the lowest validation MSE is kept (the lowest
+        training-split MSE of a 5-fold group split when no validation rows are given).
+    """
+
+    def __init__(self, *, alphas: Sequence[float] = (0.1, 1.0, 10.0, 100.0, 1000.0)) -> None:
+        self.alphas = alphas
+
+    def fit(self, rows: AmplitudeRows, validation: AmplitudeRows | None = None) -> RidgeBaseline:
+        from sklearn.linear_model import Ridge
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
+
+        r = rows.finite()
+        z = np.hstack([r.X, r.U])
+        if validation is not None and len(validation.finite()):
+            v = validation.finite()
+            zv = np.hstack([v.X, v.U])
+            scores = {}
+            for a in self.alphas:
+                m = make_pipeline(StandardScaler(), Ridge(alpha=float(a))).fit(z, r.A)
+                scores[float(a)] = float(np.mean((m.predict(zv) - v.A) ** 2))
+            self.alpha_ = min(scores, key=scores.__getitem__)
+        else:
+            self.alpha_ = float(np.median(self.alphas))
+        self.model_ = make_pipeline(StandardScaler(), Ridge(alpha=self.alpha_)).fit(z, r.A)
+        return self
+
+    def predict(self, rows: AmplitudeRows) -> np.ndarray:
+        return self.model_.predict(np.hstack([rows.X, rows.U]))
+
+
+def split_experiments(
+    groups: Sequence[str], fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
+    seed: int = 0,
+) -> dict[str, list[str]]:
+    """Shuffle experiment ids into train / validation / test lists by ``fractions``."""
+    g = list(dict.fromkeys(groups))
+    if len(g) < 3:
+        raise ValidationError(f"{len(g)} experiment(s); a train/validation/test split needs >= 3")
+    f = np.asarray(fractions, dtype=np.float64)
+    if f.shape != (3,) or (f <= 0).any() or not np.isclose(f.sum(), 1.0):
+        raise ValidationError(f"fractions = {fractions} must be three positive shares summing to 1")
+    order = np.random.default_rng(seed).permutation(len(g))
+    n_tr = max(1, round(f[0] * len(g)))
+    n_va = max(1, round(f[1] * len(g)))
+    n_tr = min(n_tr, len(g) - 2)
+    ids = [g[i] for i in order]
+    return {"train": ids[:n_tr], "validation": ids[n_tr:n_tr + n_va],
+            "test": ids[n_tr + n_va:]}
+
+
+@dataclass(frozen=True, eq=False)
+class AmplitudeEvaluation:
+    """Model 1 and 2 fitted and scored on one split (or leave-one-run-out folds).
+
+    Attributes
+    ----------
+    source : str
+        ``"testbed"`` or ``"mocap"``.
+    kappa : float
+        Model 1's κ fitted on the training experiments (the last fold's for LORO).
+    table : dict
+        ``table[model][split]`` -> :class:`Errors`, model in ``sindy``, ``mean``,
+        ``ridge``; split in ``train``, ``validation``, ``test`` (LORO: ``test`` pools
+        the held-out runs, ``train`` averages the folds).
+    runs : list of dict
+        Per held-out run: ``{"run", "sindy", "mean", "ridge"}`` (LORO) or empty.
+    model : AmplitudeModel
+        The fitted SINDy model (of the last fold for LORO).
+    fit_seconds : float
+        Wall time of the Model 2 fit(s), s.
+    """
+
+    source: str
+    kappa: float
+    table: dict[str, dict[str, Errors]]
+    runs: list[dict[str, Any]]
+    model: AmplitudeModel
+    model1: StaticCurvatureModel
+    fit_seconds: float
+    n_rows: dict[str, int] = field(default_factory=dict)
+    split: dict[str, list[str]] = field(default_factory=dict)
+    #: Held-out rows and predictions per test run: ``{run: (rows, {model: pred})}``.
+    predictions: dict[str, tuple[AmplitudeRows, dict[str, np.ndarray]]] = field(
+        default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``fosplan amplitude --json``."""
+        return {
+            "source": self.source,
+            "kappa": self.kappa,
+            "model1": self.model1.to_dict(),
+            "test": {m: self.table[m]["test"].to_dict() for m in MODELS},
+            "table": {m: {s: e.to_dict() for s, e in self.table[m].items()} for m in MODELS},
+            "runs": [{"run": r["run"], **{m: r[m].to_dict() for m in MODELS}}
+                     for r in self.runs],
+            "sindy": {"threshold": self.model.threshold_,
+                      "active_terms": len(self.model.active_terms_),
+                      "library_terms": len(self.model.feature_names_),
+                      "fit_seconds": self.fit_seconds},
+            "rows": self.n_rows,
+            "paper_table_ii": PAPER_TABLE_II,
+        }
+
+
+def _score(models: dict[str, Any], rows: AmplitudeRows) -> dict[str, Errors]:
+    r = rows.finite()
+    return {
+        "sindy": Errors.of(models["sindy"].predict(r.X, r.U), r.A),
+        "mean": Errors.of(models["mean"].predict(r), r.A),
+        "ridge": Errors.of(models["ridge"].predict(r), r.A),
+    }
+
+
+def _fit_all(train: AmplitudeRows, validation: AmplitudeRows | None,
+             model_kwargs: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    kw = {"threshold": None, "random_state": 0, **model_kwargs}
+    tr = train.finite()
+    t0 = time.perf_counter()
+    sindy = AmplitudeModel(**kw)
+    if validation is not None:
+        v = validation.finite()
+        sindy.fit(tr.X, tr.U, tr.A, validation=(v.X, v.U, v.A))
+    else:
+        sindy.fit(tr.X, tr.U, tr.A, groups=tr.group)
+    seconds = time.perf_counter() - t0
+    return {"sindy": sindy, "mean": MeanBaseline().fit(tr),
+            "ridge": RidgeBaseline().fit(tr, validation)}, seconds
+
+
+def evaluate_on_recordings(
+    recordings: Sequence[Recording] | Dataset,
+    *,
+    seed: int = 0,
+    fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
+    stride: int = 6,
+    model_kwargs: dict[str, Any] | None = None,
+) -> AmplitudeEvaluation:
+    """Table II on recordings (a testbed campaign): one split by experiment.
+
+    Model 1 is fitted on the quasi-static frames of the training experiments only;
+    its θ^s feeds the envelope of every split. SINDy's λ and the ridge penalty are
+    chosen on the validation experiments.
+
+    Parameters
+    ----------
+    recordings : sequence of Recording, or Dataset
+        A :class:`~fosplan.data.Dataset` is read one experiment at a time (each is
+        rebuilt twice, for Model 1 and for the rows), so only the rows stay in memory.
+    """
+    from fosplan.data.dataset import Dataset
+
+    if isinstance(recordings, Dataset):
+        ds = recordings
+        ids = [str(i) for i in ds.experiments["experiment_id"]]
+
+        def load(which: Sequence[str]) -> Iterator[Recording]:
+            return (ds.recording(i) for i in which)
+    else:
+        recs = list(recordings)
+        ids = [r.experiment_id or f"#{i}" for i, r in enumerate(recs)]
+        by_id = dict(zip(ids, recs, strict=False))
+
+        def load(which: Sequence[str]) -> Iterator[Recording]:
+            return (by_id[i] for i in which)
+    if len(set(ids)) != len(ids):
+        raise ValidationError("experiment ids are not unique; the split needs one id per recording")
+    split = split_experiments(ids, fractions, seed)
+    model1 = static_samples(load(split["train"])).fit(random_state=seed)
+    rows = {s: amplitude_rows(load(split[s]), model1, stride=stride)
+            for s in ("train", "validation", "test")}
+    models, seconds = _fit_all(rows["train"], rows["validation"], model_kwargs or {})
+    scores = {s: _score(models, rows[s]) for s in rows}
+    table = {m: {s: scores[s][m] for s in rows} for m in MODELS}
+    predictions = {}
+    for gid in split["test"]:
+        r = rows["test"].of_groups([gid]).finite()
+        predictions[gid] = (r, {"sindy": models["sindy"].predict(r.X, r.U),
+                                "mean": models["mean"].predict(r),
+                                "ridge": models["ridge"].predict(r)})
+    return AmplitudeEvaluation("testbed", model1.kappa_, table, [], models["sindy"], model1,
+                               seconds, {s: len(rows[s].finite()) for s in rows}, split,
+                               predictions)
+
+
+# ------------------------------------------------------------------------- MoCap runs
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedRun:
+    """A MoCap run reduced to what Models 1 and 2 need (computed once per run)."""
+
+    name: str
+    t: np.ndarray
+    theta: np.ndarray        # (T, 4) rad, NaN where not valid
+    tilt: np.ndarray         # (T, 4) rad
+    theta0: np.ndarray       # (4,) rad
+    tcp: TcpMotion
+    mass_kg: float
+    l_j: np.ndarray          # (4,) m
+    quasi_static: np.ndarray  # (T,) bool
+    fs_hz: float
+
+    def static_arrays(self) -> tuple[np.ndarray, ...]:
+        """(θ0, Δα, θ, group) of the quasi-static frames, flattened over the edges."""
+        parts = []
+        for j in range(4):
+            m = self.quasi_static & np.isfinite(self.theta[:, j])
+            if np.isnan(self.theta0[j]) or not m.any():
+                continue
+            blocks = np.array([f"{self.name}:{int(t)}" for t in self.t[m]])  # 1-s blocks
+            parts.append((np.full(m.sum(), self.theta0[j]), self.tilt[m, j],
+                          self.theta[m, j], blocks))
+        if not parts:
+            return (np.empty(0), np.empty(0), np.empty(0), np.empty(0, dtype=str))
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+    def rows(self, model1: StaticCurvatureModel, stride: int = 6) -> AmplitudeRows:
+        return amplitude_rows_from_arrays(
+            self.t, self.theta, self.tcp, self.tilt, self.theta0, self.mass_kg, self.l_j,
+            model1, group=self.name, stride=stride, fs_hz=self.fs_hz)
+
+
+def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = None,
+                      *, n_initial: int = 20) -> PreparedRun:
+    """Curvature from the markers, tool motion, mass (metadata) and edge reach of a run.
+
+    Tool motion comes from the recording's rigid-body pose, velocity and acceleration
+    in the MoCap frame (y up); X uses the metadata mass and, for l_j, the distance from
+    the grasp centre to the envelope rim measured from the markers
+    (:func:`~fosplan.perception.edge_reach`).
+    """
+    run = run if isinstance(run, MocapRun) else read_mocap_run(run)
+    layout = layout or MocapLayout()
+    series = mocap_curvature_series(run, layout)
+    theta = np.where(series.ok, series.theta, np.nan)
+    theta0, _ = series.initial(n_initial)
+    vel = np.asarray(run.tool_vel)
+    acc = np.asarray(run.tool_acc)
+    tcp = TcpMotion(position=np.asarray(run.tool_pos), rotation=run.tool_rotation().as_matrix(),
+                    linear_velocity=vel[:, :3], angular_velocity=vel[:, 3:],
+                    linear_acceleration=acc[:, :3], angular_acceleration=acc[:, 3:])
+    return PreparedRun(run.name, np.asarray(run.t), theta, np.asarray(series.tilt), theta0,
+                       tcp, run.mass_kg, edge_reach(run, layout), quasi_static_mask(run),
+                       run.frame_rate_hz)
+
+
+def _fit_model1(runs: Sequence[PreparedRun], seed: int) -> StaticCurvatureModel:
+    arrays = [r.static_arrays() for r in runs]
+    th0, tilt, theta, groups = (np.concatenate([a[i] for a in arrays]) for i in range(4))
+    if th0.size < 2 or not np.any(np.abs(tilt) > 1e-3):
+        raise ValidationError(
+            f"the training runs ({', '.join(r.name for r in runs)}) hold no quasi-static frame "
+            "with the tool tilted (> 1e-3 rad): Model 1's κ cannot be fitted; include a run "
+            "that tilts the package slowly")
+    grouped = np.unique(groups).size >= 2
+    return StaticCurvatureModel(random_state=seed).fit(th0, tilt, theta,
+                                                       groups=groups if grouped else None)
+
+
+def evaluate_on_mocap(
+    train: Sequence[PreparedRun],
+    test: Sequence[PreparedRun] | None = None,
+    *,
+    seed: int = 0,
+    stride: int = 6,
+    model_kwargs: dict[str, Any] | None = None,
+    progress: Callable[[int, int], None] = lambda done, total: None,
+) -> AmplitudeEvaluation:
+    """Models 1 and 2 on MoCap runs: fit on ``train``, score on ``test``.
+
+    Without ``test``, leave-one-run-out over ``train``: each run is held out in turn,
+    Models 1 and 2 and the baselines are fitted on the others (SINDy's λ on a group
+    split of the training runs), and the held-out errors are pooled.
+    """
+    train = list(train)
+    folds: list[tuple[list[PreparedRun], list[PreparedRun]]]
+    if test is None:
+        if len(train) < 3:
+            raise ValidationError(f"{len(train)} run(s); leave-one-run-out needs >= 3")
+        folds = [([r for r in train if r is not held], [held]) for held in train]
+    else:
+        if not train or not list(test):
+            raise ValidationError("both the training and the test runs must be non-empty")
+        folds = [(train, list(test))]
+    runs: list[dict[str, Any]] = []
+    pooled: dict[str, list[np.ndarray]] = {m: [] for m in MODELS}
+    pooled_a: list[np.ndarray] = []
+    train_err: dict[str, list[Errors]] = {m: [] for m in MODELS}
+    seconds = 0.0
+    model1: StaticCurvatureModel | None = None
+    models: dict[str, Any] = {}
+    predictions: dict[str, tuple[AmplitudeRows, dict[str, np.ndarray]]] = {}
+    for k, (tr, te) in enumerate(folds):
+        model1 = _fit_model1(tr, seed)
+        rows_tr = AmplitudeRows.concat(r.rows(model1, stride) for r in tr)
+        models, s = _fit_all(rows_tr, None, model_kwargs or {})
+        seconds += s
+        for m, e in _score(models, rows_tr).items():
+            train_err[m].append(e)
+        for run in te:
+            rows = run.rows(model1, stride).finite()
+            entry: dict[str, Any] = {"run": run.name}
+            preds = {"sindy": models["sindy"].predict(rows.X, rows.U),
+                     "mean": models["mean"].predict(rows), "ridge": models["ridge"].predict(rows)}
+            for m in MODELS:
+                entry[m] = Errors.of(preds[m], rows.A)
+                pooled[m].append(preds[m])
+            pooled_a.append(rows.A)
+            runs.append(entry)
+            predictions[run.name] = (rows, preds)
+        progress(k + 1, len(folds))
+        logger.info("fold %d/%d: test %s", k + 1, len(folds), ", ".join(r.name for r in te))
+    a_all = np.concatenate(pooled_a)
+    table = {m: {"train": Errors(float(np.mean([e.mse for e in train_err[m]])),
+                                 float(np.mean([e.mae for e in train_err[m]])),
+                                 int(np.mean([e.n for e in train_err[m]]))),
+                 "test": Errors.of(np.concatenate(pooled[m]), a_all)} for m in MODELS}
+    return AmplitudeEvaluation("mocap", model1.kappa_, table, runs, models["sindy"], model1,
+                               seconds, {"test": int(np.isfinite(a_all).sum())},
+                               predictions=predictions)
+
+

@@ -1,0 +1,354 @@
+"""Training samples for Models 1 and 2, built from recordings.
+
+A :class:`~fosplan.data.Recording` (a real cell's or the virtual testbed's) holds the
+MoCap curvature of the four edges, the TCP motion at the same frames and the package
+observation. This module turns a set of them into
+
+* quasi-static samples (θ^s(0), Δα, θ) for Model 1 (:func:`static_samples`), and
+* rows (X, U, A) for Model 2 (:func:`amplitude_rows`): one row per kept frame and
+  edge, X = [m, θ_j(0), l_j] and U the n waypoints of the TCP motion (Eq. 4), A the
+  Hilbert envelope of θ_j − θ_j^s with θ_j^s from a fitted Model 1 (Eq. 3).
+
+Memory stays bounded on a whole campaign because rows are built one recording at a
+time and only every ``stride``-th frame is kept: the envelope is computed at the full
+frame rate first, then subsampled (consecutive frames at 240 Hz are nearly identical,
+so a stride of 6, i.e. 40 Hz, loses little). A 700-experiment campaign of 3-s
+recordings gives about 200,000 rows of 98 values, 160 MB;
+:class:`~fosplan.models.AmplitudeModel` subsamples further (``max_samples``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from fosplan.core import TcpMotion
+from fosplan.core._checks import as_array, readonly
+from fosplan.data.recording import N_EDGES, Recording
+from fosplan.errors import ShapeError, ValidationError
+from fosplan.models.amplitude import (
+    amplitude_envelope,
+    control_features,
+    package_features,
+)
+from fosplan.models.static import StaticCurvatureModel, edge_tilt
+
+__all__ = [
+    "AmplitudeRows",
+    "StaticSamples",
+    "amplitude_rows",
+    "amplitude_rows_from_arrays",
+    "initial_curvature",
+    "quiet_frames",
+    "recording_tilt",
+    "static_samples",
+]
+
+logger = logging.getLogger(__name__)
+
+
+def quiet_frames(
+    t: np.ndarray,
+    tcp: TcpMotion,
+    *,
+    max_linear_acc: float = 0.3,
+    max_angular_speed: float = 0.6,
+    hold_s: float = 0.25,
+) -> np.ndarray:
+    """Frames where the package hangs in (near) static equilibrium.
+
+    A frame is quasi-static when the TCP's linear acceleration stays below
+    ``max_linear_acc`` (m/s^2) and its angular speed below ``max_angular_speed`` (rad/s)
+    throughout the preceding ``hold_s`` seconds (so that swing excited earlier has
+    decayed), the same rule as :func:`fosplan.perception.quasi_static_mask` for
+    MoCap runs.
+
+    Returns
+    -------
+    ndarray of bool, shape (T,)
+    """
+    tt = as_array("t", t, (None,), unit="s")
+    if len(tcp) != tt.shape[0]:
+        raise ShapeError(f"tcp has {len(tcp)} samples but t has {tt.shape[0]}")
+    calm = ((np.linalg.norm(tcp.linear_acceleration, axis=1) < max_linear_acc)
+            & (np.linalg.norm(tcp.angular_velocity, axis=1) < max_angular_speed))
+    # the calm run containing frame i starts just after the last non-calm frame <= i
+    idx = np.arange(tt.size)
+    last_bad = np.maximum.accumulate(np.where(calm, -1, idx))
+    run_start = tt[np.minimum(last_bad + 1, tt.size - 1)]
+    return calm & (tt - run_start >= hold_s)
+
+
+def recording_tilt(recording: Recording) -> np.ndarray:
+    """Tilt change Δα_j of every edge since the first frame (Model 1's input), rad.
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+    """
+    alpha = edge_tilt(recording.tcp.rotation, recording.package.edge_directions)
+    return alpha - alpha[0]
+
+
+def initial_curvature(theta: np.ndarray, n_frames: int = 10) -> np.ndarray:
+    """θ_j(0): median of the first ``n_frames`` finite curvatures of each edge, rad.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (T, 4)
+        Curvature per frame and edge, rad (NaN where not measured).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        NaN for an edge that is never measured.
+    """
+    th = np.asarray(theta, dtype=np.float64)
+    if th.ndim != 2:
+        raise ShapeError.expected("theta", th.shape, "(T, J)")
+    out = np.full(th.shape[1], np.nan)
+    for j in range(th.shape[1]):
+        vals = th[np.isfinite(th[:, j]), j][: int(n_frames)]
+        if vals.size:
+            out[j] = float(np.median(vals))
+    return out
+
+
+@dataclass(frozen=True)
+class StaticSamples:
+    """Quasi-static samples for :meth:`StaticCurvatureModel.fit` (flattened over edges).
+
+    Attributes
+    ----------
+    theta0, tilt, theta : ndarray, shape (n,)
+        θ_j^s(0), Δα_j and measured θ_j, rad.
+    groups : ndarray of str, shape (n,)
+        Experiment id of each sample (for a cluster-bootstrap interval).
+    """
+
+    theta0: np.ndarray
+    tilt: np.ndarray
+    theta: np.ndarray
+    groups: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.theta0.shape[0])
+
+    def fit(self, **kwargs) -> StaticCurvatureModel:
+        """Fit Model 1 on these samples (keyword arguments go to the constructor)."""
+        if len(self) < 2:
+            raise ValidationError(f"{len(self)} quasi-static sample(s); Model 1 needs >= 2 "
+                                  "(record some slow tilts)")
+        return StaticCurvatureModel(**kwargs).fit(self.theta0, self.tilt, self.theta,
+                                                  groups=self.groups)
+
+
+def static_samples(recordings: Iterable[Recording], *, n_initial: int = 10,
+                   **quiet: float) -> StaticSamples:
+    """Quasi-static samples of every recording, for Model 1.
+
+    Parameters
+    ----------
+    recordings : iterable of Recording
+    n_initial : int
+        Frames from which θ^s(0) is taken (:func:`initial_curvature`).
+    **quiet
+        ``max_linear_acc``, ``max_angular_speed``, ``hold_s`` of :func:`quiet_frames`.
+    """
+    parts: list[tuple[np.ndarray, ...]] = []
+    for rec in recordings:
+        mask = quiet_frames(rec.t, rec.tcp, **quiet) & rec.attached
+        th0 = initial_curvature(rec.curvature, n_initial)
+        tilt = recording_tilt(rec)
+        for j in range(N_EDGES):
+            m = mask & np.isfinite(rec.curvature[:, j])
+            if not m.any() or not np.isfinite(th0[j]):
+                continue
+            parts.append((np.full(m.sum(), th0[j]), tilt[m, j], rec.curvature[m, j],
+                          np.full(m.sum(), rec.experiment_id or rec.package.name)))
+    if not parts:
+        return StaticSamples(*(np.empty(0) for _ in range(3)), np.empty(0, dtype=str))
+    return StaticSamples(*(np.concatenate([p[i] for p in parts]) for i in range(4)))
+
+
+@dataclass(frozen=True, eq=False)
+class AmplitudeRows:
+    """Rows (X, U, A) for Model 2, one per kept frame and edge.
+
+    Attributes
+    ----------
+    X : ndarray, shape (N, 3)
+        [m (kg), θ_j(0) (rad), l_j (m)].
+    U : ndarray, shape (N, 19 n)
+        Control features (:func:`~fosplan.models.control_features`).
+    A : ndarray, shape (N,)
+        Measured envelope, rad; NaN where it is not defined (ends, gaps).
+    group : ndarray of str, shape (N,)
+        Experiment (run) id: split train and test by this, never by row.
+    edge : ndarray of int, shape (N,)
+        Edge index j (0..3).
+    t : ndarray, shape (N,)
+        Frame time, s.
+    theta_static : ndarray, shape (N,)
+        Model 1's θ_j^s at the frame, rad (θ̂_j = θ_j^s + A).
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    A: np.ndarray
+    group: np.ndarray
+    edge: np.ndarray
+    t: np.ndarray
+    theta_static: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = self.X.shape[0]
+        for name in ("U", "A", "group", "edge", "t", "theta_static"):
+            if getattr(self, name).shape[0] != n:
+                raise ShapeError(f"AmplitudeRows.{name} has {getattr(self, name).shape[0]} "
+                                 f"rows, X has {n}")
+        for name in ("X", "U", "A", "t", "theta_static"):
+            object.__setattr__(self, name, readonly(getattr(self, name)))
+
+    def __len__(self) -> int:
+        return int(self.X.shape[0])
+
+    @property
+    def groups(self) -> list[str]:
+        """Distinct experiment ids, in order of appearance."""
+        return list(dict.fromkeys(self.group.tolist()))
+
+    def select(self, mask: np.ndarray) -> AmplitudeRows:
+        """The rows where ``mask`` (bool, shape (N,)) is True."""
+        m = np.asarray(mask, dtype=bool)
+        return AmplitudeRows(self.X[m], self.U[m], self.A[m], self.group[m], self.edge[m],
+                             self.t[m], self.theta_static[m])
+
+    def of_groups(self, groups: Iterable[str]) -> AmplitudeRows:
+        """The rows of the given experiments."""
+        return self.select(np.isin(self.group, list(groups)))
+
+    def finite(self) -> AmplitudeRows:
+        """The rows where A is defined."""
+        return self.select(np.isfinite(self.A))
+
+    @classmethod
+    def concat(cls, parts: Iterable[AmplitudeRows]) -> AmplitudeRows:
+        """Stack row sets (at least one)."""
+        ps = list(parts)
+        if not ps:
+            raise ValidationError("no rows to concatenate (no recording gave a row)")
+        return cls(*(np.concatenate([getattr(p, f) for p in ps]) for f in
+                     ("X", "U", "A", "group", "edge", "t", "theta_static")))
+
+
+def amplitude_rows_from_arrays(
+    t: np.ndarray,
+    theta: np.ndarray,
+    tcp: TcpMotion,
+    tilt: np.ndarray,
+    theta0: np.ndarray,
+    mass_kg: float,
+    l_j: np.ndarray,
+    static_model: StaticCurvatureModel,
+    *,
+    group: str,
+    attached: np.ndarray | None = None,
+    n: int = 5,
+    step_s: float = 0.02,
+    stride: int = 6,
+    fs_hz: float = 240.0,
+) -> AmplitudeRows:
+    """Model 2 rows of one recording given as arrays (MoCap runs, recordings alike).
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Frame times, s.
+    theta : ndarray, shape (T, 4)
+        Measured curvature, rad (NaN where not measured).
+    tcp : TcpMotion
+        TCP motion at the frames.
+    tilt : ndarray, shape (T, 4)
+        Tilt change Δα_j since the first frame, rad.
+    theta0 : ndarray, shape (4,)
+        θ_j^s(0), rad; an edge with NaN gives no rows.
+    mass_kg : float
+        Package mass (estimate), kg.
+    l_j : ndarray, shape (4,)
+        Edge distances, m.
+    static_model : StaticCurvatureModel
+        Fitted Model 1 (θ_j^s = θ_j(0) + κ Δα_j).
+    group : str
+        Experiment id stored with every row.
+    attached : ndarray of bool, shape (T,), optional
+        Frames before a drop; the envelope is taken over these only.
+    n, step_s : int, float
+        Waypoints of U and their spacing (Eq. 4).
+    stride : int
+        Keep every ``stride``-th frame (after the envelope is computed), >= 1.
+    fs_hz : float
+        Frame rate, Hz.
+    """
+    if isinstance(stride, bool) or int(stride) < 1:
+        raise ValidationError(f"stride = {stride!r} must be an integer >= 1")
+    tt = as_array("t", t, (None,), unit="s")
+    T = tt.shape[0]
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != (T, N_EDGES):
+        raise ShapeError.expected("theta", th.shape, f"({T}, {N_EDGES})")
+    al = as_array("tilt", tilt, (T, N_EDGES), unit="rad")
+    th0 = np.asarray(theta0, dtype=np.float64).reshape(-1)
+    if th0.shape != (N_EDGES,):
+        raise ShapeError.expected("theta0", th0.shape, f"({N_EDGES},)")
+    if attached is not None:
+        th = np.where(np.asarray(attached, dtype=bool)[:, None], th, np.nan)
+    th0_safe = np.where(np.isfinite(th0), th0, 0.0)
+    ths = static_model.predict(th0_safe, al)  # (T, 4), Eq. 3
+    env = amplitude_envelope(th, ths, fs_hz=fs_hz)
+    u_all = control_features(tt, tcp, n=n, step_s=step_s)
+    keep = np.arange(0, T, int(stride))
+    edges = [j for j in range(N_EDGES) if np.isfinite(th0[j])]
+    if not edges:
+        logger.info("%s: no edge has an initial curvature; no rows", group)
+    x = package_features(mass_kg, th0_safe, l_j)  # (4, 3)
+    k = keep.size
+    return AmplitudeRows(
+        X=np.concatenate([np.tile(x[j], (k, 1)) for j in edges]) if edges else np.empty((0, 3)),
+        U=np.concatenate([u_all[keep]] * len(edges)) if edges else np.empty((0, u_all.shape[1])),
+        A=np.concatenate([env[keep, j] for j in edges]) if edges else np.empty(0),
+        group=np.full(k * len(edges), group),
+        edge=np.repeat(np.asarray(edges, dtype=np.int64), k),
+        t=np.tile(tt[keep], len(edges)),
+        theta_static=np.concatenate([ths[keep, j] for j in edges]) if edges else np.empty(0),
+    )
+
+
+def amplitude_rows(
+    recordings: Recording | Iterable[Recording],
+    static_model: StaticCurvatureModel,
+    *,
+    n: int = 5,
+    step_s: float = 0.02,
+    stride: int = 6,
+    n_initial: int = 10,
+) -> AmplitudeRows:
+    """Model 2 rows of one or many recordings (streamed one recording at a time).
+
+    X uses the robot's mass estimate (``observation.mass_estimate_kg``), θ_j(0) from
+    the first MoCap frames (:func:`initial_curvature`) and ``spec.edge_distances_m``;
+    frames from a drop on are left out. See :func:`amplitude_rows_from_arrays`.
+    """
+    recs = [recordings] if isinstance(recordings, Recording) else recordings
+    parts = []
+    for rec in recs:
+        parts.append(amplitude_rows_from_arrays(
+            rec.t, rec.curvature, rec.tcp, recording_tilt(rec),
+            initial_curvature(rec.curvature, n_initial), rec.observation.mass_estimate_kg,
+            rec.package.edge_distances_m, static_model,
+            group=rec.experiment_id or rec.package.name, attached=rec.attached, n=n,
+            step_s=step_s, stride=stride, fs_hz=rec.frame_rate_hz))
+    return AmplitudeRows.concat(parts)

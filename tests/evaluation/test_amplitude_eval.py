@@ -1,0 +1,123 @@
+"""Model 2 evaluation: splits by experiment, baselines, real runs, the command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fosplan.cli import app
+from fosplan.errors import ValidationError
+from fosplan.evaluation.amplitude import (
+    MODELS,
+    Errors,
+    evaluate_on_mocap,
+    evaluate_on_recordings,
+    prepare_mocap_run,
+    split_experiments,
+)
+from fosplan.testbed.campaign import build_campaign, run_experiments
+
+runner = CliRunner()
+#: A small λ grid and row budget keep these fits to a few seconds.
+FAST = {"thresholds": (0.002, 0.01), "max_samples": 3000}
+
+
+def test_split_is_by_experiment_and_complete() -> None:
+    ids = [f"e{i}" for i in range(20)]
+    s = split_experiments(ids + ids[:5], seed=3)  # repeated ids: one experiment each
+    assert sorted(s["train"] + s["validation"] + s["test"]) == sorted(ids)
+    assert (len(s["train"]), len(s["validation"]), len(s["test"])) == (12, 4, 4)
+    assert split_experiments(ids, seed=3) == s
+    with pytest.raises(ValidationError, match="needs >= 3"):
+        split_experiments(["a", "b"])
+
+
+def test_errors_ignore_undefined_rows() -> None:
+    e = Errors.of(np.array([1.0, 2.0, 5.0]), np.array([0.0, np.nan, 3.0]))
+    assert (e.mse, e.mae, e.n) == (2.5, 1.5, 2)
+
+
+@pytest.fixture(scope="module")
+def campaign_subset():
+    specs = build_campaign("training")
+    transports = [s for s in specs if s.family == "transport"]
+    return run_experiments(transports[::8], seed=0)  # 70 experiments, all packages
+
+
+def test_table_two_on_the_testbed(campaign_subset) -> None:
+    ev = evaluate_on_recordings(campaign_subset, seed=0, model_kwargs=FAST)
+    split = ev.split
+    assert not set(split["train"]) & set(split["test"])
+    # the testbed's package swings in response to the motion, so a model of the motion
+    # must beat the mean amplitude on held-out experiments
+    t = ev.table
+    assert t["sindy"]["test"].mse < t["mean"]["test"].mse
+    assert t["ridge"]["test"].mse < t["mean"]["test"].mse
+    # the mean baseline is the training mean: on the training rows its MSE is their variance
+    rows_train = ev.n_rows["train"]
+    assert rows_train > 1000 and t["mean"]["train"].n == rows_train
+    d = ev.to_dict()
+    assert set(d["test"]) == set(MODELS) and d["kappa"] > 0
+    json.dumps(d)
+
+
+def test_model1_needs_a_tilted_quasi_static_run(mocap_dir: Path) -> None:
+    runs = [prepare_mocap_run(mocap_dir / f"{n}.npz") for n in ("HHLHL", "HHLHM", "HHMML")]
+    with pytest.raises(ValidationError, match="tilt"):
+        evaluate_on_mocap(runs[:2], runs[2:], model_kwargs=FAST)
+
+
+def test_leave_one_run_out_on_real_runs(mocap_dir: Path) -> None:
+    runs = [prepare_mocap_run(mocap_dir / f"{n}.npz") for n in ("HHLLL", "HHLHL", "HHMML")]
+    ev = evaluate_on_mocap(runs, model_kwargs=FAST)
+    assert [r["run"] for r in ev.runs] == ["HHLLL", "HHLHL", "HHMML"]
+    for m in MODELS:
+        pooled = ev.table[m]["test"]
+        per = [r[m] for r in ev.runs]
+        # pooled errors are the row-weighted means of the per-run errors
+        n = np.array([e.n for e in per])
+        assert pooled.n == n.sum()
+        assert pooled.mse == pytest.approx(np.sum(n * [e.mse for e in per]) / n.sum(), rel=1e-9)
+    # the mean baseline predicts one constant per fold; no constant beats the held-out
+    # run's own mean, whose MSE is that run's variance
+    for r in ev.runs:
+        rows, _ = ev.predictions[r["run"]]
+        assert r["mean"].mse >= np.var(rows.A) - 1e-15
+
+
+def test_amplitude_command_errors(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["amplitude"])
+    assert result.exit_code == 2 and "exactly one of --train" in result.output
+    result = runner.invoke(app, ["amplitude", "--train", str(tmp_path), "--plot", "x.svg"])
+    assert result.exit_code == 2 and "PNG" in result.output
+    result = runner.invoke(app, ["amplitude", "--train", str(tmp_path / "missing")])
+    assert result.exit_code == 2 and "missing" in result.output
+
+
+def test_amplitude_command_on_real_runs(mocap_dir: Path, tmp_path: Path,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    import fosplan.evaluation.amplitude as amp
+
+    for name in ("HHLLL", "HHLHL", "HHMML"):
+        for ext in ("npz", "json"):
+            (tmp_path / "train").mkdir(exist_ok=True)
+            (tmp_path / "train" / f"{name}.{ext}").symlink_to(mocap_dir / f"{name}.{ext}")
+    (tmp_path / "test").mkdir()
+    for ext in ("npz", "json"):
+        (tmp_path / "test" / f"HHMMH.{ext}").symlink_to(mocap_dir / f"HHMMH.{ext}")
+    real_fit = amp._fit_all
+    monkeypatch.setattr(amp, "_fit_all", lambda tr, va, kw: real_fit(tr, va, {**kw, **FAST}))
+    png = tmp_path / "env.png"
+    result = runner.invoke(app, ["amplitude", "--train", str(tmp_path / "train"), "--test",
+                                 str(tmp_path / "test"), "--plot", str(png), "--json"])
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.stdout)
+    assert set(d["test"]) == {"sindy", "mean", "ridge"}
+    assert [r["run"] for r in d["runs"]] == ["HHMMH"]
+    assert d["runs"][0]["sindy"]["mse"] == pytest.approx(d["test"]["sindy"]["mse"])
+    assert isinstance(d["kappa"], float)
+    assert png.stat().st_size > 10_000 and d["plot"]["run"] == "HHMMH"
