@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -241,3 +243,21 @@ def test_threshold_chosen_on_held_out_validation_rows() -> None:
     assert model.threshold_ == 0.05
     with pytest.raises(ShapeError, match="U has shape"):
         AmplitudeModel(threshold=None).fit(x, u, a, validation=(xv, uv[:, :1], av))
+
+
+def test_artifact_round_trip_gives_identical_predictions() -> None:
+    from fosplan.errors import ArtifactError
+
+    rng = np.random.default_rng(9)
+    x = package_features(rng.uniform(0.5, 2, 300), rng.uniform(0, 0.3, 300), 0.09)
+    u = rng.normal(size=(300, 38))
+    a = 0.05 * x[:, 0] * np.sin(u[:, 6]) + 0.02 * u[:, 14] ** 2 + rng.normal(0, 1e-3, 300)
+    model = AmplitudeModel(threshold=0.005).fit(x, u, a)
+    params, arrays = model.to_artifact()
+    json.dumps(params)
+    back = AmplitudeModel.from_artifact(json.loads(json.dumps(params)), arrays)
+    np.testing.assert_array_equal(back.predict(x, u), model.predict(x, u))
+    assert back.active_terms_ == model.active_terms_
+    bad = dict(params, feature_names=params["feature_names"][:-1] + ["bogus"])
+    with pytest.raises(ArtifactError, match="differs"):
+        AmplitudeModel.from_artifact(bad, arrays)

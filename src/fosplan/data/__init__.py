@@ -4,12 +4,14 @@
 - :mod:`fosplan.data.mocap`: read recorded MoCap runs (``NAME.npz`` + ``NAME.json``).
 - :mod:`fosplan.data.recording`: one recorded transport experiment (:class:`Recording`).
 - :mod:`fosplan.data.dataset`: recordings as a versioned Parquet dataset folder.
+- :mod:`fosplan.data.artifact`: versioned model artifacts (JSON + NPZ, never pickle).
 
 File formats are described in ``docs/data-format.md``.
 """
 
 from __future__ import annotations
 
+from fosplan.data.artifact import ARTIFACT_VERSION, read_artifact, write_artifact
 from fosplan.data.mocap import (
     MOCAP_DIR_ENV,
     MocapRun,
@@ -22,6 +24,7 @@ from fosplan.data.pointcloud import POINT_CLOUD_SUFFIXES, read_point_cloud, writ
 from fosplan.data.recording import PackageObservation, Recording
 
 __all__ = [
+    "ARTIFACT_VERSION",
     "MOCAP_DIR_ENV",
     "POINT_CLOUD_SUFFIXES",
     "Dataset",
@@ -31,9 +34,11 @@ __all__ = [
     "default_mocap_dir",
     "iter_mocap_runs",
     "list_mocap_runs",
+    "read_artifact",
     "read_dataset",
     "read_mocap_run",
     "read_point_cloud",
+    "write_artifact",
     "write_dataset",
     "write_point_cloud",
 ]

@@ -7,14 +7,53 @@ from fosplan.models.amplitude import (
     control_features,
     package_features,
 )
+from fosplan.models.critical import (
+    FEATURE_NAMES,
+    NearFailure,
+    critical_point,
+    near_failure,
+    waypoint_features,
+)
+from fosplan.models.fos import (
+    CalibrationResult,
+    CalibrationStep,
+    FOSModel,
+    calibrate_proportional,
+    calibration_loss,
+    confusion,
+    feature_scale,
+    min_fos,
+    proportional,
+    pseudo_fos,
+    threshold_sweep,
+)
+from fosplan.models.loads import Loads, package_loads
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
 
 __all__ = [
+    "FEATURE_NAMES",
     "AmplitudeModel",
+    "CalibrationResult",
+    "CalibrationStep",
+    "FOSModel",
+    "Loads",
+    "NearFailure",
     "StaticCurvatureModel",
     "amplitude_envelope",
+    "calibrate_proportional",
+    "calibration_loss",
+    "confusion",
     "control_feature_names",
     "control_features",
+    "critical_point",
     "edge_tilt",
+    "feature_scale",
+    "min_fos",
+    "near_failure",
     "package_features",
+    "package_loads",
+    "proportional",
+    "pseudo_fos",
+    "threshold_sweep",
+    "waypoint_features",
 ]

@@ -741,6 +741,76 @@ class AmplitudeModel:
                     len(self.active_terms_), len(self.coef_), self.rmse_, self.n_samples_)
         return self
 
+    # -- persistence ----------------------------------------------------------------
+
+    _INIT = ("threshold", "thresholds", "selection_tolerance", "alpha", "library", "degree",
+             "fourier_frequencies", "include_cos", "max_samples", "max_library_mb",
+             "validation_fraction")
+
+    def to_artifact(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """JSON parameters and arrays from which :meth:`from_artifact` rebuilds the model.
+
+        The library is not stored: it is rebuilt from the constructor parameters and
+        the input count, and its term names must match the stored ones.
+        """
+        self._check_fitted()
+        init = {k: getattr(self, k) for k in self._INIT}
+        init["thresholds"] = [float(v) for v in init["thresholds"]]
+        params = {"model": "AmplitudeModel", "init": init,
+                  "n_features_x": self.n_features_x_, "n_features_u": self.n_features_u_,
+                  "feature_names": list(self.feature_names_), "threshold": self.threshold_,
+                  "rmse_rad": self.rmse_, "n_samples": self.n_samples_,
+                  "validation_mse": (None if self.validation_mse_ is None else
+                                     [[k, v] for k, v in self.validation_mse_.items()])}
+        return params, {"coef": np.asarray(self.coef_, dtype=np.float64),
+                        "cols": np.asarray(self._cols_, dtype=np.int64)}
+
+    @classmethod
+    def from_artifact(cls, params: dict, arrays: dict[str, np.ndarray]) -> AmplitudeModel:
+        """Rebuild a fitted model from :meth:`to_artifact` output (identical predictions).
+
+        Raises
+        ------
+        ArtifactError
+            When a field is missing or the rebuilt library differs from the stored one.
+        """
+        from fosplan.errors import ArtifactError
+
+        where = "<AmplitudeModel artifact>"
+        try:
+            if params.get("model") != "AmplitudeModel":
+                raise ArtifactError(where, f"params describe {params.get('model')!r}, not an "
+                                    "'AmplitudeModel'")
+            model = cls(**dict(params["init"]))
+            model._validate_params()
+            n_x, n_u = int(params["n_features_x"]), int(params["n_features_u"])
+            names = [str(v) for v in params["feature_names"]]
+            coef = np.asarray(arrays["coef"], dtype=np.float64)
+            cols = np.asarray(arrays["cols"], dtype=np.int64)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(where, f"malformed AmplitudeModel params: {exc!r}") from None
+        if coef.shape != (len(names),) or not np.isfinite(coef).all():
+            raise ArtifactError(where, f"coef has shape {coef.shape}, expected ({len(names)},) "
+                                "finite values")
+        model.n_features_x_, model.n_features_u_ = n_x, n_u
+        inputs = _input_names("x", n_x) + _input_names("u", n_u)
+        model._lib_, model._cols_, rebuilt = model._build_library(np.zeros((1, n_x + n_u)),
+                                                                   inputs)
+        if rebuilt != names or not np.array_equal(model._cols_, cols):
+            raise ArtifactError(where, "the library rebuilt from the stored parameters differs "
+                                "from the stored term names (another PySINDy version?)")
+        model.feature_names_ = names
+        model.coef_ = coef
+        model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
+        model.threshold_ = float(params["threshold"])
+        model.rmse_ = float(params["rmse_rad"])
+        model.n_samples_ = int(params["n_samples"])
+        vm = params.get("validation_mse")
+        model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in vm}
+        probe = np.random.default_rng(0).uniform(-1, 1, size=(16, n_x + n_u))
+        model._compile_active(inputs, probe)
+        return model
+
     def _split(self, n: int, g: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
         """Boolean mask of the validation rows."""
         if g is None:

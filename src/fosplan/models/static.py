@@ -232,3 +232,22 @@ class StaticCurvatureModel:
         self._check_fitted()
         return {"kappa": self.kappa_, "kappa_ci": list(self.kappa_ci_), "rmse_rad": self.rmse_,
                 "n_samples": self.n_samples_, "confidence": self.confidence}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StaticCurvatureModel:
+        """Rebuild a fitted model from :meth:`to_dict` output."""
+        from fosplan.errors import ArtifactError
+
+        try:
+            model = cls(confidence=float(d["confidence"]))
+            model.kappa_ = float(d["kappa"])
+            model.kappa_ci_ = (float(d["kappa_ci"][0]), float(d["kappa_ci"][1]))
+            model.rmse_ = float(d["rmse_rad"])
+            model.n_samples_ = int(d["n_samples"])
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise ArtifactError("<StaticCurvatureModel artifact>",
+                                f"malformed Model 1 parameters: {exc!r}") from None
+        if not np.isfinite(model.kappa_):
+            raise ArtifactError("<StaticCurvatureModel artifact>", "kappa is not finite")
+        return model
+
