@@ -208,8 +208,8 @@ def amplitude(
     plot: Annotated[Path | None, typer.Option(
         help="PNG of measured vs predicted envelope for one held-out run.")] = None,
     plot_run: Annotated[str | None, typer.Option(
-        help="Run (or experiment id) to plot; default: the held-out run that swings most."
-    )] = None,
+        help="Run (or experiment id) to plot; default: the held-out run with the largest "
+             "TCP acceleration.")] = None,
     seed: Annotated[int, typer.Option(help="Seeds the split, subsampling and bootstrap.")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
@@ -266,9 +266,10 @@ def amplitude(
 
             if not ev.predictions:
                 raise ValueError("no held-out run to plot")
-            # default: the held-out run that swings most (largest mean measured envelope)
-            name = plot_run or max(ev.predictions,
-                                   key=lambda k: float(np.nanmean(ev.predictions[k][0].A)))
+            # default: the held-out run with the hardest motion (peak TCP acceleration,
+            # columns ddx[0], ddy[0], ddz[0] of U)
+            name = plot_run or max(ev.predictions, key=lambda k: float(
+                np.max(np.linalg.norm(ev.predictions[k][0].U[:, 12:15], axis=1), initial=0.0)))
             if name not in ev.predictions:
                 raise ValueError(f"--plot-run {name!r} is not a held-out run; choose one of "
                                  f"{', '.join(sorted(ev.predictions))}")

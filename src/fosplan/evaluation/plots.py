@@ -68,10 +68,19 @@ def plot_envelope(rows: AmplitudeRows, predictions: dict[str, np.ndarray], out: 
         m = rows.edge == j
         order = np.argsort(rows.t[m])
         t = rows.t[m][order]
-        ax.plot(t, rows.A[m][order], color="k", lw=1.2, label="measured (Hilbert)")
+        # break the lines where rows are missing (envelope gaps, discarded ends)
+        step = np.diff(t)
+        gap = step > 1.5 * np.median(step) if step.size else np.zeros(0, dtype=bool)
+
+        def broken(v: np.ndarray, gap: np.ndarray = gap) -> np.ndarray:
+            return np.insert(np.asarray(v, dtype=np.float64), np.flatnonzero(gap) + 1, np.nan)
+
+        tb = broken(t)
+        ax.plot(tb, broken(rows.A[m][order]), color="k", lw=1.2, label="measured (Hilbert)")
         for name, pred in predictions.items():
             color, ls, label = styles.get(name, ("C2", "-", name))
-            ax.plot(t, np.asarray(pred)[m][order], color=color, ls=ls, lw=1.0, label=label)
+            ax.plot(tb, broken(np.asarray(pred)[m][order]), color=color, ls=ls, lw=1.0,
+                    label=label)
         ax.set_ylabel(f"A, edge {j + 1} (rad)")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(ncol=4, fontsize=8, loc="upper right")

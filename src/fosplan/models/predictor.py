@@ -1,0 +1,458 @@
+"""The FOS predictor: curvature estimate → Model 1 → Model 2 → loads → Model 3 (Fig. 4).
+
+:class:`FOSPredictor` turns a package observation (a pickup point cloud, or θ^s(0)
+directly, with the mass estimate and the dimensions) and a joint trajectory into the
+FOS of every sample and edge:
+
+1. θ_j^s(0) from the cloud by Eq. 1 (:func:`~fosplan.perception.pickup_curvature`);
+2. Model 1: θ_j^s(t) = θ_j^s(0) + κ Δα_j(t), Δα_j the tilt of edge j since the first
+   sample (the pickup orientation);
+3. Model 2: the envelope A_j(t) from X_j = [m, θ_j(0), l_j] and the TCP motion U(t)
+   (clipped at 0), and the dynamic curvature θ̂_j = θ_j^s + A_j;
+4. loads (Eq. 9): L_l,j and L_a from the TCP acceleration and the mass estimate;
+5. Model 3: FOS_j(t) = GPR([θ̂_j, A_j, L_l,j, L_a]); in conservative mode its lower
+   confidence bound mean − z·std.
+
+It is saved as a versioned artifact (JSON + NPZ, :mod:`fosplan.data.artifact`; never
+pickle): loading a file of another format version, or one whose arrays were altered,
+raises :class:`~fosplan.errors.ArtifactError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import numpy as np
+
+from fosplan import __version__
+from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
+from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.data.recording import N_EDGES, PackageObservation
+from fosplan.errors import ArtifactError, ValidationError
+from fosplan.models.amplitude import AmplitudeModel, control_features, package_features
+from fosplan.models.critical import waypoint_features
+from fosplan.models.fos import FOSModel
+from fosplan.models.loads import package_loads
+from fosplan.models.static import StaticCurvatureModel, edge_tilt
+from fosplan.robot import Robot
+
+__all__ = [
+    "DEFAULT_THRESHOLD",
+    "PREDICTOR_ARTIFACT_KIND",
+    "FOSPrediction",
+    "FOSPredictor",
+    "PackageState",
+    "PlannerFOS",
+    "motion_features",
+]
+
+logger = logging.getLogger(__name__)
+
+#: ``kind`` of a saved predictor artifact.
+PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
+#: FOS threshold of the paper (Sec. VI-B): a waypoint is safe when FOS >= 1.06.
+DEFAULT_THRESHOLD: Final = 1.06
+
+
+@dataclass(frozen=True, eq=False)
+class PackageState:
+    """What the predictor needs to know of a held package.
+
+    Parameters
+    ----------
+    theta0 : ndarray, shape (4,)
+        θ_j^s(0) at the pickup orientation, rad.
+    mass_kg : float
+        Mass estimate, kg.
+    edge_distances_m : ndarray, shape (4,)
+        l_j, m.
+    edge_directions : ndarray, shape (4, 3)
+        v_j in the TCP frame.
+    name : str
+    """
+
+    theta0: np.ndarray
+    mass_kg: float
+    edge_distances_m: np.ndarray
+    edge_directions: np.ndarray
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        th = as_array("theta0", self.theta0, (N_EDGES,), unit="rad")
+        object.__setattr__(self, "theta0", readonly(th))
+        object.__setattr__(self, "mass_kg", check_positive("mass_kg", self.mass_kg, unit="kg"))
+        lj = as_array("edge_distances_m", self.edge_distances_m, (N_EDGES,), unit="m")
+        object.__setattr__(self, "edge_distances_m", readonly(lj))
+        object.__setattr__(self, "edge_directions",
+                           readonly(as_array("edge_directions", self.edge_directions,
+                                             (N_EDGES, 3))))
+
+    @classmethod
+    def from_observation(cls, observation: PackageObservation,
+                         gripper: GripperSpec | None = None,
+                         theta0: np.ndarray | None = None) -> PackageState:
+        """State from a pickup observation: θ^s(0) from its TCP-frame cloud by Eq. 1.
+
+        Parameters
+        ----------
+        observation : PackageObservation
+            Needs ``point_cloud`` in the ``"tcp"`` frame unless ``theta0`` is given.
+        gripper : GripperSpec, optional
+            Cup layout (default: the paper's cell).
+        theta0 : ndarray, shape (4,), optional
+            Use these curvatures instead of estimating them.
+        """
+        spec = observation.spec
+        if theta0 is None:
+            if observation.point_cloud is None:
+                raise ValidationError(
+                    f"the observation of {spec.name!r} carries no point cloud; pass theta0 "
+                    "(rad, shape (4,)) or an observation with its pickup cloud")
+            if observation.point_cloud_frame != "tcp":
+                raise ValidationError(
+                    f"point_cloud_frame = {observation.point_cloud_frame!r}; the curvature "
+                    "estimate needs the cloud in the TCP frame ('tcp')")
+            from fosplan.perception.pickup import pickup_curvature
+
+            est = pickup_curvature(observation.point_cloud, spec,
+                                   gripper or GripperSpec.paper_cell())
+            theta0 = np.asarray(est.theta, dtype=np.float64)
+            if not np.isfinite(theta0).all():
+                bad = [j + 1 for j in range(N_EDGES) if not np.isfinite(theta0[j])]
+                raise ValidationError(
+                    f"the pickup cloud of {spec.name!r} gives no curvature for edge(s) {bad} "
+                    "(too few points in the strip); re-image the package")
+        return cls(np.asarray(theta0, dtype=np.float64), observation.mass_estimate_kg,
+                   spec.edge_distances_m, spec.edge_directions, spec.name)
+
+    @classmethod
+    def from_spec(cls, spec: PackageSpec, theta0: np.ndarray,
+                  mass_kg: float | None = None) -> PackageState:
+        """State from a spec and known θ^s(0) (mass: the spec's unless given)."""
+        return cls(np.asarray(theta0, dtype=np.float64),
+                   spec.mass_kg if mass_kg is None else mass_kg,
+                   spec.edge_distances_m, spec.edge_directions, spec.name)
+
+
+@dataclass(frozen=True, eq=False)
+class FOSPrediction:
+    """FOS of every sample and edge of a trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Sample times, s.
+    fos : ndarray, shape (T, 4)
+        FOS used for decisions (the mean, or its lower bound in conservative mode).
+    mean, std : ndarray, shape (T, 4)
+        GPR posterior mean and standard deviation (std NaN when not computed).
+    features : ndarray, shape (T, 4, 4)
+        Model 3 inputs [θ̂_j, A_j, L_l,j, L_a] (rad, rad, N, N).
+    theta_static : ndarray, shape (T, 4)
+        Model 1's θ_j^s, rad.
+    """
+
+    t: np.ndarray
+    fos: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    features: np.ndarray
+    theta_static: np.ndarray
+    threshold: float = DEFAULT_THRESHOLD
+
+    @property
+    def min_fos(self) -> float:
+        """Smallest FOS over samples and edges."""
+        return float(np.min(self.fos))
+
+    @property
+    def argmin(self) -> tuple[int, int]:
+        """(sample index, edge index 0..3) of the smallest FOS."""
+        i, j = np.unravel_index(int(np.argmin(self.fos)), self.fos.shape)
+        return int(i), int(j)
+
+    @property
+    def min_time_s(self) -> float:
+        """Time of the smallest FOS, s."""
+        return float(self.t[self.argmin[0]])
+
+    @property
+    def min_edge(self) -> int:
+        """Edge (1..4) of the smallest FOS."""
+        return self.argmin[1] + 1
+
+    @property
+    def safe(self) -> bool:
+        """Whether FOS >= threshold at every sample and edge."""
+        return self.min_fos >= self.threshold
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"min_fos": self.min_fos, "min_time_s": self.min_time_s,
+                "min_edge": self.min_edge, "threshold": self.threshold, "safe": self.safe,
+                "samples": int(self.t.shape[0])}
+
+
+def motion_features(
+    static: StaticCurvatureModel,
+    amplitude: AmplitudeModel,
+    state: PackageState,
+    t: np.ndarray,
+    tcp: TcpMotion,
+    *,
+    reference_rotation: np.ndarray | None = None,
+    n_waypoints: int = 5,
+    step_s: float = 0.02,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Model 3 inputs along a TCP motion, from Models 1 and 2 and the loads.
+
+    Parameters
+    ----------
+    static, amplitude : StaticCurvatureModel, AmplitudeModel
+        Fitted Models 1 and 2.
+    state : PackageState
+    t : ndarray, shape (T,)
+        Sample times, s.
+    tcp : TcpMotion
+        TCP motion at those samples (base frame, z up).
+    reference_rotation : ndarray, shape (3, 3), optional
+        Orientation at which θ^s(0) was observed (default: the first sample's).
+
+    Returns
+    -------
+    features : ndarray, shape (T, 4, 4)
+        [θ̂_j = θ_j^s + A_j, A_j, L_l,j, L_a] per sample and edge (rad, rad, N, N).
+    theta_static : ndarray, shape (T, 4)
+        θ_j^s, rad.
+    """
+    alpha = edge_tilt(tcp.rotation, state.edge_directions)
+    ref = alpha[0] if reference_rotation is None else edge_tilt(
+        np.asarray(reference_rotation), state.edge_directions)
+    ths = static.predict(state.theta0, alpha - ref)                       # Eq. 3
+    u = control_features(np.asarray(t, dtype=np.float64), tcp, n=int(n_waypoints),
+                         step_s=step_s)                                  # Eq. 4
+    x = package_features(state.mass_kg, state.theta0, state.edge_distances_m)
+    T = u.shape[0]
+    amp = amplitude.predict(np.repeat(x, T, axis=0), np.tile(u, (N_EDGES, 1)))
+    amp = np.maximum(amp.reshape(N_EDGES, T).T, 0.0)                      # Eq. 6, A >= 0
+    loads = package_loads(tcp, state.mass_kg, state.edge_directions)     # Eq. 9
+    return waypoint_features(ths + amp, amp, loads.lateral, loads.axial), ths
+
+
+@dataclass(eq=False)
+class FOSPredictor:
+    """Curvature → Model 1 → Model 2 → loads → Model 3 for one robot cell.
+
+    Parameters
+    ----------
+    static : StaticCurvatureModel
+        Fitted Model 1.
+    amplitude : AmplitudeModel
+        Fitted Model 2 (on X of 3 columns and U of 19 n columns).
+    fos : FOSModel
+        Fitted Model 3.
+    threshold : float, default 1.06
+        FOS at or above which a sample is safe.
+    conservative_z : float or None, default None
+        ``None``: decide on the GPR mean (as the paper). A number z: decide on the
+        lower confidence bound mean − z·std (z = 1.645: one-sided 95 %).
+    n_waypoints, step_s : int, float
+        Waypoints of Model 2's control input and their spacing, s (Eq. 4).
+    report : dict
+        Training figures carried in the artifact (JSON-ready).
+    """
+
+    static: StaticCurvatureModel
+    amplitude: AmplitudeModel
+    fos: FOSModel
+    threshold: float = DEFAULT_THRESHOLD
+    conservative_z: float | None = None
+    n_waypoints: int = 5
+    step_s: float = 0.02
+    report: dict[str, Any] = field(default_factory=dict)
+    robot: Robot | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        check_positive("threshold", self.threshold, unit="(FOS)")
+        if self.conservative_z is not None:
+            check_positive("conservative_z", self.conservative_z, unit="(std)", strict=False)
+        for name, model, attr in (("static", self.static, "kappa_"),
+                                  ("amplitude", self.amplitude, "coef_"),
+                                  ("fos", self.fos, "X_train_")):
+            if not hasattr(model, attr):
+                raise ValidationError(f"{name} model is not fitted; fit it before building "
+                                      "an FOSPredictor")
+        expected_u = 19 * int(self.n_waypoints)
+        if self.amplitude.n_features_u_ != expected_u:
+            raise ValidationError(
+                f"Model 2 was fitted on {self.amplitude.n_features_u_} control columns; "
+                f"n_waypoints = {self.n_waypoints} needs {expected_u}")
+
+    def _robot(self) -> Robot:
+        if self.robot is None:
+            self.robot = Robot()
+        return self.robot
+
+    # -- prediction -------------------------------------------------------------
+
+    def features(self, state: PackageState, t: np.ndarray, tcp: TcpMotion,
+                 reference_rotation: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Model 3 inputs along a TCP motion (:func:`motion_features`)."""
+        return motion_features(self.static, self.amplitude, state, t, tcp,
+                               reference_rotation=reference_rotation,
+                               n_waypoints=int(self.n_waypoints), step_s=self.step_s)
+
+    def predict_motion(self, state: PackageState, t: np.ndarray, tcp: TcpMotion, *,
+                       return_std: bool | None = None,
+                       reference_rotation: np.ndarray | None = None) -> FOSPrediction:
+        """FOS along a TCP motion (see :meth:`predict`)."""
+        feats, ths = self.features(state, t, tcp, reference_rotation)
+        want_std = self.conservative_z is not None if return_std is None else return_std
+        if want_std:
+            mean, std = self.fos.predict(feats, return_std=True)
+        else:
+            mean, std = self.fos.predict(feats), np.full(feats.shape[:2], np.nan)
+        fos = mean if self.conservative_z is None else mean - self.conservative_z * std
+        return FOSPrediction(np.asarray(t, dtype=np.float64), fos, mean, std, feats, ths,
+                             self.threshold)
+
+    def predict(self, state: PackageState, trajectory: Trajectory, *,
+                times: np.ndarray | None = None,
+                return_std: bool | None = None) -> FOSPrediction:
+        """FOS of every sample and edge of a joint trajectory.
+
+        Parameters
+        ----------
+        state : PackageState
+        trajectory : Trajectory
+            Joint trajectory of the cell's robot (iiwa 7), starting at the pickup pose.
+        times : ndarray, shape (T,), optional
+            Where to evaluate, s (default: the trajectory's own samples).
+        return_std : bool, optional
+            Compute the GPR standard deviation (default: only in conservative mode).
+
+        Returns
+        -------
+        FOSPrediction
+            ``fos`` of shape (T, 4), its minimum and where it occurs.
+        """
+        if not isinstance(trajectory, Trajectory):
+            raise ValidationError(f"trajectory must be a Trajectory, got "
+                                  f"{type(trajectory).__name__}")
+        if times is None:
+            t, q, qd, qdd = trajectory.t, trajectory.q, trajectory.qd, trajectory.qdd
+        else:
+            t = as_array("times", times, (None,), unit="s")
+            q, qd, qdd = trajectory.sample(t)
+        return self.predict_joint(state, t, q, qd, qdd, return_std=return_std)
+
+    def predict_joint(self, state: PackageState, t: np.ndarray, q: np.ndarray,
+                      qd: np.ndarray, qdd: np.ndarray, *, return_std: bool | None = None,
+                      reference_rotation: np.ndarray | None = None) -> FOSPrediction:
+        """FOS from joint samples: t (T,), q, qd, qdd (T, 7), rad, rad/s, rad/s^2."""
+        tcp = self._robot().tcp_motion(q, qd, qdd)
+        return self.predict_motion(state, t, tcp, return_std=return_std,
+                                   reference_rotation=reference_rotation)
+
+    def at_rest(self, state: PackageState, q: np.ndarray,
+                q_reference: np.ndarray | None = None) -> np.ndarray:
+        """FOS per edge held still in joint configuration ``q`` (shape (4,)).
+
+        ``q_reference`` is the pickup configuration (tilts are measured from it;
+        default ``q`` itself, i.e. no tilt).
+        """
+        qq = np.asarray(q, dtype=np.float64).reshape(1, -1)
+        z = np.zeros_like(qq)
+        ref = None
+        if q_reference is not None:
+            _, ref = self._robot().tcp_pose(np.asarray(q_reference, dtype=np.float64))
+        return self.predict_joint(state, np.zeros(1), qq, z, z,
+                                  reference_rotation=ref).fos[0]
+
+    def for_planning(self, state: PackageState) -> PlannerFOS:
+        """The planner's view: ``fos(t, q, qd, qdd) -> (T, 4)`` and ``at_rest(q)``."""
+        return PlannerFOS(self, state)
+
+    # -- persistence ------------------------------------------------------------
+
+    def save(self, directory: str | os.PathLike[str], *, overwrite: bool = False) -> None:
+        """Write the predictor as a versioned artifact folder (``model.json`` + NPZ)."""
+        from fosplan.data.artifact import write_artifact
+
+        p2, a2 = self.amplitude.to_artifact()
+        p3, a3 = self.fos.to_artifact()
+        params = {"fosplan_version": __version__, "model1": self.static.to_dict(),
+                  "model2": p2, "model3": p3, "threshold": self.threshold,
+                  "conservative_z": self.conservative_z, "n_waypoints": int(self.n_waypoints),
+                  "step_s": self.step_s, "report": self.report}
+        arrays = {f"m2_{k}": v for k, v in a2.items()} | {f"m3_{k}": v for k, v in a3.items()}
+        write_artifact(directory, PREDICTOR_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> FOSPredictor:
+        """Read a predictor written by :meth:`save`.
+
+        Raises
+        ------
+        ArtifactError
+            Missing files, another format version, altered arrays, malformed fields.
+        """
+        from fosplan.data.artifact import read_artifact
+
+        params, arrays = read_artifact(directory, PREDICTOR_ARTIFACT_KIND)
+        try:
+            a2 = {k[3:]: v for k, v in arrays.items() if k.startswith("m2_")}
+            a3 = {k[3:]: v for k, v in arrays.items() if k.startswith("m3_")}
+            return cls(StaticCurvatureModel.from_dict(params["model1"]),
+                       AmplitudeModel.from_artifact(params["model2"], a2),
+                       FOSModel.from_artifact(params["model3"], a3),
+                       threshold=float(params["threshold"]),
+                       conservative_z=(None if params.get("conservative_z") is None
+                                       else float(params["conservative_z"])),
+                       n_waypoints=int(params["n_waypoints"]), step_s=float(params["step_s"]),
+                       report=dict(params.get("report") or {}))
+        except ArtifactError as exc:
+            raise ArtifactError(directory, exc.problem) from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(directory, f"malformed predictor parameters: {exc!r}") from None
+
+    def with_options(self, *, threshold: float | None = None,
+                     conservative_z: float | str | None = "keep") -> FOSPredictor:
+        """A copy with another threshold and/or conservative mode (``None``: the mean)."""
+        z = self.conservative_z if conservative_z == "keep" else conservative_z
+        return FOSPredictor(self.static, self.amplitude, self.fos,
+                            threshold=self.threshold if threshold is None else threshold,
+                            conservative_z=z, n_waypoints=self.n_waypoints, step_s=self.step_s,
+                            report=self.report, robot=self.robot)
+
+    def describe(self) -> Mapping[str, Any]:
+        """Short JSON-ready summary of the three models."""
+        return {"kappa": self.static.kappa_,
+                "model2_active_terms": len(self.amplitude.active_terms_),
+                "model3_train_points": int(self.fos.n_train_), "threshold": self.threshold,
+                "conservative_z": self.conservative_z}
+
+
+@dataclass(frozen=True, eq=False)
+class PlannerFOS:
+    """An :class:`FOSPredictor` bound to one package, in the planner's calling convention."""
+
+    predictor: FOSPredictor
+    state: PackageState
+
+    @property
+    def threshold(self) -> float:
+        return self.predictor.threshold
+
+    def __call__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                 qdd: np.ndarray) -> np.ndarray:
+        """FOS of shape (T, 4) at joint samples (tilts measured from the first sample)."""
+        return self.predictor.predict_joint(self.state, t, q, qd, qdd).fos
+
+    def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
+        """FOS per edge held still at ``q`` (tilt from ``q_reference``), shape (4,)."""
+        return self.predictor.at_rest(self.state, q, q_reference)
