@@ -400,6 +400,115 @@ def simulate(
 
 
 @app.command()
+def train(
+    data: Annotated[Path, typer.Option(help="Dataset folder of recorded experiments "
+                                            "('fosplan simulate' or a real cell's, converted).")],
+    out: Annotated[Path, typer.Option(help="Model folder to write (artifact + report.json).")],
+    seed: Annotated[int, typer.Option(help="Seeds the hold-out split, subsampling and the "
+                                           "Bayesian optimisation.")] = 0,
+    evaluation: Annotated[Path | None, typer.Option(
+        help="A second dataset, never used in fitting, scored as the paper's Table III."
+    )] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing model folder.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print report.json.")] = False,
+) -> None:
+    """Fit Models 1-3 and the FOS threshold from a dataset; write MODEL_DIR and its report."""
+    import time
+
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    from fosplan.core.io import atomic_write
+    from fosplan.data import read_dataset
+    from fosplan.models.pipeline import evaluate_predictor, fit_predictor
+
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    t0 = time.perf_counter()
+    try:
+        with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                      transient=True, console=_stderr_console()) as bar:
+            task = bar.add_task(f"reading {data}", total=None)
+            recs = list(read_dataset(data).recordings())
+            predictor, report = fit_predictor(
+                recs, seed=seed, progress=lambda stage: bar.update(task, description=stage))
+            del recs
+            if evaluation is not None:
+                bar.update(task, description=f"Table III on {evaluation}")
+                ev_recs = list(read_dataset(evaluation).recordings())
+                report["evaluation"] = {"dataset": str(evaluation)}
+                for rule, z in (("mean", None), ("lower_bound", 1.645)):
+                    ev = evaluate_predictor(predictor.with_options(
+                        conservative_z=z, threshold=report["thresholds"][rule]), ev_recs)
+                    ev.pop("per_experiment")
+                    report["evaluation"][rule] = ev
+                del ev_recs
+            report["data"] = str(data)
+            report["seconds"]["total"] = round(time.perf_counter() - t0, 1)
+            predictor.report = report
+            bar.update(task, description=f"writing {out}")
+            predictor.save(out, overwrite=overwrite)
+            with atomic_write(out / "report.json") as fh:
+                fh.write(json.dumps(report, indent=2) + "\n")
+    except (FosplanError, ValueError, OSError) as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    m1, m2, m3 = report["model1"], report["model2"], report["model3"]
+    typer.echo(f"Model 1: κ = {m1['kappa']:.3f}, RMSE {m1['rmse_rad']:.4f} rad")
+    typer.echo(f"Model 2: {m2['active_terms']} of {m2['library_terms']} terms, λ = "
+               f"{m2['threshold']:g}")
+    typer.echo(f"Model 3: E = [{', '.join(f'{e:.2f}' for e in m3['E'])}] (paper "
+               f"[{', '.join(f'{e:.2f}' for e in m3['paper_E'])}]), "
+               f"{m3['critical_points']} critical points")
+    typer.echo(f"decision: {report['decision']} (z = {report['conservative_z']}), thresholds "
+               + ", ".join(f"{k} {v:.2f}" for k, v in report["thresholds"].items())
+               + f" ({report['threshold_rule']})")
+    for name in ("held_out", "evaluation"):
+        block = report.get(name)
+        if block is None:
+            continue
+        for rule in ("mean", "lower_bound"):
+            c = block[rule]
+            c = c.get("confusion", c)
+            typer.echo(f"{name} ({rule}): safe & survived {c['safe_and_survived']}, safe but "
+                       f"dropped {c['safe_but_dropped']}, unsafe but survived "
+                       f"{c['unsafe_but_survived']}, unsafe & dropped "
+                       f"{c['unsafe_and_dropped']}, F1 {c['f1']:.2f}")
+    typer.echo(f"wrote {out} in {report['seconds']['total']:.0f} s")
+
+
+@app.command()
+def evaluate(
+    model: Annotated[Path, typer.Option(help="Model folder written by 'fosplan train'.")],
+    out: Annotated[Path, typer.Option(help="Folder for evaluation.json and report.md.")],
+    seed: Annotated[int, typer.Option(help="Seeds the evaluation campaign and executions; "
+                                           "use another than the training seed.")] = 1,
+    repeats: Annotated[int, typer.Option(help="Executions per trajectory (Table IV).")] = 10,
+    as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
+) -> None:
+    """Regenerate the evaluation tables (III, IV, conservative mode) for a trained model."""
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    from fosplan.evaluation.report import evaluate_model
+
+    if repeats < 1:
+        raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
+    try:
+        with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                      transient=True, console=_stderr_console()) as bar:
+            task = bar.add_task("loading the model", total=None)
+            res = evaluate_model(model, out, seed=seed, repeats=repeats,
+                                 stage=lambda name: bar.update(task, description=name))
+    except (FosplanError, ValueError, OSError) as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(res, indent=2))
+        return
+    typer.echo((out / "report.md").read_text())
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for report.md, figures and files.")] = Path(
         "demo-output"

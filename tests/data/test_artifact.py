@@ -18,10 +18,6 @@ from fosplan.data.artifact import (
 from fosplan.errors import ArtifactError, FileFormatError, ValidationError
 from fosplan.models.fos import FOS_ARTIFACT_KIND, FOSModel
 
-# The fitted GP's RQ α sits at its lower bound (0.5, by design in fos.py); sklearn warns.
-pytestmark = pytest.mark.filterwarnings(
-    "ignore:The optimal value found:sklearn.exceptions.ConvergenceWarning")
-
 PARAMS = {"name": "demo", "k": 0.7465, "tags": ["a", "b"], "nested": {"n": 3, "ok": True}}
 
 

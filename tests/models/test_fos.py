@@ -24,11 +24,6 @@ from fosplan.models.fos import (
     threshold_sweep,
 )
 
-# Noise-free synthetic targets drive the white noise to its floor (1e-6) and the RQ α
-# to its lower bound (0.5, see fos.py): sklearn says so, rightly, and it is expected.
-pytestmark = pytest.mark.filterwarnings(
-    "ignore:The optimal value found:sklearn.exceptions.ConvergenceWarning")
-
 # A known FOS function: yield over a linear working stress, FOS = 2 / (w · x).
 W = np.array([0.8, 4.0, 0.06, 0.05])  # 1/rad, 1/rad, 1/N, 1/N
 LO = np.array([0.05, 0.0, 0.0, 8.0])  # rad, rad, N, N

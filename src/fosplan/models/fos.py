@@ -279,11 +279,25 @@ class FOSModel:
             n_opt = min(z.shape[0], int(self.max_optimize))
             sub = (np.sort(rng.choice(z.shape[0], size=n_opt, replace=False))
                    if n_opt < z.shape[0] else slice(None))
+            import warnings
+
+            from sklearn.exceptions import ConvergenceWarning
+
             tuner = GaussianProcessRegressor(
                 kernel=kernel, alpha=_JITTER, optimizer="fmin_l_bfgs_b",
                 n_restarts_optimizer=int(self.n_restarts_optimizer),
                 normalize_y=False, random_state=_seed(self.random_state, rng),
-            ).fit(z[sub], ya[sub])
+            )
+            with warnings.catch_warnings(record=True) as caught:
+                # A hyperparameter at its bound (e.g. the RQ α at its floor of 0.5, or
+                # the noise at 1e-6 on noise-free synthetic labels) is expected; log it.
+                warnings.simplefilter("always", ConvergenceWarning)
+                tuner.fit(z[sub], ya[sub])
+            for w in caught:
+                if issubclass(w.category, ConvergenceWarning):
+                    logger.info("Model 3 hyperparameters: %s", w.message)
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
             kernel = tuner.kernel_
         # Condition on every kept point with the hyperparameters held fixed.
         gpr = GaussianProcessRegressor(kernel=kernel, alpha=_JITTER, optimizer=None,

@@ -13,8 +13,11 @@ and fits, in order:
    searched by Bayesian optimisation against Eq. 8 on the near-failure experiments
    (the fastest successes and slowest failures of each package-and-move group that
    holds both outcomes, as the paper's 48 "critical trajectories");
-4. the **threshold**: the smallest value of a grid at which no calibration experiment
-   that dropped is predicted safe (the paper's conservative choice of 1.06);
+4. the **threshold**: the smallest value of a grid, and never below the paper's 1.06,
+   at which no calibration experiment that dropped is predicted safe, for the GPR mean
+   and for its lower confidence bound. The calibration experiments come from the
+   training packages; on packages outside them a lower threshold than the paper's
+   margin let drops through (``docs/fos.md``), so the paper's value is a floor;
 5. the **confusion counts** on the held-out experiments, which took no part in 1-4.
 """
 
@@ -35,12 +38,25 @@ from fosplan.models.critical import critical_point, near_failure
 from fosplan.models.fos import (
     calibrate_proportional,
     confusion,
+    min_fos,
     threshold_sweep,
 )
-from fosplan.models.predictor import FOSPredictor, PackageState, motion_features
+from fosplan.models.predictor import (
+    DEFAULT_THRESHOLD,
+    FOSPredictor,
+    PackageState,
+    motion_features,
+)
 from fosplan.models.training import amplitude_rows, initial_curvature, static_samples
 
-__all__ = ["PAPER_E", "THRESHOLD_GRID", "FeatureSet", "fit_predictor", "recording_features"]
+__all__ = [
+    "PAPER_E",
+    "THRESHOLD_GRID",
+    "FeatureSet",
+    "evaluate_predictor",
+    "fit_predictor",
+    "recording_features",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -114,10 +130,11 @@ def _split(recs: Sequence[Recording], fraction: float, seed: int) -> tuple[list[
     return [i for i in range(len(recs)) if i not in held_set], sorted(held)
 
 
-def _choose_threshold(fos_min: np.ndarray, dropped: np.ndarray) -> float:
-    """The smallest grid threshold that predicts no dropped experiment safe."""
+def _choose_threshold(fos_min: np.ndarray, dropped: np.ndarray,
+                      floor: float = DEFAULT_THRESHOLD) -> float:
+    """The smallest grid threshold >= ``floor`` that predicts no dropped experiment safe."""
     for thr in THRESHOLD_GRID:
-        if confusion(fos_min, dropped, thr)["safe_but_dropped"] == 0:
+        if thr >= floor - 1e-12 and confusion(fos_min, dropped, thr)["safe_but_dropped"] == 0:
             return float(thr)
     logger.warning("no threshold up to %.2f keeps every dropped calibration experiment "
                    "unsafe; using it", THRESHOLD_GRID[-1])
@@ -132,6 +149,7 @@ def fit_predictor(
     window_s: float = 0.25,
     stride: int = 6,
     n_iter: int = 20,
+    conservative_z: float | None = 1.645,
     amplitude_params: dict[str, Any] | None = None,
     progress: Callable[[str], None] = lambda stage: None,
 ) -> tuple[FOSPredictor, dict[str, Any]]:
@@ -152,6 +170,11 @@ def fit_predictor(
         Frames skipped between feature rows (240 Hz / 6 = 40 Hz).
     n_iter : int
         Bayesian optimisation steps after its initial points.
+    conservative_z : float or None, default 1.645
+        Decision rule of the returned predictor: FOS = GPR mean − z·std (a one-sided
+        95 % lower bound), or the mean as in the paper when None. Planned packages
+        may lie outside the training range, where the mean alone is over-confident
+        (``docs/fos.md``). Thresholds are chosen for both rules and reported.
     amplitude_params : dict, optional
         Extra :class:`AmplitudeModel` parameters.
     progress : callable
@@ -219,13 +242,21 @@ def fit_predictor(
     timings["model3_s"] = time.perf_counter() - t0
 
     progress("threshold and held-out evaluation")
-    cal_min = np.asarray(cal.validation_fos_min)
+    z = conservative_z
     cal_drop = np.asarray(cal.validation_dropped)
-    threshold = _choose_threshold(cal_min, cal_drop)
-    predictor = FOSPredictor(model1, model2, cal.model, threshold=threshold)
+    cal_feats = [feats for feats, _ in validation_sets]
+    cal_min = {"mean": np.asarray(cal.validation_fos_min),
+               "lower_bound": min_fos(cal.model, cal_feats, z=z if z else 1.645)}
+    thresholds = {rule: _choose_threshold(cal_min[rule], cal_drop) for rule in cal_min}
+    rule = "mean" if z is None else "lower_bound"
+    threshold = thresholds[rule]
+    predictor = FOSPredictor(model1, model2, cal.model, threshold=threshold, conservative_z=z)
     held_sets = [recording_features(r, model1, model2, stride=stride) for r in held]
-    held_min = np.array([float(np.min(cal.model.predict(f.features))) for f in held_sets])
     held_drop = np.array([f.dropped for f in held_sets])
+    held_min = {"mean": np.array([float(np.min(cal.model.predict(f.features)))
+                                  for f in held_sets]),
+                "lower_bound": min_fos(cal.model, [f.features for f in held_sets],
+                                       z=z if z else 1.645) if held_sets else np.empty(0)}
     report = {
         "experiments": {"total": len(recs), "fit": len(fit), "held_out": len(held),
                         "dropped_fit": int(sum(r.dropped for r in fit)),
@@ -237,20 +268,65 @@ def fit_predictor(
         "model3": {"E": cal.E.tolist(), "paper_E": list(PAPER_E), "loss": cal.loss,
                    "critical_points": len(critical), "calibration_experiments": len(calib_idx),
                    "synthetic_points": cal.n_synthetic, "window_s": window_s,
-                   "feature_scale": np.asarray(cal.scale).tolist(),
-                   "mean_fos_dropped": float(cal_min[cal_drop].mean()) if cal_drop.any()
-                   else None,
-                   "mean_fos_survived": float(cal_min[~cal_drop].mean()) if (~cal_drop).any()
-                   else None},
+                   "feature_scale": np.asarray(cal.scale).tolist()},
         "threshold": threshold,
-        "threshold_rule": "smallest of 1.00..1.30 with no dropped calibration experiment "
-                          "predicted safe",
-        "calibration_sweep": threshold_sweep(cal_min, cal_drop, THRESHOLD_GRID),
-        "held_out": confusion(held_min, held_drop, threshold) if len(held) else None,
-        "held_out_sweep": threshold_sweep(held_min, held_drop, THRESHOLD_GRID) if len(held)
-        else None,
+        "decision": rule,
+        "conservative_z": z,
+        "thresholds": thresholds,
+        "threshold_rule": "smallest of 1.06..1.30 (never below the paper's 1.06) at which no "
+                          "dropped calibration experiment is predicted safe, for each "
+                          "decision rule",
+        "mean_fos": {"dropped": float(cal_min["mean"][cal_drop].mean()) if cal_drop.any()
+                     else None,
+                     "survived": float(cal_min["mean"][~cal_drop].mean())
+                     if (~cal_drop).any() else None},
+        "calibration_sweep": {r: threshold_sweep(cal_min[r], cal_drop, THRESHOLD_GRID)
+                              for r in cal_min},
+        "held_out": ({r: confusion(held_min[r], held_drop, thresholds[r]) for r in held_min}
+                     if len(held) else None),
         "seconds": {k: round(v, 2) for k, v in timings.items()},
         "seed": seed,
     }
     predictor.report = report
     return predictor, report
+
+
+def evaluate_predictor(
+    predictor: FOSPredictor,
+    recordings: Sequence[Recording],
+    *,
+    stride: int = 6,
+    thresholds: Sequence[float] = THRESHOLD_GRID,
+) -> dict[str, Any]:
+    """Table III on recordings the predictor never saw: predicted safe vs what happened.
+
+    Each experiment's minimum FOS is taken over its whole executed trajectory (as the
+    planner would see it before execution), with the predictor's own decision rule
+    (mean, or the lower bound in conservative mode).
+
+    Returns
+    -------
+    dict
+        ``confusion`` at ``predictor.threshold`` (counts and ``f1``), ``percent`` of
+        each cell, the ``sweep`` over ``thresholds``, and per experiment
+        ``{"experiment_id", "min_fos", "dropped"}``.
+    """
+    rows = []
+    for rec in recordings:
+        state = _state(rec)
+        keep = np.arange(0, rec.n_frames, int(stride))
+        tcp = rec.tcp
+        pred = predictor.predict_motion(state, rec.t, tcp)
+        rows.append({"experiment_id": rec.experiment_id,
+                     "min_fos": float(np.min(pred.fos[keep])), "dropped": bool(rec.dropped)})
+    if not rows:
+        raise ValidationError("no recording to evaluate")
+    fmin = np.array([r["min_fos"] for r in rows])
+    drop = np.array([r["dropped"] for r in rows])
+    conf = confusion(fmin, drop, predictor.threshold)
+    n = len(rows)
+    cells = ("safe_and_survived", "safe_but_dropped", "unsafe_but_survived",
+             "unsafe_and_dropped")
+    return {"threshold": predictor.threshold, "experiments": n, "dropped": int(drop.sum()),
+            "confusion": conf, "percent": {k: 100.0 * conf[k] / n for k in cells},
+            "sweep": threshold_sweep(fmin, drop, thresholds), "per_experiment": rows}

@@ -1,0 +1,72 @@
+"""Fitting the whole predictor from recordings, and scoring it on unseen experiments."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fosplan.errors import ValidationError
+from fosplan.models.pipeline import THRESHOLD_GRID, evaluate_predictor, fit_predictor
+from fosplan.models.predictor import FOSPredictor
+from fosplan.testbed.campaign import build_campaign, run_experiments
+
+#: Small λ grid, row budget and optimisation keep the fit to seconds.
+FAST = {"thresholds": (0.002, 0.01), "max_samples": 3000}
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    # the heavy, long-overhang packages of the training campaign on the rolling moves
+    # (where it drops), plus the slow tilts that Model 1 needs
+    specs = [s for s in build_campaign("training") if s.package in ("P6", "P9", "P10")
+             and (s.family == "static" or "roll" in s.move)]
+    recs = run_experiments(specs, seed=0)
+    assert sum(r.dropped for r in recs) >= 6
+    return recs
+
+
+@pytest.fixture(scope="module")
+def fitted(recordings):
+    return fit_predictor(recordings, seed=0, n_iter=3, amplitude_params=FAST)
+
+
+def test_report_and_threshold_rule(fitted) -> None:
+    predictor, report = fitted
+    json.dumps(report)
+    assert isinstance(predictor, FOSPredictor)
+    ex = report["experiments"]
+    assert ex["fit"] + ex["held_out"] == ex["total"] and ex["dropped_held_out"] >= 1
+    held = report["held_out"]["lower_bound"]
+    assert report["decision"] == "lower_bound" and predictor.conservative_z == 1.645
+    cells = ("safe_and_survived", "safe_but_dropped", "unsafe_but_survived",
+             "unsafe_and_dropped")
+    assert sum(held[c] for c in cells) == ex["held_out"]
+    assert held["safe_but_dropped"] + held["unsafe_and_dropped"] == ex["dropped_held_out"]
+    # the chosen threshold is the smallest of the grid at which no dropped calibration
+    # experiment is predicted safe
+    sweep = {r["threshold"]: r for r in report["calibration_sweep"]["lower_bound"]}
+    thr = report["threshold"]
+    assert sweep[thr]["safe_but_dropped"] == 0
+    assert thr >= 1.06
+    assert all(sweep[t]["safe_but_dropped"] > 0 for t in THRESHOLD_GRID if 1.06 <= t < thr)
+    assert report["model3"]["E"][1] == 1.0 and report["model3"]["critical_points"] >= 2
+
+
+def test_evaluation_matches_a_direct_prediction(fitted, recordings) -> None:
+    predictor, _ = fitted
+    recs = recordings[:6]
+    ev = evaluate_predictor(predictor, recs, stride=1)
+    from fosplan.models.pipeline import _state
+
+    for rec, row in zip(recs, ev["per_experiment"], strict=True):
+        p = predictor.predict_motion(_state(rec), rec.t, rec.tcp)
+        assert row["min_fos"] == pytest.approx(float(np.min(p.fos)), rel=1e-12)
+    assert sum(ev["percent"].values()) == pytest.approx(100.0)
+
+
+def test_too_few_failures_is_a_clear_error(recordings) -> None:
+    held = [r for r in recordings if not r.dropped][:20]
+    with pytest.raises(ValidationError, match="Model 3 needs at least 4 failures"):
+        fit_predictor(held)
