@@ -258,6 +258,6 @@ def test_artifact_round_trip_gives_identical_predictions() -> None:
     back = AmplitudeModel.from_artifact(json.loads(json.dumps(params)), arrays)
     np.testing.assert_array_equal(back.predict(x, u), model.predict(x, u))
     assert back.active_terms_ == model.active_terms_
-    bad = dict(params, feature_names=params["feature_names"][:-1] + ["bogus"])
+    bad = dict(params, feature_names=[*params["feature_names"][:-1], "bogus"])
     with pytest.raises(ArtifactError, match="differs"):
         AmplitudeModel.from_artifact(bad, arrays)
