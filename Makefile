@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench lint clean
+.PHONY: demo test test-all bench lint clean default-model
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,14 @@ test-all: lint
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.md
+
+# The model shipped in src/fosplan/models/default (used when --model is omitted):
+# the training campaign with seed 0, trained with seed 0.
+default-model: $(STAMP)
+	rm -rf build/default-model-data
+	$(BIN)/fosplan simulate --campaign training --seed 0 --out build/default-model-data
+	$(BIN)/fosplan train --data build/default-model-data --seed 0 --overwrite \
+		--out src/fosplan/models/default
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache

@@ -1,8 +1,11 @@
-"""Benchmark of Model 2: fit on the training campaign, prediction along one trajectory.
+"""Benchmark of Models 2-3 and the predictor: training once, prediction along a trajectory.
 
-The fit is timed once (it takes tens of seconds) with its peak traced memory; the
-prediction of the envelope for a 200-waypoint trajectory on four edges (control
-features of Eq. 4, package features, the active SINDy terms) is timed ``repeats`` times.
+The training campaign (seed 0) is simulated; Model 2's fit is timed once with its peak
+traced memory, and so is the whole predictor's training (``fit_predictor``). The
+predictions for a 200-waypoint trajectory on four edges are timed ``repeats`` times:
+Model 2's envelope (control features of Eq. 4, package features, the active SINDy
+terms), and the whole FOS chain (Models 1-3 and loads) with the GPR mean and with the
+lower confidence bound (which needs the posterior std).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import numpy as np
 from timing import row, time_call  # benchmarks/timing.py
 
 from fosplan.models import AmplitudeModel, control_features, package_features
+from fosplan.models.pipeline import fit_predictor
+from fosplan.models.predictor import PackageState
 from fosplan.models.training import amplitude_rows, static_samples
 from fosplan.planning import min_jerk_move
 from fosplan.robot import Robot
@@ -25,6 +30,9 @@ WAYPOINTS = 200
 def run(repeats: int = 7) -> list[dict[str, object]]:
     """Rows: Model 2 fit (one run) and prediction for 200 waypoints x 4 edges."""
     recs = run_campaign("training", 0, workers=2)
+    t0 = time.perf_counter()
+    predictor, _ = fit_predictor(recs, seed=0)
+    t_train = time.perf_counter() - t0
     model1 = static_samples(recs).fit(random_state=0)
     t0 = time.perf_counter()
     rows = amplitude_rows(recs, model1).finite()
@@ -59,7 +67,22 @@ def run(repeats: int = 7) -> list[dict[str, object]]:
 
     out.append(row(f"Model 2 predict, {WAYPOINTS} waypoints x 4 edges",
                    time_call(predict, repeats), target_s=0.002))
+    out.append(row("FOS predictor training (fit_predictor, training campaign)", [t_train]))
+    state = PackageState.from_spec(robot_spec(), theta0)
+    mean_only = predictor.with_options(conservative_z=None)
+    sub = traj.resample(n=WAYPOINTS)
+    out.append(row(f"FOS predict (mean), {WAYPOINTS} waypoints x 4 edges",
+                   time_call(lambda: mean_only.predict(state, sub), repeats), target_s=0.005))
+    out.append(row(f"FOS predict (lower bound), {WAYPOINTS} waypoints x 4 edges",
+                   time_call(lambda: predictor.predict(state, sub), repeats)))
     return out
+
+
+def robot_spec():
+    """P8 of Table I (1.5 kg, 9 cm): the package of the prediction benchmarks."""
+    from fosplan.testbed import table_one
+
+    return table_one()["P8"]
 
 
 if __name__ == "__main__":

@@ -509,6 +509,75 @@ def evaluate(
 
 
 @app.command()
+def pickup(
+    package: Annotated[Path, typer.Option(help="Package file (JSON): name, mass_kg, envelope_m, "
+                                               "content_m, edge_distances_m [, testbed].")],
+    out: Annotated[Path, typer.Option(help="Pickup folder to write.")],
+    seed: Annotated[int, typer.Option(help="Seeds the packing state, cloud and mass.")] = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing pickup folder.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Pick a package up on the virtual cell: write the cloud (PLY) and observation.json."""
+    from fosplan.testbed import VirtualCell
+    from fosplan.testbed.files import OBSERVATION_FILE, read_package_file, write_pickup
+
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    try:
+        spec, hidden = read_package_file(package)
+        cell = VirtualCell()
+        pick = cell.pickup(spec, seed, hidden=hidden)
+        write_pickup(out, pick, seed=seed)
+    except (FosplanError, OSError) as exc:
+        raise _fail(exc) from None
+    info = {"package": spec.name, "mass_estimate_kg": pick.mass_estimate_kg,
+            "points": int(pick.point_cloud.shape[0]), "observation": str(out / OBSERVATION_FILE),
+            "seed": seed}
+    if as_json:
+        typer.echo(json.dumps(info))
+    else:
+        typer.echo(f"picked up {spec.name}: {pick.mass_estimate_kg:.3f} kg estimated, "
+                   f"{info['points']} points; wrote {info['observation']}")
+
+
+@app.command()
+def execute(
+    pickup_dir: Annotated[Path, typer.Option("--pickup", help="Pickup folder ('fosplan pickup').")],
+    trajectory: Annotated[Path, typer.Option(help="Joint trajectory (CSV or JSON).")],
+    repeats: Annotated[int, typer.Option(help="Executions of the trajectory.")] = 1,
+    seed: Annotated[int, typer.Option(help="Seeds the executions.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Execute a trajectory on the virtual cell with the picked package, REPEATS times."""
+    import numpy as np
+
+    from fosplan.core import Trajectory
+    from fosplan.testbed import VirtualCell
+    from fosplan.testbed.files import read_pickup
+
+    if repeats < 1:
+        raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
+    try:
+        cell = VirtualCell()
+        pick = read_pickup(pickup_dir, cell)
+        traj = Trajectory.read(trajectory, limits=cell.robot.limits)
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(repeats)]
+        runs = cell.run_batch([pick] * repeats, traj, rngs)
+    except (FosplanError, OSError) as exc:
+        raise _fail(exc) from None
+    drops = [e.recording.drop_time_s for e in runs if e.recording.dropped]
+    info = {"successes": repeats - len(drops), "drops": len(drops),
+            "drop_times_s": [round(float(t), 4) for t in drops],
+            "duration_s": traj.duration, "package": pick.spec.name}
+    if as_json:
+        typer.echo(json.dumps(info))
+    else:
+        times = ", ".join(f"{t:.3f} s" for t in info["drop_times_s"]) or "-"
+        typer.echo(f"{pick.spec.name}: {info['successes']} of {repeats} held, "
+                   f"{info['drops']} dropped (at {times}); trajectory {traj.duration:.3f} s")
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for report.md, figures and files.")] = Path(
         "demo-output"

@@ -24,6 +24,7 @@ import logging
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
@@ -47,6 +48,7 @@ __all__ = [
     "FOSPredictor",
     "PackageState",
     "PlannerFOS",
+    "default_model_dir",
     "motion_features",
 ]
 
@@ -393,6 +395,20 @@ class FOSPredictor:
         write_artifact(directory, PREDICTOR_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
 
     @classmethod
+    def default(cls) -> FOSPredictor:
+        """The model shipped with fosplan (``src/fosplan/models/default``).
+
+        Trained on the virtual cell's training campaign (seed 0) with seed 0; rebuilt by
+        ``make default-model``. Retrain on your own cell's recordings for real use.
+        """
+        path = default_model_dir()
+        if not (path / "model.json").is_file():
+            raise ArtifactError(path, "the embedded default model is missing from this "
+                                "installation; rebuild it with 'make default-model' or pass "
+                                "--model MODEL_DIR")
+        return cls.load(path)
+
+    @classmethod
     def load(cls, directory: str | os.PathLike[str]) -> FOSPredictor:
         """Read a predictor written by :meth:`save`.
 
@@ -435,6 +451,11 @@ class FOSPredictor:
                 "model2_active_terms": len(self.amplitude.active_terms_),
                 "model3_train_points": int(self.fos.n_train_), "threshold": self.threshold,
                 "conservative_z": self.conservative_z}
+
+
+def default_model_dir() -> Path:
+    """Folder of the embedded default predictor artifact."""
+    return Path(__file__).resolve().parent / "default"
 
 
 @dataclass(frozen=True, eq=False)
