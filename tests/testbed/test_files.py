@@ -1,0 +1,71 @@
+"""Package files, pickup folders and the pickup / execute commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from fosplan.cli import app
+from fosplan.core import Trajectory
+from fosplan.planning import min_jerk_move
+from fosplan.robot import Robot
+from fosplan.testbed import VirtualCell
+from fosplan.testbed.files import read_package_file, read_pickup, write_pickup
+
+runner = CliRunner()
+PKG = {"name": "box", "mass_kg": 1.4, "envelope_m": [0.34, 0.28], "content_m": [0.3, 0.24, 0.05],
+       "edge_distances_m": 0.09}
+
+
+def test_package_file_with_pinned_hidden_parameters(tmp_path: Path) -> None:
+    doc = dict(PKG, testbed={"bending_rigidity_nm": 0.05, "tightness": 0.5,
+                             "damping_ratio": 0.3, "seal_quality": 0.9})
+    (tmp_path / "p.json").write_text(json.dumps(doc))
+    spec, hidden = read_package_file(tmp_path / "p.json")
+    assert spec.edge_distances_m.tolist() == [0.09] * 4 and hidden.seal_quality == 0.9
+    cell = VirtualCell()
+    a, b = cell.pickup(spec, 1, hidden=hidden), cell.pickup(spec, 2, hidden=hidden)
+    np.testing.assert_allclose(a.instance.sag0_rad, b.instance.sag0_rad)  # pinned packing
+    write_pickup(tmp_path / "pick", a, seed=1)
+    back = read_pickup(tmp_path / "pick", cell)
+    np.testing.assert_allclose(back.instance.sag0_rad, a.instance.sag0_rad)
+    assert back.mass_estimate_kg == a.mass_estimate_kg
+
+
+def test_pickup_and_execute_commands(tmp_path: Path) -> None:
+    (tmp_path / "p.json").write_text(json.dumps(PKG))
+    res = runner.invoke(app, ["pickup", "--package", str(tmp_path / "p.json"), "--seed", "4",
+                              "--out", str(tmp_path / "pick"), "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert info["package"] == "box" and (tmp_path / "pick" / "cloud.ply").is_file()
+    observation = json.loads((tmp_path / "pick" / "observation.json").read_text())
+    assert "hidden" not in json.dumps(observation)   # the instance stays in its own file
+    robot = Robot()
+    q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([30, 0, 0, 10, 0, 0, 0]), robot.limits, scale=0.3)
+    traj.write(tmp_path / "t.csv")
+    res = runner.invoke(app, ["execute", "--pickup", str(tmp_path / "pick"), "--trajectory",
+                              str(tmp_path / "t.csv"), "--repeats", "3", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["successes"] + out["drops"] == 3 and len(out["drop_times_s"]) == out["drops"]
+    # a gentle move at 30 % of the limits holds a 1.4 kg box
+    assert out["successes"] == 3
+    assert Trajectory.read(tmp_path / "t.csv").duration == traj.duration
+
+
+def test_command_errors(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["pickup", "--package", str(tmp_path / "none.json"), "--out",
+                              str(tmp_path / "x")])
+    assert res.exit_code == 2 and "none.json" in res.output
+    (tmp_path / "bad.json").write_text(json.dumps(dict(PKG, mass_kg=-2)))
+    res = runner.invoke(app, ["pickup", "--package", str(tmp_path / "bad.json"), "--out",
+                              str(tmp_path / "x")])
+    assert res.exit_code == 2 and "mass_kg" in res.output and not (tmp_path / "x").exists()
+    res = runner.invoke(app, ["execute", "--pickup", str(tmp_path / "x"), "--trajectory",
+                              str(tmp_path / "t.csv")])
+    assert res.exit_code == 2 and "not found" in res.output
