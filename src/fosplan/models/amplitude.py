@@ -248,13 +248,23 @@ def control_features(
         dang = ddang = np.zeros_like(ang)
     chans = np.hstack([tcp.position, ang, tcp.linear_velocity, dang,
                        tcp.linear_acceleration, ddang])  # (T, 18)
-    blocks = []
+    out = np.empty((tt.shape[0], N_CONTROL_PER_WAYPOINT * int(n)))
+    last = tt.shape[0] - 1
     for k in range(int(n)):
         tau = np.maximum(tt - k * step, tt[0])
         tau_prev = np.maximum(tt - (k + 1) * step, tt[0])
-        vals = np.column_stack([np.interp(tau, tt, chans[:, c]) for c in range(chans.shape[1])])
-        blocks.append(np.column_stack([vals, tau - tau_prev]))
-    return np.hstack(blocks)
+        # linear interpolation of all 18 channels at tau (np.interp, vectorised)
+        hi = np.clip(np.searchsorted(tt, tau, side="right"), 1, max(last, 1))
+        lo = hi - 1
+        if last == 0:
+            vals = np.repeat(chans[:1], tt.shape[0], axis=0)
+        else:
+            w = ((tau - tt[lo]) / (tt[hi] - tt[lo]))[:, None]
+            vals = chans[lo] * (1.0 - w) + chans[hi] * w
+        c0 = N_CONTROL_PER_WAYPOINT * k
+        out[:, c0:c0 + 18] = vals
+        out[:, c0 + 18] = tau - tau_prev
+    return out
 
 
 def package_features(
@@ -556,17 +566,16 @@ class AmplitudeModel:
 
         Each PySINDy term name is a product of factors ``v``, ``v^p``, ``sin(k v)`` or
         ``cos(k v)`` of the named inputs. :meth:`predict` evaluates only the active
-        terms: the factor columns F = [1, Z, sin(k Z), cos(k Z)] are computed once and
-        every term is a product of a few columns of F. The compiled terms are compared
-        with the library's own columns on ``z_check``; a mismatch (an unknown name
-        pattern) falls back to the full library transform.
+        terms: the distinct factors they use are computed once (a few dozen columns
+        instead of the whole library) and every term is a product of a few of them.
+        The compiled terms are compared with the library's own columns on
+        ``z_check``; a mismatch (an unknown name pattern) falls back to the full
+        library transform.
         """
         index = {n: i for i, n in enumerate(names)}
-        width = len(names)
         pat = re.compile(r"(sin|cos)\((\d+) ([^\s()]+)\)|([^\s^]+)(?:\^(\d+))?")
-        freqs = sorted({int(m.group(2)) for nm in self.active_terms_
-                        for m in pat.finditer(nm) if m.group(1)})
-        self._factor_freqs_ = freqs
+        factors: list[tuple[int, str, int]] = []      # (input, "id" | "sin" | "cos", k)
+        slot = {}
         terms: list[list[int]] = []
         ok = True
         for nm in self.active_terms_:
@@ -576,18 +585,19 @@ class AmplitudeModel:
                 if var not in index:
                     ok = False
                     break
-                if m.group(1):  # column of sin/cos(k v) in F
-                    k = freqs.index(int(m.group(2)))
-                    off = 1 + width * (1 + 2 * k + (m.group(1) == "cos"))
-                    cols.append(off + index[var])
-                else:
-                    cols.extend([1 + index[var]] * int(m.group(5) or 1))
+                key = ((index[var], m.group(1), int(m.group(2))) if m.group(1)
+                       else (index[var], "id", 1))
+                if key not in slot:
+                    slot[key] = len(factors) + 1   # column 0 is the constant 1
+                    factors.append(key)
+                cols.extend([slot[key]] * (1 if m.group(1) else int(m.group(5) or 1)))
             terms.append(cols)
         self._active_idx_ = np.flatnonzero(self.coef_)
-        slots = max((len(c) for c in terms), default=0)
-        # pad with column 0 of F (the constant 1)
-        self._active_factors_ = np.array([c + [0] * (slots - len(c)) for c in terms],
-                                         dtype=np.int64).reshape(len(terms), slots)
+        width = max((len(c) for c in terms), default=0)
+        self._active_factor_specs_ = factors
+        self._active_factors_ = np.array([c + [0] * (width - len(c)) for c in terms],
+                                         dtype=np.int64).reshape(len(terms), width)
+        self._active_coef_ = np.asarray(self.coef_)[self._active_idx_]
         self._active_compiled_ = ok
         if ok and z_check.size:
             fast = self._active_theta(z_check)
@@ -599,12 +609,15 @@ class AmplitudeModel:
         self._active_compiled_ = ok
 
     def _active_theta(self, z: np.ndarray) -> np.ndarray:
-        parts = [np.ones((z.shape[0], 1)), z]
-        for k in self._factor_freqs_:
-            parts += [np.sin(k * z), np.cos(k * z)]
-        f = np.hstack(parts)
-        out = np.ones((z.shape[0], self._active_factors_.shape[0]))
-        for s in range(self._active_factors_.shape[1]):
+        f = np.empty((z.shape[0], len(self._active_factor_specs_) + 1))
+        f[:, 0] = 1.0
+        for c, (i, fn, k) in enumerate(self._active_factor_specs_, start=1):
+            v = z[:, i]
+            f[:, c] = v if fn == "id" else (np.sin(k * v) if fn == "sin" else np.cos(k * v))
+        if self._active_factors_.shape[1] == 0:
+            return np.ones((z.shape[0], self._active_factors_.shape[0]))
+        out = f[:, self._active_factors_[:, 0]]
+        for s in range(1, self._active_factors_.shape[1]):
             out *= f[:, self._active_factors_[:, s]]
         return out
 
@@ -853,7 +866,7 @@ class AmplitudeModel:
         z = np.hstack([xa, ua])
         if not self._active_compiled_:
             return self._theta(z) @ self.coef_
-        return self._active_theta(z) @ self.coef_[self._active_idx_]
+        return self._active_theta(z) @ self._active_coef_
 
     def score(self, X: np.ndarray, U: np.ndarray, A: np.ndarray) -> float:
         """Root-mean-square error of :meth:`predict` against ``A`` on its finite rows, rad."""

@@ -1,0 +1,149 @@
+"""The paper's headline (Table V): fast, conservative and FOS-optimized transport times.
+
+For every path τ1-τ6 and package P11-P19:
+
+* **fast**: the TOPP-RA time-optimal trajectory at the robot's limits;
+* **conservative** (per path): the largest uniform scaling of every joint velocity and
+  acceleration limit at which none of P11-P19 drops in ``repeats`` executions each;
+* **optimized** (per package and path): the FOS-constrained plan for that package's
+  observation, executed ``repeats`` times;
+* **oracle** (per package and path): the fastest uniform scaling that the testbed shows
+  safe in ``repeats`` executions, i.e. what a planner with perfect knowledge of the
+  package could reach by scaling alone.
+
+Each of the ``repeats`` executions of a package uses its own pickup (fresh packing,
+cloud and mass estimate, seeded by package and repeat), the same pickups for every
+strategy; the optimized trajectory is planned once per package and path, from the
+observation of the first pickup.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Final
+
+import numpy as np
+
+from fosplan.core import Trajectory
+from fosplan.models.predictor import FOSPredictor, PackageState
+from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, uniform
+from fosplan.robot import Robot
+from fosplan.testbed import VirtualCell, table_one
+
+__all__ = ["EVALUATION_PACKAGES", "PAPER_TABLE_V", "table_five"]
+
+logger = logging.getLogger(__name__)
+
+EVALUATION_PACKAGES: Final = tuple(f"P{k}" for k in range(11, 20))
+#: Sec. VI-D of the paper: optimized vs conservative improvement, mean ± s.d.
+PAPER_TABLE_V: Final = {"improvement_percent_mean": 21.92, "improvement_percent_std": 6.75,
+                        "optimized_drops": 0}
+#: Uniform scalings searched for the conservative and oracle trajectories, fastest first.
+FACTORS: Final = tuple(np.round(np.arange(1.0, 0.099, -0.05), 3).tolist())
+
+
+def _pickups(cell: VirtualCell, spec, repeats: int, seed: int, name: str) -> list:
+    root = np.random.SeedSequence([seed, *f"table5:{name}".encode()])
+    return [cell.pickup(spec, np.random.default_rng(s)) for s in root.spawn(repeats)]
+
+
+def _run(cell: VirtualCell, pickups: list, trajs: list[Trajectory], seed: int,
+         key: str) -> np.ndarray:
+    """Drops (bool) of executing trajs[i] with pickups[i]."""
+    root = np.random.SeedSequence([seed, *f"run:{key}".encode()])
+    rngs = [np.random.default_rng(s) for s in root.spawn(len(trajs))]
+    return np.array([e.recording.dropped for e in cell.run_batch(pickups, trajs, rngs)])
+
+
+def table_five(
+    predictor: FOSPredictor,
+    *,
+    tasks: Sequence[str] | None = None,
+    packages: Sequence[str] = EVALUATION_PACKAGES,
+    repeats: int = 10,
+    seed: int = 2,
+    strategy: str = "optimized",
+    progress: Callable[[str], None] = lambda msg: None,
+) -> dict[str, Any]:
+    """Measure Table V on the virtual cell (see the module docstring)."""
+    from fosplan.planning import plan
+
+    robot = Robot()
+    cell = VirtualCell(robot)
+    specs = table_one()
+    tasks = list(tasks or list_tasks())
+    picks = {p: _pickups(cell, specs[p], repeats, seed, p) for p in packages}
+    rows: list[dict[str, Any]] = []
+    per_task: dict[str, Any] = {}
+    latencies: list[float] = []
+    for task in tasks:
+        progress(f"{task}: paths and fast timing")
+        jp = joint_path(robot, load_task(task))
+        if jp.path is None:
+            raise RuntimeError(f"{task}: {jp.reason}")
+        path = jp.path
+        fast = time_optimal(path, robot.limits).trajectory
+        scaled = {f: uniform(path, robot.limits, f).trajectory for f in FACTORS}
+        # drops per (package, factor): one batch per package over every factor
+        drops: dict[str, dict[float, int]] = {}
+        for p in packages:
+            pk = picks[p] * len(FACTORS)
+            trajs = [scaled[f] for f in FACTORS for _ in range(repeats)]
+            d = _run(cell, pk, trajs, seed, f"{task}:{p}:scaled").reshape(len(FACTORS), repeats)
+            drops[p] = {f: int(d[i].sum()) for i, f in enumerate(FACTORS)}
+        # conservative: the largest factor with no drop of any package at it or below
+        conservative = None
+        for f in FACTORS:
+            if all(drops[p][g] == 0 for p in packages for g in FACTORS if g <= f):
+                conservative = f
+                break
+        progress(f"{task}: optimized plans")
+        for p in packages:
+            state = PackageState.from_observation(picks[p][0].observation)
+            t0 = time.perf_counter()
+            res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
+                       threshold=predictor.threshold)
+            latencies.append(time.perf_counter() - t0)
+            row: dict[str, Any] = {"task": task, "package": p,
+                                   "fast_s": fast.duration,
+                                   "conservative_s": (scaled[conservative].duration
+                                                      if conservative else None),
+                                   "status": res.status.name.lower(), "reason": res.reason,
+                                   "planning_time_s": res.planning_time_s,
+                                   "min_fos": res.min_fos}
+            if res.trajectory is not None:
+                d = _run(cell, picks[p], [res.trajectory] * repeats, seed, f"{task}:{p}:opt")
+                row.update(optimized_s=res.trajectory.duration, optimized_drops=int(d.sum()))
+            else:
+                row.update(optimized_s=None, optimized_drops=None)
+            safe = [f for f in FACTORS if all(drops[p][g] == 0 for g in FACTORS if g <= f)]
+            oracle = safe[0] if safe else None
+            row["oracle_s"] = scaled[oracle].duration if oracle else None
+            row["oracle_factor"] = oracle
+            row["fast_drops"] = drops[p][1.0]
+            rows.append(row)
+        per_task[task] = {"fast_s": fast.duration, "conservative_factor": conservative,
+                          "conservative_s": scaled[conservative].duration if conservative
+                          else None}
+    imp = [100.0 * (r["conservative_s"] - r["optimized_s"]) / r["conservative_s"]
+           for r in rows if r["optimized_s"] is not None and r["conservative_s"]]
+    gap = [100.0 * (r["optimized_s"] - r["oracle_s"]) / r["oracle_s"]
+           for r in rows if r["optimized_s"] is not None and r["oracle_s"]]
+    lat = np.asarray(latencies)
+    return {
+        "strategy": strategy, "threshold": predictor.threshold, "repeats": repeats,
+        "seed": seed, "rows": rows, "tasks": per_task,
+        "improvement_percent": {"mean": float(np.mean(imp)) if imp else None,
+                                "std": float(np.std(imp, ddof=1)) if len(imp) > 1 else None,
+                                "n": len(imp)},
+        "oracle_gap_percent": {"mean": float(np.mean(gap)) if gap else None,
+                               "max": float(np.max(gap)) if gap else None},
+        "optimized_drops": int(sum(r["optimized_drops"] or 0 for r in rows)),
+        "optimized_executions": repeats * sum(r["optimized_s"] is not None for r in rows),
+        "infeasible": sum(r["optimized_s"] is None for r in rows),
+        "planning_latency_s": {"median": float(np.median(lat)),
+                               "p95": float(np.quantile(lat, 0.95)), "n": int(lat.size)},
+        "paper": PAPER_TABLE_V,
+    }
