@@ -31,12 +31,16 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.md
 
 # The model shipped in src/fosplan/models/default (used when --model is omitted):
-# the training campaign with seed 0, trained with seed 0.
+# the training campaign with seed 0, trained with seed 0. One BLAS thread keeps the
+# floating-point sums in a fixed order, so a rebuild reproduces the predictions.
+DEFAULT_MODEL_OUT ?= src/fosplan/models/default
+ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 default-model: $(STAMP)
 	rm -rf build/default-model-data
-	$(BIN)/fosplan simulate --campaign training --seed 0 --out build/default-model-data
-	$(BIN)/fosplan train --data build/default-model-data --seed 0 --overwrite \
-		--out src/fosplan/models/default
+	$(ONE_THREAD) $(BIN)/fosplan simulate --campaign training --seed 0 --workers 1 \
+		--out build/default-model-data
+	$(ONE_THREAD) $(BIN)/fosplan train --data build/default-model-data --seed 0 --overwrite \
+		--out $(DEFAULT_MODEL_OUT)
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache

@@ -540,6 +540,75 @@ def pickup(
                    f"{info['points']} points; wrote {info['observation']}")
 
 
+STRATEGIES = ("optimized", "fast", "uniform", "retime", "sqp")
+
+
+@app.command()
+def plan(
+    observation: Annotated[Path, typer.Option(help="observation.json of the held package.")],
+    path: Annotated[str, typer.Option(help="Transport task: a shipped name (tau1..tau6) or a "
+                                           "task JSON file.")],
+    out: Annotated[Path, typer.Option(help="Trajectory file to write (CSV or JSON; with "
+                                           "per-edge FOS).")],
+    model: Annotated[Path | None, typer.Option(
+        help="Model folder ('fosplan train'); default: the embedded model.")] = None,
+    strategy: Annotated[str, typer.Option(
+        help="optimized (FOS-constrained), fast (robot limits), uniform (limits x --scale), "
+             "or one refinement: retime, sqp.")] = "optimized",
+    scale: Annotated[float | None, typer.Option(
+        help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
+    threshold: Annotated[float, typer.Option(help="FOS threshold (dimensionless).")] = 1.06,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
+
+    Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
+    written); 2: invalid input.
+    """
+    from fosplan.data.observation import read_observation
+    from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.planning import plan as plan_transport
+    from fosplan.planning import resolve_task
+    from fosplan.robot import Robot
+
+    if strategy not in STRATEGIES:
+        raise _fail(ValueError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}"))
+    if strategy == "uniform" and scale is None:
+        raise _fail(ValueError("--strategy uniform needs --scale F, 0 < F <= 1"))
+    if scale is not None and not 0 < scale <= 1:
+        raise _fail(ValueError(f"--scale {scale:g} is outside (0, 1]"))
+    if not threshold > 0:
+        raise _fail(ValueError(f"--threshold {threshold:g} must be > 0"))
+    if out.suffix.lower() not in (".csv", ".json"):
+        raise _fail(ValueError(f"--out {out}: write a .csv or .json trajectory"))
+    try:
+        obs = read_observation(observation)
+        predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
+        predictor = predictor.with_options(threshold=threshold)
+        state = PackageState.from_observation(obs)
+        task = resolve_task(path)
+        robot = Robot()
+        res = plan_transport(robot, task, predictor.for_planning(state), strategy=strategy,
+                             threshold=threshold, scale=scale)
+        if res.trajectory is not None:
+            res.trajectory.write(out)
+    except (FosplanError, OSError) as exc:
+        raise _fail(exc) from None
+    info = res.to_dict()
+    if res.trajectory is not None:
+        info["out"] = str(out)
+    if as_json:
+        typer.echo(json.dumps(info))
+    elif res.trajectory is not None:
+        typer.echo(f"{task.name}, {obs.spec.name}: {info['duration_s']:.3f} s, minimum FOS "
+                   f"{info['min_fos']:.3f} (threshold {threshold:g}), planned in "
+                   f"{1e3 * info['planning_time_s']:.0f} ms ({strategy}); wrote {out}")
+    else:
+        typer.secho(f"infeasible: {info['reason']}", err=True, fg=typer.colors.YELLOW)
+    if res.trajectory is None:
+        raise typer.Exit(code=1)
+
+
 @app.command()
 def execute(
     pickup_dir: Annotated[Path, typer.Option("--pickup", help="Pickup folder ('fosplan pickup').")],

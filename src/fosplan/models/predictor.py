@@ -469,6 +469,11 @@ class PlannerFOS:
     def threshold(self) -> float:
         return self.predictor.threshold
 
+    @property
+    def history_s(self) -> float:
+        """How far back the FOS at a sample depends on the motion, s (Model 2's waypoints)."""
+        return float(self.predictor.n_waypoints - 1) * self.predictor.step_s + 1e-9
+
     def __call__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                  qdd: np.ndarray) -> np.ndarray:
         """FOS of shape (T, 4) at joint samples (tilts measured from the first sample)."""
