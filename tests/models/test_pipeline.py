@@ -70,3 +70,32 @@ def test_too_few_failures_is_a_clear_error(recordings) -> None:
     held = [r for r in recordings if not r.dropped][:20]
     with pytest.raises(ValidationError, match="Model 3 needs at least 4 failures"):
         fit_predictor(held)
+
+
+def test_train_command_writes_artifact_and_report(recordings, tmp_path, monkeypatch) -> None:
+    from typer.testing import CliRunner
+
+    import fosplan.models.pipeline as pipeline
+    from fosplan.cli import app
+    from fosplan.data import write_dataset
+
+    write_dataset(tmp_path / "ds", recordings)
+    real = pipeline.fit_predictor
+    monkeypatch.setattr(pipeline, "fit_predictor",
+                        lambda recs, **kw: real(recs, **kw, n_iter=3, amplitude_params=FAST))
+    runner = CliRunner()
+    res = runner.invoke(app, ["train", "--data", str(tmp_path / "ds"), "--out",
+                              str(tmp_path / "m"), "--json"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.stdout)
+    on_disk = json.loads((tmp_path / "m" / "report.json").read_text())
+    assert on_disk["threshold"] == report["threshold"] and on_disk["data"] == str(tmp_path / "ds")
+    back = FOSPredictor.load(tmp_path / "m")
+    assert back.threshold == report["threshold"] and back.conservative_z == 1.645
+    # an existing model folder is not overwritten without --overwrite
+    res = runner.invoke(app, ["train", "--data", str(tmp_path / "ds"), "--out",
+                              str(tmp_path / "m")])
+    assert res.exit_code == 2 and "--overwrite" in res.output
+    res = runner.invoke(app, ["train", "--data", str(tmp_path / "none"), "--out",
+                              str(tmp_path / "m2")])
+    assert res.exit_code == 2 and "none" in res.output and not (tmp_path / "m2").exists()
