@@ -32,10 +32,12 @@ from fosplan.testbed.package import _table_spec
 
 __all__ = [
     "PAPER_TABLE_IV",
+    "PAPER_TABLE_VI",
     "FactorPrediction",
     "conservative_study",
     "predict_factors",
     "table_four",
+    "table_six",
 ]
 
 logger = logging.getLogger(__name__)
@@ -219,3 +221,78 @@ def conservative_study(
                          if got else None,
                          "no_safe_factor": sum(r[rule] is None for r in rows)}
     return {"threshold": thr, "z": z, "rows": rows, "summary": summary, "repeats": repeats}
+
+
+#: Table VI of the paper: minimum initial curvature (rad) of successful and failed
+#: executions at critical speed, for comparison only.
+PAPER_TABLE_VI: Final = (
+    {"package": "P8", "task": "tau4", "success": "0.29±0.049", "fail": "0.40±0.007",
+     "p_value": 6.45e-6},
+    {"package": "P7", "task": "tau3", "success": "0.30±0.027", "fail": "0.41±0.07",
+     "p_value": 3.81e-4},
+    {"package": "P19", "task": "tau6", "success": "0.34±0.018", "fail": "0.42±0.013",
+     "p_value": 1.63e-8},
+)
+
+
+def table_six(
+    *,
+    groups: Sequence[tuple[str, str]] = (("P8", "tau4"), ("P7", "tau3"), ("P19", "tau6")),
+    deformable: int = 20,
+    rigid: int = 5,
+    seed: int = 0,
+    probe: int = 10,
+) -> dict[str, Any]:
+    """Table VI, the curvature ablation: deformable vs rigid at critical speed.
+
+    For each (package, path), the critical speed is the uniform limit scaling whose
+    drop rate over ``probe`` fresh pickups is nearest 50 % (searched over the
+    factors of :data:`FACTORS`, coarsened ×3). There, ``deformable`` fresh pickups of
+    the package and ``rigid`` pickups of a rigid box of the same mass and size are
+    executed; the minimum over the edges of θ^s(0), measured from each pickup cloud by
+    Eq. 1, is compared between successes and failures with Welch's t-test.
+    """
+    from scipy import stats
+
+    from fosplan.core import GripperSpec
+    from fosplan.perception.pickup import pickup_curvature
+
+    robot = Robot()
+    cell = VirtualCell(robot)
+    specs = table_one()
+    gripper = GripperSpec.paper_cell()
+    rows = []
+    for name, task in groups:
+        spec = specs[name]
+        jp = joint_path(robot, load_task(task))
+        if jp.path is None:
+            raise ValidationError(f"task {task!r} has no joint path: {jp.reason}")
+        factors = FACTORS[::3]
+        trajs = {f: uniform(jp.path, robot.limits, f).trajectory for f in factors}
+        rates = {}
+        for f in factors:
+            runs = _execute(cell, spec, trajs[f], probe, seed, f"vi:{name}:{task}:{f}")
+            rates[f] = sum(r["dropped"] for r in runs) / probe
+        crit = min(factors, key=lambda f: (abs(rates[f] - 0.5), -f))
+        root = np.random.SeedSequence([seed, *f"vi-run:{name}:{task}".encode()])
+        rngs = [np.random.default_rng(s) for s in root.spawn(2 * (deformable + rigid))]
+        picks = ([cell.pickup(spec, rngs[i]) for i in range(deformable)]
+                 + [cell.pickup(spec, rngs[deformable + i], rigid=True) for i in range(rigid)])
+        execs = cell.run_batch(picks, trajs[crit], rngs[deformable + rigid:])
+        theta_min = np.array([float(np.nanmin(pickup_curvature(p.point_cloud, spec,
+                                                                gripper).theta))
+                              for p in picks[:deformable]])
+        dropped = np.array([e.recording.dropped for e in execs])
+        ok, fail = theta_min[~dropped[:deformable]], theta_min[dropped[:deformable]]
+        p_value = (float(stats.ttest_ind(ok, fail, equal_var=False).pvalue)
+                   if ok.size > 1 and fail.size > 1 else None)
+        rows.append({
+            "package": name, "task": task, "critical_factor": float(crit),
+            "probe_drop_rate": rates[crit],
+            "deformable_drops": int(dropped[:deformable].sum()), "deformable": deformable,
+            "rigid_drops": int(dropped[deformable:].sum()), "rigid": rigid,
+            "success_rad": [float(ok.mean()), float(ok.std(ddof=1))] if ok.size > 1 else None,
+            "fail_rad": [float(fail.mean()), float(fail.std(ddof=1))] if fail.size > 1
+            else None,
+            "p_value": p_value})
+    return {"rows": rows, "paper": list(PAPER_TABLE_VI), "seed": seed}
