@@ -1,5 +1,14 @@
-"""Trajectory planning: timed joint motions, FOS-constrained refinement (to come)."""
+"""Trajectory planning: timed joint motions and the FOS-constrained planner (Fig. 7)."""
 
+from fosplan.planning.fos import (
+    DEFAULT_HISTORY_S,
+    AccelerationFOS,
+    FOSFunction,
+    LateralLoadFOS,
+    RestFOSFunction,
+    evaluate_fos,
+    rest_fos,
+)
 from fosplan.planning.paths import (
     CartesianPath,
     JointPath,
@@ -11,7 +20,10 @@ from fosplan.planning.paths import (
     load_task,
     resolve_task,
 )
+from fosplan.planning.planner import DEFAULT_THRESHOLD, STRATEGIES, PlanResult, PlanStatus, plan
 from fosplan.planning.primitives import min_jerk_duration, min_jerk_move
+from fosplan.planning.retime import RefineStatus, RetimeIteration, RetimeResult, retime
+from fosplan.planning.sqp import SQPHorizon, SQPResult, sqp
 from fosplan.planning.timing import (
     LimitCheck,
     PathProfile,
@@ -25,24 +37,43 @@ from fosplan.planning.timing import (
 )
 
 __all__ = [
+    "DEFAULT_HISTORY_S",
+    "DEFAULT_THRESHOLD",
+    "STRATEGIES",
+    "AccelerationFOS",
     "CartesianPath",
+    "FOSFunction",
     "JointPath",
     "JointPathResult",
+    "LateralLoadFOS",
     "LimitCheck",
     "PathProfile",
     "PathSample",
     "PathStatus",
+    "PlanResult",
+    "PlanStatus",
+    "RefineStatus",
+    "RestFOSFunction",
+    "RetimeIteration",
+    "RetimeResult",
+    "SQPHorizon",
+    "SQPResult",
     "TimingResult",
     "TimingStatus",
     "TransportTask",
     "check_limits",
+    "evaluate_fos",
     "joint_path",
     "list_tasks",
     "load_task",
     "min_jerk_duration",
     "min_jerk_move",
+    "plan",
     "resolve_task",
+    "rest_fos",
+    "retime",
     "sample_profile",
+    "sqp",
     "time_optimal",
     "uniform",
 ]

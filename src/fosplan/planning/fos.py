@@ -11,11 +11,14 @@ is written against the small protocol :class:`FOSFunction`:
 
 Two optional members refine what the planner can do with a model:
 
-``at_rest(q) -> ndarray (4,)``
-    FOS of the package held still in the pose ``q``. Used to tell an infeasible
-    request ("the package cannot be held even at rest in the goal orientation") from
-    one that only needs slowing down. Without it the planner evaluates the model on a
-    stationary trajectory (zero joint velocity and acceleration) instead.
+``at_rest(q[, q_reference]) -> ndarray (4,)``
+    FOS of the package held still in the pose ``q``; ``q_reference``, when the method
+    takes it, is the pose the package was picked up in (models that measure the tilt
+    of the package from the start of the motion need it; the planner passes the path
+    start). Used to tell an infeasible request ("the package cannot be held even at
+    rest in the goal orientation") from one that only needs slowing down. Without it
+    the planner evaluates the model on a stationary trajectory that starts in the
+    path's first pose (zero joint velocity and acceleration) instead.
 ``history_s : float``
     How far back, s, the FOS at a sample depends on the motion (default
     :data:`DEFAULT_HISTORY_S`, the window of Model 2 in the paper). The SQP refinement
@@ -30,6 +33,7 @@ specific load, gravity included, so that tilting the package matters at rest).
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
 from typing import Protocol, runtime_checkable
@@ -99,13 +103,16 @@ class FOSFunction(Protocol):
 class RestFOSFunction(FOSFunction, Protocol):
     """An :class:`FOSFunction` that also knows the FOS of the package held still."""
 
-    def at_rest(self, q: np.ndarray) -> np.ndarray:
+    def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
         """FOS on each edge with the package held still in pose ``q``.
 
         Parameters
         ----------
         q : ndarray, shape (7,)
             Joint positions, rad.
+        q_reference : ndarray, shape (7,), optional
+            Pose the package was picked up in (the tilt reference). Implementations may
+            omit this parameter.
 
         Returns
         -------
@@ -176,38 +183,60 @@ def evaluate_fos(fos: FOSFunction, t: ArrayLike, q: ArrayLike, qd: ArrayLike,
     return np.array(out)
 
 
-def rest_fos(fos: FOSFunction, q: ArrayLike) -> np.ndarray:
+def rest_fos(fos: FOSFunction, q: ArrayLike, q_reference: ArrayLike | None = None
+             ) -> np.ndarray:
     """FOS of the package held still in each of the poses ``q``.
 
-    Uses ``fos.at_rest`` when the model has it; otherwise one call of ``fos`` on a
-    stationary trajectory (the poses ``_REST_SPACING_S`` apart, zero joint velocity
-    and acceleration, so the TCP does not move at any sample).
+    Uses ``fos.at_rest`` when the model has it (passing ``q_reference`` when the
+    method takes a second parameter); otherwise one call of ``fos`` on a stationary
+    trajectory: ``q_reference`` (if given) and then the poses, ``_REST_SPACING_S``
+    apart, with zero joint velocity and acceleration, so the TCP does not move at any
+    sample.
 
     Parameters
     ----------
     fos : FOSFunction
     q : array_like, shape (K, n)
         Poses, rad.
+    q_reference : array_like, shape (n,), optional
+        Pose the package was picked up in (the path start), rad.
 
     Returns
     -------
     ndarray, shape (K, 4)
     """
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    ref = None if q_reference is None else np.asarray(q_reference, dtype=np.float64)
     at_rest = getattr(fos, "at_rest", None)
     if callable(at_rest):
+        with_ref = ref is not None and _takes_two(at_rest)
         rows = []
         for k, qk in enumerate(q):
-            r = np.asarray(at_rest(qk), dtype=np.float64)
+            r = np.asarray(at_rest(qk, ref) if with_ref else at_rest(qk), dtype=np.float64)
             if r.shape != (N_EDGES,):
                 raise ShapeError.expected("at_rest(q)", r.shape, f"({N_EDGES},)")
             if not np.isfinite(r).all():
                 raise ValidationError(f"at_rest returned non-finite FOS {r.tolist()} for pose {k}")
             rows.append(r)
         return np.array(rows)
-    t = _REST_SPACING_S * np.arange(q.shape[0], dtype=np.float64)
-    zero = np.zeros_like(q)
-    return evaluate_fos(fos, t, q, zero, zero)
+    poses = q if ref is None else np.vstack([ref[None, :], q])
+    t = _REST_SPACING_S * np.arange(poses.shape[0], dtype=np.float64)
+    zero = np.zeros_like(poses)
+    out = evaluate_fos(fos, t, poses, zero, zero)
+    return out if ref is None else out[1:]
+
+
+def _takes_two(fn: object) -> bool:
+    """True when ``fn`` accepts two positional arguments."""
+    try:
+        sig = inspect.signature(fn)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    try:
+        sig.bind(None, None)
+    except TypeError:
+        return False
+    return True
 
 
 def _causal_window_max(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
@@ -312,7 +341,7 @@ class AccelerationFOS:
         r = _causal_window_max(t, r, self.history_s)
         return np.repeat(self._fos(r)[:, None], N_EDGES, axis=1)
 
-    def at_rest(self, q: np.ndarray) -> np.ndarray:
+    def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
         """``fos_rest`` on every edge (the TCP does not accelerate), shape (4,)."""
         return np.full(N_EDGES, self.fos_rest)
 
@@ -386,8 +415,9 @@ class LateralLoadFOS:
             raise ShapeError(f"t has {t.shape[0]} samples but q has {len(motion)}")
         return self._fos(self.lateral_load(motion))
 
-    def at_rest(self, q: np.ndarray) -> np.ndarray:
-        """FOS (4,) of the package held still in pose ``q`` (gravity only)."""
+    def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
+        """FOS (4,) of the package held still in pose ``q`` (gravity only; the tilt is
+        absolute, so ``q_reference`` is not used)."""
         q = np.asarray(q, dtype=np.float64).reshape(1, -1)
         zero = np.zeros_like(q)
         return self._fos(self.lateral_load(self.robot.tcp_motion(q, zero, zero)))[0]

@@ -335,7 +335,7 @@ class _Retimer:
                            c.get_discretization_type()) for c in base]
         s_rest = np.linspace(grid[0], grid[-1], _REST_POINTS)
         self.s_rest = s_rest
-        self.f_rest = rest_fos(fos, path(s_rest, 0))  # (R, 4)
+        self.f_rest = rest_fos(fos, path(s_rest, 0), path(s_rest[:1], 0)[0])  # (R, 4)
         self.evaluations += 1
 
     def slack_fraction(self, it: _Iterate, target: float) -> float:
@@ -695,7 +695,7 @@ def retime(
     if feasible is None:
         return done(RefineStatus.NOT_CONVERGED,
                     f"refinement did not reach FOS >= {threshold:g} within {max_iterations} "
-                    f"iterations (best min FOS {best_bad.min_fos:.4g})", best_bad)
+                    f"TOPP-RA iteration(s) (best min FOS {best_bad.min_fos:.4g})", best_bad)
 
     # Relaxation: while the feasible law has samples at which neither a joint limit
     # nor the FOS is active (it could go faster there), rebuild the cuts at it and keep

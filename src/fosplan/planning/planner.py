@@ -1,0 +1,403 @@
+"""The FOS-constrained transport planner: the three steps of Fig. 7 of the paper.
+
+1. **Initial trajectory**: the time-optimal traversal of the joint path under the
+   robot's joint limits (:func:`~fosplan.planning.timing.time_optimal`).
+2. **Safety assessment**: the predicted FOS at every output sample and edge.
+3. **Refinement**, only when some sample or edge is below the threshold: the
+   time-optimal trajectory initialises an FOS-constrained refinement,
+   :func:`~fosplan.planning.retime.retime` (TOPP-RA with FOS cuts, the path fixed) or
+   :func:`~fosplan.planning.sqp.sqp` (the paper's linearised QPs, GOMP-style).
+
+Strategies of :func:`plan`:
+
+``"optimized"`` (default)
+    Step 3 with ``retime``; if that does not converge, ``sqp``. ``retime`` is the
+    default because, on the six shipped tasks with the analytic FOS of the tests, it
+    is within 1.5 % of the SQP's duration (and exact on a straight line) at 50-100
+    times less planning time (``docs/planning.md``, "FOS-constrained refinement").
+``"retime"``, ``"sqp"``
+    Step 3 with that refinement only.
+``"fast"``
+    Step 1 only: the time-optimal trajectory, its FOS reported, not enforced.
+``"uniform"``
+    :func:`~fosplan.planning.timing.uniform` with the limits scaled by ``scale``: the
+    conservative baseline, its FOS reported, not enforced.
+
+Guarantees. ``plan`` never returns None and never raises for an infeasible request:
+an unreachable task, a package that cannot be held even at rest at the start or goal,
+or a refinement that does not converge is a :class:`PlanResult` with status INFEASIBLE
+and a reason that names the value, the bound and the unit. A result with status OK
+carries a :class:`~fosplan.core.Trajectory` that was checked against every joint limit
+at every sample (and, for TOPP-RA time laws, on a dense 1 kHz sample of the continuous
+motion), with the FOS predicted on exactly those samples attached; for the strategies
+"optimized", "retime" and "sqp" that FOS is >= the threshold at every sample and edge
+(``meets_threshold`` is then True; for "fast" and "uniform" it says whether it is).
+Invalid input (a bad strategy, threshold or scale, an FOS function that returns the
+wrong shape or NaN) raises :class:`~fosplan.errors.ValidationError`.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fosplan.core._checks import check_positive, readonly
+from fosplan.core.limits import JointLimits
+from fosplan.core.trajectory import Trajectory
+from fosplan.errors import JointLimitError, ValidationError
+from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos
+from fosplan.planning.paths import JointPath, TransportTask, joint_path
+from fosplan.planning.retime import RefineStatus, RetimeResult, retime
+from fosplan.planning.sqp import SQPResult, sqp
+from fosplan.planning.timing import (
+    DEFAULT_DT_S,
+    GeometricPath,
+    TimingResult,
+    check_limits,
+    time_optimal,
+    uniform,
+)
+from fosplan.robot import Robot
+
+__all__ = [
+    "DEFAULT_THRESHOLD",
+    "STRATEGIES",
+    "PlanResult",
+    "PlanStatus",
+    "plan",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Default FOS threshold (the paper's safe threshold).
+DEFAULT_THRESHOLD = 1.06
+
+#: Valid values of ``strategy``.
+STRATEGIES = ("optimized", "retime", "sqp", "fast", "uniform")
+
+#: Relative slack of the final limit checks (that of :meth:`JointLimits.check`).
+_RTOL = 1e-6
+
+
+class PlanStatus(enum.Enum):
+    """Outcome of :func:`plan`."""
+
+    #: A trajectory within the joint limits (and, for the FOS strategies, FOS >=
+    #: threshold everywhere).
+    OK = "ok"
+    #: No such trajectory; ``reason`` says why.
+    INFEASIBLE = "infeasible"
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """Result of :func:`plan`.
+
+    Attributes
+    ----------
+    status : PlanStatus
+    reason : str
+        What was done, or why there is no trajectory (value, bound, unit).
+    trajectory : Trajectory or None
+        OK: samples every ``dt`` (s), at rest at both ends, checked against the joint
+        limits, with the predicted FOS (T, 4) attached. None when INFEASIBLE.
+    strategy : str
+        The strategy asked for.
+    threshold : float
+        The FOS threshold.
+    min_fos : float
+        Smallest FOS of ``trajectory`` over samples and edges (NaN without one).
+    min_fos_at : tuple of (float, int)
+        Time (s) and edge index (0-3, the column of ``trajectory.fos``) of ``min_fos``;
+        ``(nan, -1)`` without a trajectory. Messages name edges 1-4.
+    duration_s : float
+        Duration of ``trajectory``, s (NaN without one).
+    planning_time_s : float
+        Wall time of :func:`plan`, s (the joint path, when built here, included).
+    iterations : int
+        Refinement iterations: TOPP-RA solves (retime) or QP solves (sqp); 0 when the
+        time-optimal trajectory was returned or for "fast" / "uniform".
+    refined_with : str
+        ``"retime"``, ``"sqp"`` or ``""`` (no refinement ran).
+    meets_threshold : bool
+        ``min_fos >= threshold`` (always True for an OK result of "optimized",
+        "retime" or "sqp").
+    refinement : RetimeResult or SQPResult or None
+        The refinement's own result (iterations, horizons, FOS evaluations).
+    """
+
+    status: PlanStatus
+    reason: str
+    trajectory: Trajectory | None
+    strategy: str
+    threshold: float
+    min_fos: float = math.nan
+    min_fos_at: tuple[float, int] = (math.nan, -1)
+    duration_s: float = math.nan
+    planning_time_s: float = 0.0
+    iterations: int = 0
+    refined_with: str = ""
+    meets_threshold: bool = False
+    refinement: RetimeResult | SQPResult | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.status, PlanStatus):
+            raise ValidationError(
+                f"status = {self.status!r} must be one of {[s.name for s in PlanStatus]}")
+        if (self.status is PlanStatus.OK) != (self.trajectory is not None):
+            raise ValidationError("a PlanResult has a trajectory exactly when it is OK")
+        if self.trajectory is not None and self.trajectory.fos is None:
+            raise ValidationError("an OK PlanResult's trajectory must carry its FOS (T, 4)")
+
+    @property
+    def ok(self) -> bool:
+        """True when a trajectory was planned."""
+        return self.status is PlanStatus.OK
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (NaN becomes None; no arrays).
+
+        Keys: ``status`` ("ok" or "infeasible"), ``reason``, ``strategy``,
+        ``threshold``, ``duration_s``, ``min_fos``, ``min_fos_time_s``,
+        ``min_fos_edge`` (0-3 or None), ``meets_threshold``, ``planning_time_s``,
+        ``iterations``, ``refined_with``.
+        """
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else float(x)
+
+        t_min, edge = self.min_fos_at
+        return {
+            "status": self.status.value, "reason": self.reason, "strategy": self.strategy,
+            "threshold": float(self.threshold), "duration_s": num(self.duration_s),
+            "min_fos": num(self.min_fos), "min_fos_time_s": num(t_min),
+            "min_fos_edge": None if edge < 0 else int(edge),
+            "meets_threshold": bool(self.meets_threshold),
+            "planning_time_s": float(self.planning_time_s), "iterations": int(self.iterations),
+            "refined_with": self.refined_with,
+        }
+
+
+def _is_path(x: object) -> bool:
+    return (callable(x) and hasattr(x, "dof") and hasattr(x, "path_interval")
+            and not isinstance(x, TransportTask | str | os.PathLike))
+
+
+def plan(
+    robot: Robot,
+    task_or_path: TransportTask | str | os.PathLike[str] | JointPath | GeometricPath,
+    fos: FOSFunction,
+    *,
+    strategy: str = "optimized",
+    threshold: float = DEFAULT_THRESHOLD,
+    scale: float | None = None,
+    dt: float = DEFAULT_DT_S,
+    retime_options: Mapping[str, Any] | None = None,
+    sqp_options: Mapping[str, Any] | None = None,
+) -> PlanResult:
+    """Plan a transport whose predicted FOS stays >= ``threshold`` (Fig. 7 of the paper).
+
+    Parameters
+    ----------
+    robot : Robot
+        Kinematics and joint limits (position rad, velocity rad/s, acceleration
+        rad/s^2).
+    task_or_path : TransportTask, str, path-like or JointPath
+        A task (a shipped name such as ``"tau1"``, a task JSON file, a
+        :class:`TransportTask`) whose joint path is built with
+        :func:`~fosplan.planning.paths.joint_path`, or a joint path itself.
+    fos : FOSFunction
+        ``fos(t, q, qd, qdd) -> (T, 4)`` predicted FOS (optionally ``at_rest``,
+        ``history_s``; :mod:`fosplan.planning.fos`).
+    strategy : {"optimized", "retime", "sqp", "fast", "uniform"}, default "optimized"
+        See the module docstring.
+    threshold : float, default 1.06
+        Smallest FOS allowed at any sample and edge (> 0).
+    scale : float, optional
+        Limit scale in (0, 1] of the "uniform" strategy (required there, not allowed
+        with the others).
+    dt : float, default 0.004
+        Output sample period, s.
+    retime_options, sqp_options : mapping, optional
+        Keyword arguments for :func:`~fosplan.planning.retime.retime` /
+        :func:`~fosplan.planning.sqp.sqp` (``threshold`` and ``initial`` are set here).
+
+    Returns
+    -------
+    PlanResult
+        OK with the trajectory, or INFEASIBLE with the reason.
+
+    Raises
+    ------
+    ValidationError
+        Invalid strategy, threshold, scale, dt or options; an FOS function that is not
+        callable or returns the wrong shape or non-finite values; an invalid task file.
+    """
+    t_start = time.perf_counter()
+    if strategy not in STRATEGIES:
+        raise ValidationError(f"strategy = {strategy!r} is not one of {list(STRATEGIES)}")
+    threshold = check_positive("threshold", threshold, unit="(FOS)")
+    dt = check_positive("dt", dt, unit="s")
+    if strategy == "uniform":
+        if scale is None:
+            raise ValidationError("strategy 'uniform' needs scale, the limit factor in (0, 1]")
+        scale = check_positive("scale", scale, unit="(limit factor)")
+        if scale > 1.0:
+            raise ValidationError.out_of_range("scale", scale, lower=0.0, upper=1.0)
+    elif scale is not None:
+        raise ValidationError(
+            f"scale = {scale!r} applies to strategy 'uniform' only, not {strategy!r}")
+    if not callable(fos):
+        raise ValidationError(f"fos = {fos!r} is not callable as fos(t, q, qd, qdd)")
+    for name, opts in (("retime_options", retime_options), ("sqp_options", sqp_options)):
+        if opts is not None and (not isinstance(opts, Mapping)
+                                 or {"threshold", "initial"} & set(opts)):
+            raise ValidationError(
+                f"{name} must be a mapping of keyword arguments other than 'threshold' "
+                "and 'initial' (plan sets those)")
+
+    def finish(status: PlanStatus, reason: str, traj: Trajectory | None = None, *,
+               iterations: int = 0, refined_with: str = "",
+               refinement: RetimeResult | SQPResult | None = None) -> PlanResult:
+        elapsed = time.perf_counter() - t_start
+        level = logging.DEBUG if status is PlanStatus.OK else logging.INFO
+        logger.log(level, "plan (%s): %s: %s", strategy, status.value, reason)
+        if traj is None:
+            return PlanResult(status, reason, None, strategy, threshold,
+                              planning_time_s=elapsed, iterations=iterations,
+                              refined_with=refined_with, refinement=refinement)
+        F = np.asarray(traj.fos)
+        k, j = np.unravel_index(int(np.argmin(F)), F.shape)
+        m = float(F[k, j])
+        return PlanResult(status, reason, traj, strategy, threshold, m,
+                          (float(traj.t[k]), int(j)), traj.duration, elapsed, iterations,
+                          refined_with, m >= threshold, refinement)
+
+    # The geometric path.
+    if _is_path(task_or_path):
+        path = task_or_path
+        name = str(getattr(path, "name", "") or "path")
+    else:
+        res_path = joint_path(robot, task_or_path)  # raises on an invalid task
+        if not res_path.success:
+            return finish(PlanStatus.INFEASIBLE, f"no joint path: {res_path.reason}")
+        path = res_path.path
+        name = path.name
+    limits = robot.limits
+
+    # Baselines.
+    if strategy == "uniform":
+        timed = uniform(path, limits, scale, dt=dt)  # type: ignore[arg-type]
+        if not timed.success:
+            return finish(PlanStatus.INFEASIBLE, f"uniform timing failed: {timed.reason}")
+        traj = _with_fos(timed, fos)
+        return finish(PlanStatus.OK, f"{name}: limits x {scale:g}: {_fos_note(traj, threshold)}",
+                      traj)
+
+    # Step 1: the time-optimal trajectory.
+    fast = time_optimal(path, limits, dt=dt)
+    if not fast.success:
+        return finish(PlanStatus.INFEASIBLE, f"time-optimal timing failed: {fast.reason}")
+    # Step 2: its FOS at every output sample and edge.
+    traj = _with_fos(fast, fos)
+    if strategy == "fast":
+        return finish(PlanStatus.OK, f"{name}: time-optimal: {_fos_note(traj, threshold)}",
+                      traj)
+    F = np.asarray(traj.fos)
+    if F.min() >= threshold:
+        return finish(PlanStatus.OK,
+                      f"{name}: the time-optimal trajectory ({traj.duration:.4f} s) already "
+                      f"has FOS >= {threshold:g} everywhere (min {F.min():.4g}); no refinement",
+                      traj)
+
+    # Can the package be held at all at the ends? (Rest to rest: it must be, there.)
+    q_ends = np.vstack([path(0.0, 0), path(1.0, 0)])
+    rest = rest_fos(fos, q_ends, q_ends[0])
+    for k, where in ((1, "goal"), (0, "start")):
+        if rest[k].min() < threshold:
+            j = int(np.argmin(rest[k]))
+            return finish(PlanStatus.INFEASIBLE,
+                          f"{name}: the package cannot be held even at rest in the {where} "
+                          f"orientation: FOS {rest[k, j]:.4g} < {threshold:g} on edge {j + 1}")
+
+    # Step 3: refinement, initialised with the time-optimal trajectory.
+    order = {"optimized": ("retime", "sqp"), "retime": ("retime",), "sqp": ("sqp",)}[strategy]
+    notes = []
+    iterations = 0
+    refinement: RetimeResult | SQPResult | None = None
+    for method in order:
+        if method == "retime":
+            refinement = retime(path, limits, fos, threshold=threshold, initial=fast,
+                                **dict(retime_options or {}))
+        else:
+            refinement = sqp(path, limits, fos, threshold=threshold, initial=fast,
+                             **dict(sqp_options or {}))
+        iterations += refinement.iterations
+        if refinement.status is RefineStatus.INFEASIBLE:
+            return finish(PlanStatus.INFEASIBLE, f"{name}: {refinement.reason}",
+                          iterations=iterations, refined_with=method, refinement=refinement)
+        if refinement.success:
+            checked = _final_check(path, refinement, limits, fos, threshold)
+            if isinstance(checked, Trajectory):
+                return finish(PlanStatus.OK,
+                              f"{name}: {method}: {refinement.reason}"
+                              + (f" ({'; '.join(notes)})" if notes else ""),
+                              checked, iterations=iterations, refined_with=method,
+                              refinement=refinement)
+            notes.append(f"{method}: {checked}")
+        else:
+            notes.append(f"{method}: {refinement.reason}")
+    return finish(PlanStatus.INFEASIBLE, f"{name}: " + "; ".join(notes), iterations=iterations,
+                  refined_with=order[-1], refinement=refinement)
+
+
+def _with_fos(timed: TimingResult, fos: FOSFunction) -> Trajectory:
+    """The timed trajectory with its predicted FOS attached."""
+    traj = timed.trajectory
+    if traj is None:  # callers check success first
+        raise ValidationError(f"the timing has no trajectory: {timed.reason}")
+    F = evaluate_fos(fos, traj.t, traj.q, traj.qd, traj.qdd)
+    return traj.with_fos(readonly(F))
+
+
+def _fos_note(traj: Trajectory, threshold: float) -> str:
+    F = np.asarray(traj.fos)
+    k, j = np.unravel_index(int(np.argmin(F)), F.shape)
+    verdict = "meets" if F[k, j] >= threshold else "violates"
+    return (f"{traj.duration:.4f} s, min FOS {F[k, j]:.4g} at t = {traj.t[k]:.3f} s on edge "
+            f"{j + 1} ({verdict} the threshold {threshold:g})")
+
+
+def _final_check(path: GeometricPath, res: RetimeResult | SQPResult, limits: JointLimits,
+                 fos: FOSFunction, threshold: float) -> Trajectory | str:
+    """Independent check of a refinement's output; the trajectory or why it fails.
+
+    The FOS is predicted again on the output samples (not taken from the refinement),
+    every sample is checked against the joint limits and, for a TOPP-RA time law, the
+    continuous motion on a dense 1 kHz sample.
+    """
+    traj = res.trajectory
+    if traj is None:
+        return "no trajectory"
+    F = evaluate_fos(fos, traj.t, traj.q, traj.qd, traj.qdd)
+    if F.min() < threshold:
+        k, j = np.unravel_index(int(np.argmin(F)), F.shape)
+        return (f"re-evaluated FOS {F[k, j]:.4g} < {threshold:g} at t = {traj.t[k]:.3f} s on "
+                f"edge {j + 1}")
+    try:
+        limits.check(traj.q, traj.qd, traj.qdd, rtol=_RTOL)
+    except JointLimitError as exc:
+        return f"output samples exceed the joint limits: {exc}"
+    if isinstance(res, RetimeResult) and res.profile is not None:
+        chk = check_limits(path, res.profile, limits, times=traj.t)
+        if not chk.passes(_RTOL):
+            return (f"the dense 1 kHz limit check exceeds a limit by a ratio "
+                    f"{chk.worst_ratio:.6g}")
+    return Trajectory(traj.t, traj.q, traj.qd, traj.qdd, readonly(F), limits)
