@@ -1,0 +1,572 @@
+"""Figures of the evaluation report, drawn from plain arrays and dicts.
+
+Every function validates its input before drawing, writes one PNG (dpi 120) atomically
+to ``out`` with :func:`fosplan.core.io.atomic_write` (an existing file is replaced only
+once the new one is complete), closes its figure even when writing fails, and returns
+``out``. Matplotlib is imported lazily with the Agg backend.
+"""
+
+from __future__ import annotations
+
+import logging
+import numbers
+import os
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from fosplan.core.io import atomic_write
+from fosplan.errors import ShapeError, ValidationError
+from fosplan.evaluation.plots import _pyplot
+
+__all__ = [
+    "plot_curvature_amplitude",
+    "plot_fos_profile",
+    "plot_joint_speeds",
+    "plot_transport_times",
+    "transport_time_summary",
+]
+
+logger = logging.getLogger(__name__)
+
+N_EDGES: Final = 4
+N_JOINTS: Final = 7
+DPI: Final = 120
+GRID_ALPHA: Final = 0.3
+#: Keys every row of :func:`plot_transport_times` must carry (``oracle_s`` is optional).
+TRANSPORT_KEYS: Final = ("task", "package", "fast_s", "conservative_s", "optimized_s")
+_TIME_KEYS: Final = ("fast_s", "conservative_s", "optimized_s", "oracle_s")
+
+
+# ---------------------------------------------------------------------------- validation
+def _check_out(out: str | os.PathLike[str]) -> Path:
+    """``out`` as a Path; a ``.png`` name in an existing directory."""
+    path = Path(out)
+    if path.suffix.lower() != ".png":
+        raise ValidationError(f"out = {str(path)!r} must name a PNG file (suffix '.png'), "
+                              f"got suffix {path.suffix!r}")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"out = {str(path)!r}: directory {str(path.parent)!r} "
+                                "does not exist")
+    return path
+
+
+def _float_array(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float64 array; a ValidationError naming ``name`` if it is not numeric."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{name} = {value!r:.60} is not a numeric array: {exc}") from exc
+
+
+def _time_axis(name: str, t: Any) -> np.ndarray:
+    """``t`` as a finite, non-decreasing float array of shape (T,) with T >= 1."""
+    arr = _float_array(name, t)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ShapeError.expected(name, arr.shape, "(T,) with T >= 1")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValidationError(f"{name}[{bad}] = {arr[bad]} s is not finite")
+    back = np.flatnonzero(np.diff(arr) < 0)
+    if back.size:
+        i = int(back[0])
+        raise ValidationError(f"{name} must be non-decreasing, but {name}[{i + 1}] = "
+                              f"{arr[i + 1]:g} s < {name}[{i}] = {arr[i]:g} s")
+    return arr
+
+
+def _per_time(name: str, value: Any, n_rows: int, n_cols: int, *, unit: str,
+              allow_nan: bool) -> np.ndarray:
+    """``value`` as a float array of shape (n_rows, n_cols); NaN only if ``allow_nan``."""
+    arr = _float_array(name, value)
+    if arr.shape != (n_rows, n_cols):
+        raise ShapeError.expected(name, arr.shape, f"({n_rows}, {n_cols}) = (T, {n_cols}) "
+                                                   "matching the time axis")
+    bad = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
+    if np.any(bad):
+        i, j = (int(k) for k in np.argwhere(bad)[0])
+        what = "finite or NaN (a gap)" if allow_nan else "finite"
+        u = f" {unit}" if unit else ""
+        raise ValidationError(f"{name}[{i}, {j}] = {arr[i, j]}{u} must be {what}")
+    return arr
+
+
+def _real(name: str, value: Any) -> float:
+    """``value`` as a finite float (bools are refused)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValidationError(f"{name} = {value!r} must be a real number")
+    x = float(value)
+    if not np.isfinite(x):
+        raise ValidationError(f"{name} = {x} must be finite")
+    return x
+
+
+def _save(fig: Any, plt: Any, out: Path) -> Path:
+    """Write ``fig`` as PNG atomically to ``out`` and close it, also on failure."""
+    try:
+        with atomic_write(out, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=DPI)
+    finally:
+        plt.close(fig)
+    logger.debug("figure written to %s", out)
+    return out
+
+
+def _task_label(task: str) -> str:
+    """``tau3`` -> ``τ3`` for axis labels; other names unchanged."""
+    return re.sub(r"^tau(\d+)$", r"τ\1", task)
+
+
+# ---------------------------------------------------------------------------- FOS
+def plot_fos_profile(
+    t: np.ndarray,
+    fos: np.ndarray,
+    threshold: float,
+    out: Path,
+    *,
+    title: str = "",
+    std: np.ndarray | None = None,
+    lower: np.ndarray | None = None,
+) -> Path:
+    """Predicted Factor of Safety per package edge over a trajectory.
+
+    The four edges are drawn as lines, the threshold as a dashed horizontal line with
+    the region below it shaded light red, and the smallest FOS of ``fos`` is marked
+    with a dot and annotated ("min 1.083 at 0.42 s, edge 2").
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Waypoint times, s; finite and non-decreasing.
+    fos : ndarray, shape (T, 4)
+        FOS per waypoint and edge (dimensionless); NaN marks a gap (the line breaks).
+        At least one value must be finite.
+    threshold : float
+        FOS threshold (dimensionless), finite and > 0.
+    out : Path
+        Destination ``.png``; its directory must exist.
+    title : str, optional
+        Figure title; a default one is used when empty.
+    std : ndarray, shape (T, 4), optional
+        Predictive standard deviation of the FOS, >= 0 (NaN allowed); drawn as a light
+        band ``fos ± std`` per edge.
+    lower : ndarray, shape (T, 4), optional
+        Lower confidence bound of the FOS (NaN allowed); drawn dotted per edge.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValidationError
+        If a value is infinite, ``t`` decreases, ``std`` is negative, ``threshold`` is
+        not a positive finite number, ``fos`` is all NaN or ``out`` is not a ``.png``.
+    """
+    out = _check_out(out)
+    tt = _time_axis("t", t)
+    n = tt.size
+    f = _per_time("fos", fos, n, N_EDGES, unit="", allow_nan=True)
+    if not np.any(np.isfinite(f)):
+        raise ValidationError(f"fos (shape {f.shape}) has no finite value")
+    thr = _real("threshold", threshold)
+    if thr <= 0:
+        raise ValidationError.out_of_range("threshold", thr, lower=0.0)
+    s = None if std is None else _per_time("std", std, n, N_EDGES, unit="", allow_nan=True)
+    if s is not None and np.any(s < 0):
+        i, j = (int(k) for k in np.argwhere(s < 0)[0])
+        raise ValidationError(f"std[{i}, {j}] = {s[i, j]:g} must be >= 0")
+    lo = None if lower is None else _per_time("lower", lower, n, N_EDGES, unit="",
+                                              allow_nan=True)
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
+    for j in range(N_EDGES):
+        color = f"C{j}"
+        ax.plot(tt, f[:, j], color=color, lw=1.2, label=f"edge {j + 1}")
+        if s is not None:
+            ax.fill_between(tt, f[:, j] - s[:, j], f[:, j] + s[:, j], color=color,
+                            alpha=0.15, lw=0, label="±1 s.d." if j == 0 else None)
+        if lo is not None:
+            ax.plot(tt, lo[:, j], color=color, ls=":", lw=1.1,
+                    label="lower bound" if j == 0 else None)
+    # y range: data, band, bound and threshold, 5 % margin; the shading then fills
+    # everything from the bottom of the axes up to the threshold.
+    shown = [f, np.array([thr])]
+    if s is not None:
+        shown += [f - s, f + s]
+    if lo is not None:
+        shown.append(lo)
+    finite = np.concatenate([a[np.isfinite(a)] for a in shown])
+    ymin, ymax = float(finite.min()), float(finite.max())
+    pad = 0.05 * (ymax - ymin) if ymax > ymin else 0.05 * max(abs(ymax), 1.0)
+    ax.set_ylim(ymin - pad, ymax + pad)
+    ax.axhspan(ymin - pad, thr, color="red", alpha=0.08, lw=0, zorder=0,
+               label="below threshold")
+    ax.axhline(thr, color="k", ls="--", lw=1.0, label=f"threshold {thr:g}")
+
+    i, j = np.unravel_index(int(np.nanargmin(f)), f.shape)
+    fmin, tmin = float(f[i, j]), float(tt[i])
+    ax.plot([tmin], [fmin], "o", color=f"C{j}", ms=6, mec="k", zorder=5)
+    ax.annotate(f"min {fmin:.3f} at {tmin:.2f} s, edge {j + 1}", xy=(tmin, fmin),
+                xytext=(12, 12), textcoords="offset points", fontsize=9,
+                arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.8},
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.6", "alpha": 0.9})
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("factor of safety (–)")
+    ax.set_title(title or "Predicted factor of safety per edge")
+    ax.grid(alpha=GRID_ALPHA)
+    fig.legend(ncol=4, fontsize=8, loc="outside lower center")
+    return _save(fig, plt, out)
+
+
+# ---------------------------------------------------------------------------- curvature
+def plot_curvature_amplitude(
+    t: np.ndarray,
+    theta: np.ndarray,
+    theta_static: np.ndarray,
+    amplitude: np.ndarray,
+    out: Path,
+    *,
+    title: str = "",
+) -> Path:
+    """Static and dynamic edge curvature (top) and oscillation envelope (bottom).
+
+    Two stacked panels share the time axis; each edge keeps one colour in both. NaN
+    values are gaps: the lines break there.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Times, s; finite and non-decreasing.
+    theta : ndarray, shape (T, 4)
+        Dynamic edge curvature θ̂ per edge, rad (solid); NaN allowed.
+    theta_static : ndarray, shape (T, 4)
+        Static edge curvature θ^s per edge, rad (dashed); NaN allowed.
+    amplitude : ndarray, shape (T, 4)
+        Oscillation envelope A per edge, rad; NaN allowed.
+    out : Path
+        Destination ``.png``; its directory must exist.
+    title : str, optional
+        Figure title; a default one is used when empty.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValidationError
+        If a value is infinite, ``t`` decreases or ``out`` is not a ``.png``.
+    """
+    out = _check_out(out)
+    tt = _time_axis("t", t)
+    n = tt.size
+    th = _per_time("theta", theta, n, N_EDGES, unit="rad", allow_nan=True)
+    ts = _per_time("theta_static", theta_static, n, N_EDGES, unit="rad", allow_nan=True)
+    amp = _per_time("amplitude", amplitude, n, N_EDGES, unit="rad", allow_nan=True)
+
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), layout="constrained",
+                                   gridspec_kw={"height_ratios": [1.6, 1]})
+    for j in range(N_EDGES):
+        color = f"C{j}"
+        ax1.plot(tt, ts[:, j], color=color, ls="--", lw=1.0, label=rf"$\theta^s$, edge {j + 1}")
+        ax1.plot(tt, th[:, j], color=color, ls="-", lw=1.1, label=rf"$\hat\theta$, edge {j + 1}")
+        ax2.plot(tt, amp[:, j], color=color, lw=1.1, label=f"edge {j + 1}")
+    ax1.set_ylabel("edge curvature (rad)")
+    ax1.set_title(title or r"Static $\theta^s$ (dashed) and dynamic $\hat\theta$ (solid) "
+                  "edge curvature")
+    ax1.legend(ncol=4, fontsize=7, loc="best")
+    ax1.grid(alpha=GRID_ALPHA)
+    ax2.set_ylabel("envelope A (rad)")
+    ax2.set_xlabel("time (s)")
+    ax2.legend(ncol=4, fontsize=8, loc="best")
+    ax2.grid(alpha=GRID_ALPHA)
+    return _save(fig, plt, out)
+
+
+# ---------------------------------------------------------------------------- joints
+def plot_joint_speeds(
+    profiles: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    limits_rad_s: np.ndarray,
+    out: Path,
+    *,
+    title: str = "",
+) -> Path:
+    """Absolute joint speeds of several trajectories against the velocity limits.
+
+    One panel per joint (4 x 2 grid, the eighth cell holds the legend) shows
+    ``|qd_j|`` in deg/s over time for every profile and the joint's limit dashed.
+
+    Parameters
+    ----------
+    profiles : dict of str to (ndarray, shape (T,), ndarray, shape (T, 7))
+        Per trajectory name (for example ``"fast"``, ``"conservative"``,
+        ``"optimized"``): times, s (finite, non-decreasing), and joint velocities,
+        rad/s (finite). T may differ between profiles. At least one profile.
+    limits_rad_s : ndarray, shape (7,)
+        Joint velocity limits, rad/s, finite and > 0.
+    out : Path
+        Destination ``.png``; its directory must exist.
+    title : str, optional
+        Figure title; a default one is used when empty.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValidationError
+        If ``profiles`` is empty or malformed, a value is not finite, a time axis
+        decreases, a limit is not > 0 or ``out`` is not a ``.png``.
+    """
+    out = _check_out(out)
+    if not isinstance(profiles, Mapping) or not profiles:
+        raise ValidationError(f"profiles = {profiles!r} must be a non-empty dict of "
+                              "name -> (t, qd)")
+    data: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name, value in profiles.items():
+        if not isinstance(name, str) or not name:
+            raise ValidationError(f"profiles key {name!r} must be a non-empty str")
+        if not isinstance(value, Sequence) or len(value) != 2:
+            raise ValidationError(f"profiles[{name!r}] must be a pair (t, qd), got "
+                                  f"{type(value).__name__}")
+        tt = _time_axis(f"profiles[{name!r}] t", value[0])
+        qd = _per_time(f"profiles[{name!r}] qd", value[1], tt.size, N_JOINTS, unit="rad/s",
+                       allow_nan=False)
+        data[name] = (tt, qd)
+    lim = _float_array("limits_rad_s", limits_rad_s)
+    if lim.shape != (N_JOINTS,):
+        raise ShapeError.expected("limits_rad_s", lim.shape, f"({N_JOINTS},)")
+    bad = np.flatnonzero(~np.isfinite(lim) | (lim <= 0))
+    if bad.size:
+        k = int(bad[0])
+        raise ValidationError(f"limits_rad_s[{k}] = {lim[k]} rad/s must be finite and > 0")
+    lim_deg = np.degrees(lim)
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 2, sharex=True, figsize=(10, 9), layout="constrained")
+    cells = axes.ravel()
+    handles: list[Any] = []
+    for k in range(N_JOINTS):
+        ax = cells[k]
+        top = lim_deg[k]
+        for c, (name, (tt, qd)) in enumerate(data.items()):
+            speed = np.degrees(np.abs(qd[:, k]))
+            top = max(top, float(speed.max()))  # a violation stays visible
+            (line,) = ax.plot(tt, speed, color=f"C{c}", lw=1.0, label=name)
+            if k == 0:
+                handles.append(line)
+        limit = ax.axhline(lim_deg[k], color="k", ls="--", lw=1.0,
+                           label="velocity limit")
+        if k == 0:
+            handles.append(limit)
+        ax.set_title(f"joint {k + 1} (limit {lim_deg[k]:.0f} deg/s)", fontsize=9)
+        ax.set_ylabel(rf"$|\dot q_{k + 1}|$ (deg/s)")
+        ax.set_ylim(0, 1.08 * top)
+        ax.grid(alpha=GRID_ALPHA)
+    legend_cell = cells[N_JOINTS]
+    legend_cell.axis("off")
+    legend_cell.legend(handles=handles, loc="center", fontsize=9, title="trajectory")
+    # the legend cell shares x but draws no axis: label the lowest drawn panel instead
+    cells[N_JOINTS - 1].set_xlabel("time (s)")
+    cells[N_JOINTS - 2].set_xlabel("time (s)")
+    cells[N_JOINTS - 2].xaxis.set_tick_params(labelbottom=True)
+    fig.suptitle(title or "Absolute joint speed per joint against the velocity limit")
+    return _save(fig, plt, out)
+
+
+# ---------------------------------------------------------------------------- Table V
+def _row_time(rows_index: int, row: Mapping[str, Any], key: str) -> float | None:
+    value = row.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValidationError(f"rows[{rows_index}][{key!r}] = {value!r} must be a time in s "
+                              "or None")
+    x = float(value)
+    if not np.isfinite(x) or x <= 0:
+        raise ValidationError(f"rows[{rows_index}][{key!r}] = {x:g} s must be finite and > 0 "
+                              "(or None when missing)")
+    return x
+
+
+def _first(values: list[float | None], task: str, key: str) -> float | None:
+    """First non-None value; a logged warning if the packages of one task disagree."""
+    present = [v for v in values if v is not None]
+    if not present:
+        return None
+    if any(v != present[0] for v in present):
+        logger.warning("task %s: %s differs between packages (%s); using the first, %g s",
+                       task, key, sorted(set(present)), present[0])
+    return present[0]
+
+
+def transport_time_summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per-task summary of Table V rows: what :func:`plot_transport_times` draws.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        One row per (task, package) with ``"task"`` (str), ``"package"`` (str) and the
+        transport times ``"fast_s"``, ``"conservative_s"``, ``"optimized_s"`` and,
+        optionally, ``"oracle_s"``, s (a positive float, or None when missing).
+
+    Returns
+    -------
+    dict of str to dict
+        Per task, in order of first appearance, with float values in s or None:
+        ``fast`` and ``conservative`` (the first non-None value of the task's rows: they
+        are per-task quantities), ``optimized_mean``, ``optimized_min``,
+        ``optimized_max``, ``oracle_mean``, ``oracle_min``, ``oracle_max`` (over the
+        packages whose value is present), and ``improvement_percent``,
+        ``100 (conservative - optimized_mean) / conservative``. Because conservative is
+        common to the task this equals the mean over packages of the per-package
+        improvement (as in :func:`fosplan.evaluation.table5.table_five`); it is None if
+        either time is missing. Positive means optimized is faster.
+
+    Raises
+    ------
+    ValidationError
+        If ``rows`` is empty, a row lacks a required key, ``task`` or ``package`` is not
+        a non-empty str, or a time is not a positive finite number or None.
+    """
+    if isinstance(rows, Mapping | str) or not isinstance(rows, Sequence) or not rows:
+        raise ValidationError(f"rows must be a non-empty list of dicts, got "
+                              f"{type(rows).__name__} {rows!r:.60}")
+    grouped: dict[str, dict[str, list[float | None]]] = {}
+    for i, row in enumerate(rows):
+        if not isinstance(row, Mapping):
+            raise ValidationError(f"rows[{i}] = {row!r} must be a dict")
+        missing = [k for k in TRANSPORT_KEYS if k not in row]
+        if missing:
+            raise ValidationError(f"rows[{i}] lacks the key(s) {missing}; required: "
+                                  f"{list(TRANSPORT_KEYS)}, optional: ['oracle_s']")
+        for key in ("task", "package"):
+            if not isinstance(row[key], str) or not row[key]:
+                raise ValidationError(f"rows[{i}][{key!r}] = {row[key]!r} must be a "
+                                      "non-empty str")
+        g = grouped.setdefault(row["task"], {k: [] for k in _TIME_KEYS})
+        for key in _TIME_KEYS:
+            g[key].append(_row_time(i, row, key))
+
+    def stats(values: list[float | None]) -> tuple[float | None, ...]:
+        v = [x for x in values if x is not None]
+        if not v:
+            return None, None, None
+        return float(np.mean(v)), float(min(v)), float(max(v))
+
+    summary: dict[str, dict[str, Any]] = {}
+    for task, g in grouped.items():
+        fast = _first(g["fast_s"], task, "fast_s")
+        cons = _first(g["conservative_s"], task, "conservative_s")
+        opt_mean, opt_min, opt_max = stats(g["optimized_s"])
+        orc_mean, orc_min, orc_max = stats(g["oracle_s"])
+        improvement = (100.0 * (cons - opt_mean) / cons
+                       if cons is not None and opt_mean is not None else None)
+        summary[task] = {"fast": fast, "conservative": cons, "optimized_mean": opt_mean,
+                         "optimized_min": opt_min, "optimized_max": opt_max,
+                         "oracle_mean": orc_mean, "oracle_min": orc_min,
+                         "oracle_max": orc_max, "improvement_percent": improvement}
+    return summary
+
+
+def _improvement_label(percent: float) -> str:
+    """Annotation text of an improvement: ``"21.9 % faster"`` or ``"3.0 % slower"``."""
+    return f"{percent:.1f} % faster" if percent >= 0 else f"{-percent:.1f} % slower"
+
+
+def plot_transport_times(
+    rows: Sequence[Mapping[str, Any]],
+    out: Path,
+    *,
+    title: str = "",
+) -> Path:
+    """Grouped bars of the transport times per task (Table V).
+
+    Per task: fast, conservative, the mean over packages of optimized and, if any row
+    has one, of oracle, the latter two with error bars from the minimum to the maximum
+    over packages. The improvement of optimized over conservative (see
+    :func:`transport_time_summary`) is written above each group. A missing (None) time
+    is a missing bar.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Rows as described in :func:`transport_time_summary`; times in s.
+    out : Path
+        Destination ``.png``; its directory must exist.
+    title : str, optional
+        Figure title; a default one is used when empty.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValidationError
+        If ``rows`` is malformed (see :func:`transport_time_summary`) or ``out`` is not
+        a ``.png``.
+    """
+    out = _check_out(out)
+    summary = transport_time_summary(rows)
+    tasks = list(summary)
+    series = [("fast", "fast", None, None, "C3"),
+              ("conservative", "conservative", None, None, "C0"),
+              ("optimized_mean", "optimized (mean over packages)", "optimized_min",
+               "optimized_max", "C2")]
+    if any(s["oracle_mean"] is not None for s in summary.values()):
+        series.append(("oracle_mean", "oracle (mean over packages)", "oracle_min",
+                       "oracle_max", "0.55"))
+    width = 0.8 / len(series)
+    x = np.arange(len(tasks), dtype=np.float64)
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.5 * len(tasks) + 2.0), 5), layout="constrained")
+    tops = np.zeros(len(tasks))
+    for k, (key, label, kmin, kmax, color) in enumerate(series):
+        idx = [i for i, task in enumerate(tasks) if summary[task][key] is not None]
+        if not idx:
+            continue
+        xs = x[idx] + (k - (len(series) - 1) / 2) * width
+        h = np.array([summary[tasks[i]][key] for i in idx])
+        yerr = None
+        if kmin is not None:
+            lo = np.array([summary[tasks[i]][kmin] for i in idx])
+            hi = np.array([summary[tasks[i]][kmax] for i in idx])
+            yerr = np.vstack([h - lo, hi - h])
+            tops[idx] = np.maximum(tops[idx], hi)
+        tops[idx] = np.maximum(tops[idx], h)
+        ax.bar(xs, h, width=width, color=color, label=label, yerr=yerr, capsize=3,
+               error_kw={"lw": 0.9})
+    ymax = float(tops.max()) if tops.max() > 0 else 1.0
+    for i, task in enumerate(tasks):
+        imp = summary[task]["improvement_percent"]
+        if imp is not None:
+            ax.text(x[i], tops[i] + 0.03 * ymax, _improvement_label(imp), ha="center",
+                    va="bottom", fontsize=8)
+    ax.set_ylim(0, 1.12 * ymax)
+    ax.set_xticks(x, [_task_label(task) for task in tasks])
+    ax.set_xlabel("task (path)")
+    ax.set_ylabel("transport time (s)")
+    ax.set_title(title or "Transport time per task; text: optimized vs conservative")
+    ax.grid(alpha=GRID_ALPHA, axis="y")
+    ax.set_axisbelow(True)
+    fig.legend(fontsize=8, loc="outside lower center", ncol=2)
+    return _save(fig, plt, out)
