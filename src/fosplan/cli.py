@@ -484,10 +484,11 @@ def evaluate(
     out: Annotated[Path, typer.Option(help="Folder for evaluation.json and report.md.")],
     seed: Annotated[int, typer.Option(help="Seeds the evaluation campaign and executions; "
                                            "use another than the training seed.")] = 1,
-    repeats: Annotated[int, typer.Option(help="Executions per trajectory (Table IV).")] = 10,
+    repeats: Annotated[int, typer.Option(help="Executions per trajectory (Tables IV-V).")] = 10,
+    quick: Annotated[bool, typer.Option(help="Reduced tables for a first look.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
 ) -> None:
-    """Regenerate the evaluation tables (III, IV, conservative mode) for a trained model."""
+    """Regenerate every table (III-VI) and figure of the report for a trained model."""
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
     from fosplan.evaluation.report import evaluate_model
@@ -498,7 +499,7 @@ def evaluate(
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       transient=True, console=_stderr_console()) as bar:
             task = bar.add_task("loading the model", total=None)
-            res = evaluate_model(model, out, seed=seed, repeats=repeats,
+            res = evaluate_model(model, out, seed=seed, repeats=repeats, quick=quick,
                                  stage=lambda name: bar.update(task, description=name))
     except (FosplanError, ValueError, OSError) as exc:
         raise _fail(exc) from None
@@ -651,13 +652,15 @@ def demo(
     out: Annotated[Path, typer.Option(help="Folder for report.md, figures and files.")] = Path(
         "demo-output"
     ),
-    quick: Annotated[bool, typer.Option(help="Fit Model 1 on two runs instead of all.")] = False,
+    quick: Annotated[bool, typer.Option(
+        help="Use the embedded model and reduced tables (under a minute).")] = False,
     mocap_dir: Annotated[
         Path | None, typer.Option(help="Real MoCap recordings; found beside the repo if omitted.")
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    seed: Annotated[int, typer.Option(help="Training seed; the evaluation uses seed + 1.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
 ) -> None:
-    """Run the end-to-end demo on the embedded defaults and write OUT/report.md."""
+    """Simulate, train, plan τ1-τ6 for P11-P19, execute, and report Tables II-VI."""
     import time
 
     from rich.console import Console
@@ -666,11 +669,10 @@ def demo(
 
     console = Console(stderr=True)
     console.print(
-        "[bold]fosplan demo[/bold]: the most complete path built so far: robot kinematics "
-        "and a full-speed transport, executed on the virtual cell with P11-P19, curvature "
-        "from real MoCap markers and Model 1. Models 2-3 and the FOS planner are not built "
-        "yet."
-    )
+        "[bold]fosplan demo[/bold]: " + (
+            "quick run on the embedded model (reduced tables)" if quick else
+            "the training campaign on the virtual cell, Models 1-3 trained from it, then "
+            "τ1-τ6 planned for P11-P19 and executed; every table next to the paper's"))
     t_start = time.perf_counter()
     with console.status("starting") as status:
 
@@ -679,28 +681,13 @@ def demo(
             status.update(name)
 
         try:
-            res = run_demo(out, quick=quick, mocap_dir=mocap_dir, stage=stage)
-        except FosplanError as exc:
+            res = run_demo(out, quick=quick, mocap_dir=mocap_dir, seed=seed, stage=stage)
+        except (FosplanError, OSError) as exc:
             raise _fail(exc) from None
     if as_json:
-        typer.echo(json.dumps({"figures": res.figures, "files": [str(f) for f in res.files],
-                               "skipped": res.skipped}, indent=2))
+        typer.echo(json.dumps(res.figures, indent=2, default=float))
         return
-    tr = res.figures["transport"]
-    typer.echo(f"transport: {tr['duration_s']:.3f} s, peak TCP speed "
-               f"{tr['peak_tcp_speed_m_s']:.2f} m/s, peak TCP acceleration "
-               f"{tr['peak_tcp_acceleration_m_s2']:.2f} m/s^2")
-    tb = res.figures["testbed"]["rows"]
-    typer.echo("virtual cell, drops at full speed / half limits: " + ", ".join(
-        f"{r['package']} {r['drops_full_speed']}/{r['drops_half_limits']}" for r in tb)
-        + f" (of {tb[0]['repeats']})")
-    if "model1" in res.figures:
-        m = res.figures["model1"]
-        typer.echo(f"Model 1 on {m['runs']} real runs: κ = {m['kappa']:.4f} (tool-referenced), "
-                   f"{m['kappa_world_referenced']:.4f} world-referenced (paper "
-                   f"{m['paper']['kappa']}), RMSE {m['rmse_rad']:.4f} rad")
-    for s in res.skipped:
-        typer.echo(f"skipped: {s}")
+    typer.echo((out / "report.md").read_text())
     typer.echo(f"report: {out / 'report.md'} ({time.perf_counter() - t_start:.1f} s)")
 
 

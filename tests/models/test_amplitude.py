@@ -261,3 +261,14 @@ def test_artifact_round_trip_gives_identical_predictions() -> None:
     bad = dict(params, feature_names=[*params["feature_names"][:-1], "bogus"])
     with pytest.raises(ArtifactError, match="differs"):
         AmplitudeModel.from_artifact(bad, arrays)
+
+
+def test_clipped_prediction_stays_in_the_training_range() -> None:
+    x, u, a, _ = _known_system()
+    model = AmplitudeModel(threshold=0.02, alpha=1e-8).fit(x, u, a)
+    assert model.amplitude_max_ == pytest.approx(np.max(a))
+    far_x, far_u = x[:50] * 10, u[:50] * 10   # far outside the training inputs
+    raw = model.predict(far_x, far_u)
+    clipped = model.predict_clipped(far_x, far_u)
+    assert raw.max() > model.amplitude_max_ or raw.min() < 0   # the polynomial extrapolates
+    np.testing.assert_array_equal(clipped, np.clip(raw, 0, model.amplitude_max_))

@@ -4,12 +4,13 @@ For every path τ1-τ6 and package P11-P19:
 
 * **fast**: the TOPP-RA time-optimal trajectory at the robot's limits;
 * **conservative** (per path): the largest uniform scaling of every joint velocity and
-  acceleration limit at which none of P11-P19 drops in ``repeats`` executions each;
+  acceleration limit (of 1.0, 0.95, ... 0.1) at which none of P11-P19 drops in
+  ``repeats`` executions each;
 * **optimized** (per package and path): the FOS-constrained plan for that package's
   observation, executed ``repeats`` times;
-* **oracle** (per package and path): the fastest uniform scaling that the testbed shows
-  safe in ``repeats`` executions, i.e. what a planner with perfect knowledge of the
-  package could reach by scaling alone.
+* **oracle** (per package and path): the largest uniform scaling at which the testbed
+  shows no drop in ``repeats`` executions, i.e. what a planner with perfect knowledge
+  of the package could reach by scaling alone.
 
 Each of the ``repeats`` executions of a package uses its own pickup (fresh packing,
 cloud and mass estimate, seeded by package and repeat), the same pickups for every
@@ -85,20 +86,28 @@ def table_five(
             raise RuntimeError(f"{task}: {jp.reason}")
         path = jp.path
         fast = time_optimal(path, robot.limits).trajectory
-        scaled = {f: uniform(path, robot.limits, f).trajectory for f in FACTORS}
-        # drops per (package, factor): one batch per package over every factor
-        drops: dict[str, dict[float, int]] = {}
-        for p in packages:
-            pk = picks[p] * len(FACTORS)
-            trajs = [scaled[f] for f in FACTORS for _ in range(repeats)]
-            d = _run(cell, pk, trajs, seed, f"{task}:{p}:scaled").reshape(len(FACTORS), repeats)
-            drops[p] = {f: int(d[i].sum()) for i, f in enumerate(FACTORS)}
-        # conservative: the largest factor with no drop of any package at it or below
+        scaled: dict[float, Trajectory] = {}
+        # Descend the factors; at each, execute the packages that still need it. A
+        # package's oracle is the first (largest) factor where it never drops; the
+        # path's conservative factor is the first where none of the packages drops.
+        drops: dict[str, dict[float, int]] = {p: {} for p in packages}
+        oracle: dict[str, float | None] = {p: None for p in packages}
         conservative = None
         for f in FACTORS:
-            if all(drops[p][g] == 0 for p in packages for g in FACTORS if g <= f):
-                conservative = f
+            need = [p for p in packages if oracle[p] is None or conservative is None]
+            if not need:
                 break
+            scaled[f] = uniform(path, robot.limits, f).trajectory
+            pk = [x for p in need for x in picks[p]]
+            d = _run(cell, pk, [scaled[f]] * len(pk), seed, f"{task}:{f}").reshape(
+                len(need), repeats)
+            for p, row_d in zip(need, d, strict=True):
+                drops[p][f] = int(row_d.sum())
+                if oracle[p] is None and drops[p][f] == 0:
+                    oracle[p] = f
+            if conservative is None and all(drops[p].get(f, 0) == 0 for p in packages) \
+                    and len(need) == len(packages):
+                conservative = f
         progress(f"{task}: optimized plans")
         for p in packages:
             state = PackageState.from_observation(picks[p][0].observation)
@@ -118,11 +127,10 @@ def table_five(
                 row.update(optimized_s=res.trajectory.duration, optimized_drops=int(d.sum()))
             else:
                 row.update(optimized_s=None, optimized_drops=None)
-            safe = [f for f in FACTORS if all(drops[p][g] == 0 for g in FACTORS if g <= f)]
-            oracle = safe[0] if safe else None
-            row["oracle_s"] = scaled[oracle].duration if oracle else None
-            row["oracle_factor"] = oracle
-            row["fast_drops"] = drops[p][1.0]
+            o = oracle[p]
+            row["oracle_s"] = scaled[o].duration if o else None
+            row["oracle_factor"] = o
+            row["fast_drops"] = drops[p].get(1.0)
             rows.append(row)
         per_task[task] = {"fast_s": fast.duration, "conservative_factor": conservative,
                           "conservative_s": scaled[conservative].duration if conservative

@@ -424,6 +424,10 @@ class AmplitudeModel:
         Rows used in the final fit.
     rmse_ : float
         Training root-mean-square error, rad.
+    amplitude_max_ : float
+        Largest envelope among the training rows, rad: the polynomial library
+        extrapolates without bound outside the training motions, so
+        :meth:`predict_clipped` limits predictions to [0, amplitude_max_].
     """
 
     def __init__(
@@ -745,6 +749,7 @@ class AmplitudeModel:
         self.active_terms_ = [n for n, c in zip(self.feature_names_, self.coef_, strict=True)
                               if c != 0]
         self.n_samples_ = int(a.size)
+        self.amplitude_max_ = float(np.max(a))
         self.rmse_ = float(np.sqrt(np.mean((theta @ self.coef_ - a) ** 2)))
         self._compile_active(names, z[: min(64, z.shape[0])])
         if not self.active_terms_:
@@ -773,6 +778,7 @@ class AmplitudeModel:
                   "n_features_x": self.n_features_x_, "n_features_u": self.n_features_u_,
                   "feature_names": list(self.feature_names_), "threshold": self.threshold_,
                   "rmse_rad": self.rmse_, "n_samples": self.n_samples_,
+                  "amplitude_max_rad": self.amplitude_max_,
                   "validation_mse": (None if self.validation_mse_ is None else
                                      [[k, v] for k, v in self.validation_mse_.items()])}
         return params, {"coef": np.asarray(self.coef_, dtype=np.float64),
@@ -817,6 +823,7 @@ class AmplitudeModel:
         model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
         model.threshold_ = float(params["threshold"])
         model.rmse_ = float(params["rmse_rad"])
+        model.amplitude_max_ = float(params["amplitude_max_rad"])
         model.n_samples_ = int(params["n_samples"])
         vm = params.get("validation_mse")
         model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in vm}
@@ -867,6 +874,16 @@ class AmplitudeModel:
         if not self._active_compiled_:
             return self._theta(z) @ self.coef_
         return self._active_theta(z) @ self._active_coef_
+
+    def predict_clipped(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """:meth:`predict` limited to the envelopes seen in training, [0, amplitude_max_], rad.
+
+        An envelope is >= 0 by definition; above the largest training envelope the
+        polynomial terms extrapolate (on motions unlike any in training they can predict
+        several radians), and the largest value ever measured is the most the data
+        support.
+        """
+        return np.clip(self.predict(X, U), 0.0, self.amplitude_max_)
 
     def score(self, X: np.ndarray, U: np.ndarray, A: np.ndarray) -> float:
         """Root-mean-square error of :meth:`predict` against ``A`` on its finite rows, rad."""

@@ -8,7 +8,9 @@ FOS of every sample and edge:
 2. Model 1: θ_j^s(t) = θ_j^s(0) + κ Δα_j(t), Δα_j the tilt of edge j since the first
    sample (the pickup orientation);
 3. Model 2: the envelope A_j(t) from X_j = [m, θ_j(0), l_j] and the TCP motion U(t)
-   (clipped at 0), and the dynamic curvature θ̂_j = θ_j^s + A_j;
+   (limited to [0, the largest training envelope]: the polynomial library
+   extrapolates without bound on motions unlike the training ones), and the dynamic
+   curvature θ̂_j = θ_j^s + A_j;
 4. loads (Eq. 9): L_l,j and L_a from the TCP acceleration and the mass estimate;
 5. Model 3: FOS_j(t) = GPR([θ̂_j, A_j, L_l,j, L_a]); in conservative mode its lower
    confidence bound mean − z·std.
@@ -238,8 +240,8 @@ def motion_features(
                          step_s=step_s)                                  # Eq. 4
     x = package_features(state.mass_kg, state.theta0, state.edge_distances_m)
     T = u.shape[0]
-    amp = amplitude.predict(np.repeat(x, T, axis=0), np.tile(u, (N_EDGES, 1)))
-    amp = np.maximum(amp.reshape(N_EDGES, T).T, 0.0)                      # Eq. 6, A >= 0
+    amp = amplitude.predict_clipped(np.repeat(x, T, axis=0), np.tile(u, (N_EDGES, 1)))
+    amp = amp.reshape(N_EDGES, T).T                           # Eq. 6, in [0, max training A]
     loads = package_loads(tcp, state.mass_kg, state.edge_directions)     # Eq. 9
     return waypoint_features(ths + amp, amp, loads.lateral, loads.axial), ths
 
