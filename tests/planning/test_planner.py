@@ -100,6 +100,19 @@ def test_lateral_model_at_rest_follows_the_tilt() -> None:
     assert fos.safe_load(THRESHOLD) == pytest.approx(3.0 * math.sqrt(1.5 / THRESHOLD - 1))
 
 
+def test_history_model_takes_the_running_maximum_over_its_window() -> None:
+    # The FOS at a sample uses the largest |a_TCP| of the samples in the last
+    # history_s seconds (both ends included), on uniform and on irregular times.
+    from fosplan.planning.fos import _causal_window_max
+
+    rng = np.random.default_rng(3)
+    for t in (np.arange(60) * 0.004, np.cumsum(rng.uniform(0.001, 0.01, 60))):
+        x = rng.normal(size=(t.shape[0], 2))
+        ref = np.array([x[(t >= ti - 0.03 - 1e-12) & (t <= ti)].max(axis=0) for ti in t])
+        np.testing.assert_array_equal(_causal_window_max(t, x, 0.03), ref)
+        np.testing.assert_array_equal(_causal_window_max(t, x, 0.0), x)
+
+
 @pytest.fixture(params=["acceleration", "acceleration-history", "lateral"], scope="module")
 def model(request: pytest.FixtureRequest, robot: Robot) -> FOSFunction:
     return {"acceleration": lambda: AccelerationFOS.with_safe_limit(robot, 2.5),
@@ -119,6 +132,7 @@ def test_fos_models_satisfy_the_protocol(model: FOSFunction, fast: dict) -> None
     zero = np.zeros_like(poses)
     still = model(np.array([0.0, 1.0, 2.0]), poses, zero, zero)
     np.testing.assert_allclose(rest_fos(model, poses), still, rtol=1e-12)
+    np.testing.assert_allclose(rest_fos(model, poses, batch=True), still, rtol=1e-12)
     np.testing.assert_allclose([model.at_rest(q) for q in poses], still, rtol=1e-12)
     assert float(getattr(model, "history_s", 0.0)) >= 0.0
 

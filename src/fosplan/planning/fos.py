@@ -183,15 +183,16 @@ def evaluate_fos(fos: FOSFunction, t: ArrayLike, q: ArrayLike, qd: ArrayLike,
     return np.array(out)
 
 
-def rest_fos(fos: FOSFunction, q: ArrayLike, q_reference: ArrayLike | None = None
-             ) -> np.ndarray:
+def rest_fos(fos: FOSFunction, q: ArrayLike, q_reference: ArrayLike | None = None, *,
+             batch: bool = False) -> np.ndarray:
     """FOS of the package held still in each of the poses ``q``.
 
     Uses ``fos.at_rest`` when the model has it (passing ``q_reference`` when the
-    method takes a second parameter); otherwise one call of ``fos`` on a stationary
-    trajectory: ``q_reference`` (if given) and then the poses, ``_REST_SPACING_S``
-    apart, with zero joint velocity and acceleration, so the TCP does not move at any
-    sample.
+    method takes a second parameter) and ``batch`` is False; otherwise one call of
+    ``fos`` on a stationary trajectory: ``q_reference`` (if given) and then the poses,
+    ``_REST_SPACING_S`` apart, with zero joint velocity and acceleration, so the TCP
+    does not move at any sample. ``batch=True`` is for many poses (one model call
+    instead of one ``at_rest`` call per pose).
 
     Parameters
     ----------
@@ -200,6 +201,8 @@ def rest_fos(fos: FOSFunction, q: ArrayLike, q_reference: ArrayLike | None = Non
         Poses, rad.
     q_reference : array_like, shape (n,), optional
         Pose the package was picked up in (the path start), rad.
+    batch : bool, default False
+        Evaluate the stationary trajectory even when the model has ``at_rest``.
 
     Returns
     -------
@@ -208,7 +211,7 @@ def rest_fos(fos: FOSFunction, q: ArrayLike, q_reference: ArrayLike | None = Non
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     ref = None if q_reference is None else np.asarray(q_reference, dtype=np.float64)
     at_rest = getattr(fos, "at_rest", None)
-    if callable(at_rest):
+    if callable(at_rest) and not batch:
         with_ref = ref is not None and _takes_two(at_rest)
         rows = []
         for k, qk in enumerate(q):
@@ -247,10 +250,15 @@ def _causal_window_max(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndar
     if window_s <= 0 or t.shape[0] < 2:
         return x.copy()
     first = np.searchsorted(t, t - window_s - 1e-12, side="left")
-    out = np.empty_like(x)
-    for i in range(t.shape[0]):
-        out[i] = x[first[i]: i + 1].max(axis=0)
-    return out
+    width = int((np.arange(t.shape[0]) - first).max()) + 1
+    # Pad the front with -inf and take the maximum over the last `width` samples,
+    # masking the ones older than the window (vectorised; O(T * width)).
+    pad = np.concatenate([np.full((width - 1, *x.shape[1:]), -np.inf), x])
+    win = np.lib.stride_tricks.sliding_window_view(pad, width, axis=0)  # (T, ..., width)
+    age = np.arange(width - 1, -1, -1)  # samples back from i, per window column
+    too_old = age[None, :] > (np.arange(t.shape[0]) - first)[:, None]  # (T, width)
+    mask = too_old.reshape((t.shape[0], *(1,) * (x.ndim - 1), width))
+    return np.where(mask, -np.inf, win).max(axis=-1)
 
 
 # ------------------------------------------------------------------ analytic models

@@ -12,9 +12,10 @@ Strategies of :func:`plan`:
 
 ``"optimized"`` (default)
     Step 3 with ``retime``; if that does not converge, ``sqp``. ``retime`` is the
-    default because, on the six shipped tasks with the analytic FOS of the tests, it
-    is within 1.5 % of the SQP's duration (and exact on a straight line) at 50-100
-    times less planning time (``docs/planning.md``, "FOS-constrained refinement").
+    default because, on the six shipped tasks with the analytic FOS of the tests, its
+    durations differ from the SQP's by at most 2.3 % either way (and are within the 4 ms
+    rounding of the exact optimum on a straight line) at 20-100 times less planning
+    time (``docs/planning.md``, "FOS-constrained refinement").
 ``"retime"``, ``"sqp"``
     Step 3 with that refinement only.
 ``"fast"``

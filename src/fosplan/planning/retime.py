@@ -26,15 +26,22 @@ cutting-plane method on TOPP-RA's stage LPs):
    (exactly: ``x = x_i + 2 u_i (s - s_i)`` inside the interval) and, approximately, on
    the neighbouring stages up to half-way to the next sample, so that a stage between
    two output samples is constrained too; with a model that looks back ``history_s``,
-   also on the stages of that window (scaled along their own ray).
+   also on the stages of that window (scaled along their own ray). On the first
+   iteration every sample is also probed at full acceleration and full braking,
+   ``(x, +-max|sdd|)``: the switching points of a bang-bang law move when it slows
+   down, and a stage that cruises now may brake in the next iterate. Cuts with nearly
+   parallel normals are merged per stage (the tightest kept, :class:`_Cuts`).
 3. Re-run TOPP-RA with all cuts so far, round to ``dt``, check the joint limits
    densely (1 kHz and every output sample, with the uniform slow-down of
    :func:`~fosplan.planning.timing.time_optimal` if a limit is exceeded between grid
    points), predict the FOS again. Stop when every sample and edge has ``F >= F*``.
 4. *Relaxation*: cuts placed on the way can be conservative (they were linearised far
-   from the boundary). Once feasible, the cuts are rebuilt from scratch at the feasible
-   trajectory (their roots now lie at or beyond it) and TOPP-RA re-run; the faster
-   trajectory is kept only if it is feasible too (``relax_rounds`` times).
+   from the boundary, or spread over a look-back window). While more than
+   ``relax_slack`` of the samples of the feasible law have no active constraint (no
+   joint near a limit, FOS clearly above the target), the cuts are rebuilt from scratch
+   at it (their roots now lie at or beyond it) and TOPP-RA re-run with a few
+   corrections; the faster law is kept only if it is feasible too (at most
+   ``relax_rounds`` times).
 
 Guarantee: a SUCCESS result's FOS is the model's prediction on the returned samples
 (not on the grid) and is >= ``threshold`` at every sample and edge; its joint velocity
@@ -335,7 +342,9 @@ class _Retimer:
                            c.get_discretization_type()) for c in base]
         s_rest = np.linspace(grid[0], grid[-1], _REST_POINTS)
         self.s_rest = s_rest
-        self.f_rest = rest_fos(fos, path(s_rest, 0), path(s_rest[:1], 0)[0])  # (R, 4)
+        # One model call for all poses (a stationary trajectory from the path start).
+        self.f_rest = rest_fos(fos, path(s_rest, 0), path(s_rest[:1], 0)[0],
+                               batch=True)  # (R, 4)
         self.evaluations += 1
 
     def slack_fraction(self, it: _Iterate, target: float) -> float:
@@ -590,9 +599,15 @@ def retime(
         Largest number of cut iterations (TOPP-RA solves) before giving up.
     relax_rounds : int, default 2
         Relaxation attempts once feasible (0: none).
-    cut_sectors : int, default 16
-        Angular sectors of the cut pruning: at most this many cuts per TOPP-RA stage,
-        the tightest of each normal direction.
+    relax_slack : float, default 0.05
+        Relax only while more than this fraction (in [0, 1]) of the samples has no
+        active constraint.
+    grid_points : int, optional
+        TOPP-RA grid points, uniform in ``s`` (>= 3). Default: the grid of ``initial``.
+    cut_sectors : int, default 2048
+        Angular sectors of the cut pruning: per TOPP-RA stage, of the cuts whose normals
+        fall in one sector only the tightest is kept (with many sectors only nearly
+        parallel cuts merge).
     check_rate_hz, rtol, max_repairs
         The dense limit check, as in :func:`time_optimal`.
 
@@ -606,12 +621,15 @@ def retime(
     ------
     ValidationError
         Bad settings, a broken FOS function (wrong shape, NaN), an ``initial`` that
-        failed or was computed with another ``dt`` grid than its samples.
+        did not succeed.
     """
     t_start = time.perf_counter()
     threshold = check_positive("threshold", threshold, unit="(FOS)")
     margin = check_positive("margin", margin, unit="(FOS)", strict=False)
     band = check_positive("band", band, unit="(FOS)", strict=False)
+    relax_slack = check_positive("relax_slack", relax_slack, unit="(fraction)", strict=False)
+    if relax_slack > 1.0:
+        raise ValidationError.out_of_range("relax_slack", relax_slack, lower=0.0, upper=1.0)
     for name, value, low in (("max_iterations", max_iterations, 1),
                              ("relax_rounds", relax_rounds, 0),
                              ("cut_sectors", cut_sectors, 4),

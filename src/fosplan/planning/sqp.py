@@ -22,8 +22,9 @@ Start at rest at the path start; the horizon ``N <= K`` is set by pinning the kn
 start, 1 from the horizon on), and the joints must stay within ``tube_rad`` of the
 geometric path at it: ``|q_i - q(sigma_i)| <= tube_rad`` per joint, linearised about
 the current ``sigma``. The robot may therefore re-time freely along the path and leave
-it by at most ``tube_rad`` (0.01 rad by default, a few millimetres at the TCP); via
-points and obstacle clearance of the task are kept. (Chosen over a pull towards the
+it by at most ``tube_rad`` per joint (0.01 rad by default: up to about 1 cm and 1-2 deg
+at the TCP on the shipped tasks); via points and the obstacle clearance of the task are
+kept to that accuracy. (Chosen over a pull towards the
 initial trajectory at the same normalised time, which would fix the shape of the time
 law and fight the horizon reduction.)
 
@@ -37,16 +38,21 @@ perturbed together, so each FOS evaluation perturbs one coordinate of every
 ``(m+1)``-th knot): ``21 (m + 1)`` model calls per linearisation instead of ``21 K``.
 
 **QP**, built once as a CVXPY problem with ``cp.Parameter`` for the bounds (limits,
-trust region, pins), the linearisation and the tube, solved with OSQP and warm-started:
-minimise the squared jerk and acceleration (scaled by the limits) plus ``penalty *
-sum(slack)`` subject to the above. A trust region (a box on ``x - x_k`` in scaled
-units) grows on accepted steps and shrinks on rejected ones; the merit is the
-objective plus ``penalty`` times the true FOS and tube violations.
+trust region, pins), the linearisation (``G`` a *sparse* parameter: a dense one per lag
+took 31 s to compile) and the tube, re-solved with ``warm_start=True`` (Clarabel by
+default, OSQP optional; see :func:`sqp`): minimise the squared jerk and acceleration
+(scaled by the limits) plus ``penalty * sum(slack)`` subject to the above. A trust
+region (a box on ``x - x_k`` in scaled units) grows on accepted steps and shrinks on
+rejected ones; the merit is the objective plus ``penalty`` times the true FOS and tube
+violations.
 
 **Time minimisation** (as in GOMP): start from the time-optimal trajectory stretched
 uniformly until its FOS holds, at the horizon ``N_0`` of its duration; solve; then
-shorten the horizon (by 10 % of ``N``, then by single knots) while a solution exists
-whose re-evaluated FOS on the output samples is >= threshold; keep the last one.
+shorten the horizon while a solution exists whose re-evaluated FOS on the output
+samples is >= threshold, and keep the shortest. GOMP removes one knot at a time; here
+the horizon is bisected between the shortest feasible one and the time-optimal
+duration less one knot (taken as infeasible), each new horizon warm-started from the
+shortest feasible solution re-timed to it.
 
 Every accepted horizon is re-integrated exactly (the accelerations corrected by the
 minimum-norm change that lands at rest at the goal), sampled every ``dt``, checked
@@ -264,14 +270,15 @@ def _position_extrema(X: np.ndarray, N: int, h: float, n: int) -> np.ndarray:
 class _QP:
     """The CVXPY problem, built once; parameters updated per solve (internal)."""
 
-    builds = 0  # class-wide count of constructions (tests check it)
+    #: Problems constructed in this process (``SQPResult.problem_builds`` is the count
+    #: during one :func:`sqp` call).
+    builds = 0
 
     def __init__(self, grid: _Grid, n_lags: int, *, penalty: float, tube_rad: float,
                  acceleration: np.ndarray, solver: str) -> None:
         import cvxpy as cp  # heavy: only when the SQP is used
 
         type(self).builds += 1
-        self.instance_builds = 1
         self.cp = cp
         K, n = grid.K, grid.n
         R = grid.P * 4
@@ -336,7 +343,12 @@ class _QP:
 
     def solve(self, warm: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray,
                                                                  np.ndarray] | str:
-        """Solve with the current parameters, warm-started at ``warm``; (X, sigma, slack)."""
+        """Solve with the current parameters; (X, sigma, slack) or why it failed.
+
+        ``warm`` (the current iterate) is set as the variables' value; the solvers are
+        warm-started by CVXPY's solver cache (``warm_start=True``) from their previous
+        solve of this same problem.
+        """
         cp = self.cp
         self.X.value, self.sigma.value = warm
         self.solves += 1
@@ -680,6 +692,7 @@ def sqp(
                       f"FOS < {threshold + margin:g}: no feasible start for the SQP")
     N0 = max(2, math.ceil(stretch * initial.profile.duration / h - 1e-9))
     grid = _Grid(N0, knot_steps, dt, limits.n)
+    builds_before = _QP.builds
     opt = _SQP(path, limits, fos, grid, threshold=threshold, margin=margin, tube_rad=tube_rad,
                penalty=penalty, solver=solver)
     n = limits.n
@@ -784,7 +797,7 @@ def sqp(
         X, sigma = _rescaled(Xs, ss, N_b, N, grid, n)
     evals += opt.evaluations
     solves = opt.qp.solves
-    builds = opt.qp.instance_builds
+    builds = _QP.builds - builds_before
     if best is None:
         last = horizons[-1] if horizons else None
         return result(RefineStatus.NOT_CONVERGED,
