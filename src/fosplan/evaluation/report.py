@@ -128,8 +128,8 @@ def build_report(
     repeats : int
         Executions per trajectory (Tables IV-V).
     quick : bool
-        A reduced run for a first look: a fifth of the evaluation campaign, τ1 and τ5
-        with P11, P15, P19 and 3 repeats for Table V, Tables IV and VI and the
+        A reduced run for a first look: a tenth of the evaluation campaign, τ1 and τ6
+        with P11 and P19 and 3 repeats for Table V, Tables IV and VI and the
         out-of-range study skipped.
     """
     from fosplan.testbed.campaign import build_campaign, run_campaign, run_experiments
@@ -153,7 +153,7 @@ def build_report(
                            "rows": d["rows"]}
     stage("Table III: evaluation campaign on the virtual cell")
     if quick:
-        specs = build_campaign("evaluation")[::5]
+        specs = build_campaign("evaluation")[::10]
         recs = run_experiments(specs, seed)
     else:
         recs = run_campaign("evaluation", seed)
@@ -171,8 +171,8 @@ def build_report(
         res["table_iv"] = table_four(mean_pred, repeats=repeats, seed=seed)
     stage("Table V: fast, conservative and optimized transports, τ1-τ6 × P11-P19")
     if quick:
-        res["table_v"] = table_five(predictor, tasks=("tau1", "tau5"),
-                                    packages=("P11", "P15", "P19"), repeats=3, seed=seed)
+        res["table_v"] = table_five(predictor, tasks=("tau1", "tau6"),
+                                    packages=("P11", "P19"), repeats=3, seed=seed)
     else:
         res["table_v"] = table_five(predictor, packages=EVALUATION_PACKAGES, repeats=repeats,
                                     seed=seed, progress=stage)
