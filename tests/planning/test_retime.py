@@ -227,6 +227,8 @@ def test_invalid_settings_raise(robot: Robot, paths: dict[str, JointPath],
         retime(paths["tau1"], lim, 3.0, initial=fast["tau1"])  # type: ignore[arg-type]
     with pytest.raises(ValidationError, match="grid_points"):
         retime(paths["tau1"], lim, fos, initial=fast["tau1"], grid_points=2)
+    with pytest.raises(ValidationError, match="initial_fos has shape"):
+        retime(paths["tau1"], lim, fos, initial=fast["tau1"], initial_fos=np.ones((3, 4)))
 
     def broken(t, q, qd, qdd):
         return np.ones((t.shape[0], 3))

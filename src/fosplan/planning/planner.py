@@ -14,8 +14,10 @@ Strategies of :func:`plan`:
     Step 3 with ``retime``; if that does not converge, ``sqp``. ``retime`` is the
     default because, on the six shipped tasks with the analytic FOS of the tests, its
     durations differ from the SQP's by at most 2.3 % either way (and are within the 4 ms
-    rounding of the exact optimum on a straight line) at 20-100 times less planning
-    time (``docs/planning.md``, "FOS-constrained refinement").
+    rounding of the exact optimum on a straight line) at 30-150 times less planning
+    time (``docs/planning.md``, "FOS-constrained refinement"). Where the loads depend
+    on the orientation the SQP can be a few per cent faster (it may turn the TCP within
+    its tube); use ``"sqp"`` when seconds of planning are affordable.
 ``"retime"``, ``"sqp"``
     Step 3 with that refinement only.
 ``"fast"``
@@ -228,7 +230,8 @@ def plan(
         Output sample period, s.
     retime_options, sqp_options : mapping, optional
         Keyword arguments for :func:`~fosplan.planning.retime.retime` /
-        :func:`~fosplan.planning.sqp.sqp` (``threshold`` and ``initial`` are set here).
+        :func:`~fosplan.planning.sqp.sqp` (``threshold``, ``initial`` and
+        ``initial_fos`` are set here).
 
     Returns
     -------
@@ -259,10 +262,10 @@ def plan(
         raise ValidationError(f"fos = {fos!r} is not callable as fos(t, q, qd, qdd)")
     for name, opts in (("retime_options", retime_options), ("sqp_options", sqp_options)):
         if opts is not None and (not isinstance(opts, Mapping)
-                                 or {"threshold", "initial"} & set(opts)):
+                                 or {"threshold", "initial", "initial_fos"} & set(opts)):
             raise ValidationError(
-                f"{name} must be a mapping of keyword arguments other than 'threshold' "
-                "and 'initial' (plan sets those)")
+                f"{name} must be a mapping of keyword arguments other than 'threshold', "
+                "'initial' and 'initial_fos' (plan sets those)")
 
     def finish(status: PlanStatus, reason: str, traj: Trajectory | None = None, *,
                iterations: int = 0, refined_with: str = "",
@@ -336,7 +339,7 @@ def plan(
     for method in order:
         if method == "retime":
             refinement = retime(path, limits, fos, threshold=threshold, initial=fast,
-                                **dict(retime_options or {}))
+                                initial_fos=F, **dict(retime_options or {}))
         else:
             refinement = sqp(path, limits, fos, threshold=threshold, initial=fast,
                              **dict(sqp_options or {}))

@@ -64,8 +64,8 @@ import numpy as np
 from fosplan.core._checks import check_positive, readonly
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
-from fosplan.errors import JointLimitError, ValidationError
-from fosplan.planning.fos import FOSFunction, evaluate_fos, history_of, rest_fos
+from fosplan.errors import JointLimitError, ShapeError, ValidationError
+from fosplan.planning.fos import N_EDGES, FOSFunction, evaluate_fos, history_of, rest_fos
 from fosplan.planning.timing import (
     DEFAULT_CHECK_RATE_HZ,
     GeometricPath,
@@ -563,6 +563,7 @@ def retime(
     *,
     threshold: float = 1.06,
     initial: TimingResult | None = None,
+    initial_fos: np.ndarray | None = None,
     margin: float = 0.002,
     band: float = 0.05,
     max_iterations: int = 20,
@@ -591,6 +592,8 @@ def retime(
     initial : TimingResult, optional
         The time-optimal timing of ``path`` under ``limits`` (its grid, ``dt`` and
         samples are reused); computed with :func:`time_optimal` when omitted.
+    initial_fos : ndarray, shape (T, 4), optional
+        The FOS already predicted on ``initial``'s samples (saves one model call).
     margin : float, default 0.002
         Cuts aim at ``threshold + margin`` (absorbs the linearisation error, FOS).
     band : float, default 0.05
@@ -682,8 +685,14 @@ def retime(
                     f"{r.s_rest[k]:.3g}: FOS {r.f_rest[k, j]:.4g} < {threshold:g} on edge "
                     f"{j + 1}; slowing down cannot help", None)
 
-    first = _Iterate(initial.profile, initial.sample,
-                     r.evaluate(initial.sample), initial.trajectory)
+    if initial_fos is None:
+        first_fos = r.evaluate(initial.sample)
+    else:
+        first_fos = np.array(initial_fos, dtype=np.float64)
+        if first_fos.shape != (initial.sample.t.shape[0], N_EDGES):
+            raise ShapeError.expected("initial_fos", first_fos.shape,
+                                      f"({initial.sample.t.shape[0]}, {N_EDGES})")
+    first = _Iterate(initial.profile, initial.sample, first_fos, initial.trajectory)
     history.append(RetimeIteration(first.duration, first.min_fos, 0, "initial"))
     if first.min_fos >= threshold:
         return done(RefineStatus.SUCCESS,
