@@ -325,3 +325,20 @@ def test_plan_result_rejects_inconsistent_states() -> None:
         PlanResult(PlanStatus.OK, "x", None, "fast", THRESHOLD)
     with pytest.raises(ValidationError, match="must be one of"):
         PlanResult("ok", "x", None, "fast", THRESHOLD)  # type: ignore[arg-type]
+
+
+def test_optimized_falls_back_to_the_largest_safe_scaling(robot: Robot) -> None:
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5)
+    paths = {"tau6": joint_path(robot, "tau6").path}
+    # retime limited to one iteration cannot converge on tau6 (it needs four): the
+    # planner must still return a safe plan, from the uniform-scaling search
+    res = plan(robot, paths["tau6"], fos, retime_options={"max_iterations": 1})
+    assert res.status is PlanStatus.OK and res.refined_with == "scaling"
+    traj = res.trajectory
+    assert np.asarray(traj.fos).min() >= 1.06 and res.meets_threshold
+    robot.limits.check(traj.q, traj.qd, traj.qdd, rtol=1e-6)
+    # a uniform scaling is never faster than the FOS-optimal retiming of the same path
+    best = plan(robot, paths["tau6"], fos, strategy="retime")
+    assert best.status is PlanStatus.OK and res.duration_s >= best.duration_s - 0.004
+    # and the next faster scaling checked by the search violates the threshold
+    assert "largest uniform scaling" in res.reason

@@ -11,13 +11,16 @@
 Strategies of :func:`plan`:
 
 ``"optimized"`` (default)
-    Step 3 with ``retime``; if that does not converge, ``sqp``. ``retime`` is the
-    default because, on the six shipped tasks with the analytic FOS of the tests, its
-    durations differ from the SQP's by at most 2.3 % either way (and are within the 4 ms
-    rounding of the exact optimum on a straight line) at 30-150 times less planning
-    time (``docs/planning.md``, "FOS-constrained refinement"). Where the loads depend
-    on the orientation the SQP can be a few per cent faster (it may turn the TCP within
-    its tube); use ``"sqp"`` when seconds of planning are affordable.
+    Step 3 with ``retime``; if that does not converge, the largest uniform limit
+    scaling whose FOS meets the threshold (a bisection, about 15 timings: slower
+    trajectories, but a bounded planning time and a plan whenever one scaling is safe).
+    ``retime`` is the default because, on the six shipped tasks with the analytic FOS
+    of the tests, its durations differ from the SQP's by at most 2.3 % either way (and
+    are within the 4 ms rounding of the exact optimum on a straight line) at 30-150
+    times less planning time (``docs/planning.md``, "FOS-constrained refinement").
+    Where the loads depend on the orientation the SQP can be a few per cent faster (it
+    may turn the TCP within its tube); use ``"sqp"`` when seconds of planning are
+    affordable.
 ``"retime"``, ``"sqp"``
     Step 3 with that refinement only.
 ``"fast"``
@@ -332,11 +335,20 @@ def plan(
                           f"orientation: FOS {rest[k, j]:.4g} < {threshold:g} on edge {j + 1}")
 
     # Step 3: refinement, initialised with the time-optimal trajectory.
-    order = {"optimized": ("retime", "sqp"), "retime": ("retime",), "sqp": ("sqp",)}[strategy]
+    order = {"optimized": ("retime", "scaling"), "retime": ("retime",),
+             "sqp": ("sqp",)}[strategy]
     notes = []
     iterations = 0
     refinement: RetimeResult | SQPResult | None = None
     for method in order:
+        if method == "scaling":
+            scaled, why, n_eval = _scaling_search(path, limits, fos, threshold, dt)
+            iterations += n_eval
+            if scaled is not None:  # uniform() checked the limits on a dense sample
+                return finish(PlanStatus.OK, f"{name}: scaling: {why} ({'; '.join(notes)})",
+                              scaled, iterations=iterations, refined_with="scaling")
+            notes.append(f"scaling: {why}")
+            continue
         if method == "retime":
             refinement = retime(path, limits, fos, threshold=threshold, initial=fast,
                                 initial_fos=F, **dict(retime_options or {}))
@@ -360,6 +372,50 @@ def plan(
             notes.append(f"{method}: {refinement.reason}")
     return finish(PlanStatus.INFEASIBLE, f"{name}: " + "; ".join(notes), iterations=iterations,
                   refined_with=order[-1], refinement=refinement)
+
+
+def _scaling_search(path: GeometricPath, limits: JointLimits, fos: FOSFunction,
+                    threshold: float, dt: float, *, coarse: int = 10, refine: int = 5
+                    ) -> tuple[Trajectory | None, str, int]:
+    """The largest uniform limit scaling whose FOS meets ``threshold`` (a last resort).
+
+    Scalings 1, 0.9, ... 0.1 (``coarse`` steps) are tried until one meets the threshold
+    on every output sample and edge; the interval to the next faster scaling is then
+    bisected ``refine`` times. FOS need not be monotone in the scaling, so only
+    scalings actually checked are returned.
+    """
+    evals = 0
+    best: Trajectory | None = None
+    best_f = None
+    faster = 1.0
+    for f in np.linspace(1.0, 1.0 / coarse, coarse):
+        timed = uniform(path, limits, float(f), dt=dt)
+        evals += 1
+        if not timed.success:
+            continue
+        traj = _with_fos(timed, fos)
+        if np.asarray(traj.fos).min() >= threshold:
+            best, best_f = traj, float(f)
+            break
+        faster = float(f)
+    if best is None:
+        return (None, f"no uniform scaling down to {1.0 / coarse:g} meets FOS >= "
+                f"{threshold:g}", evals)
+    lo, hi = best_f, faster
+    for _ in range(refine if hi > lo else 0):
+        mid = 0.5 * (lo + hi)
+        timed = uniform(path, limits, mid, dt=dt)
+        evals += 1
+        if not timed.success:
+            hi = mid
+            continue
+        traj = _with_fos(timed, fos)
+        if np.asarray(traj.fos).min() >= threshold:
+            best, lo = traj, mid
+        else:
+            hi = mid
+    return (best, f"limits x {lo:.4g}: the largest uniform scaling found with FOS >= "
+            f"{threshold:g}", evals)
 
 
 def _with_fos(timed: TimingResult, fos: FOSFunction) -> Trajectory:
