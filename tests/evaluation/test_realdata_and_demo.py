@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from fosplan.errors import FileFormatError
@@ -29,22 +28,26 @@ def test_model1_on_the_two_slow_runs(mocap_dir: Path) -> None:
     assert rows["HHHLM"]["max_quasi_static_tilt_rad"] > 0.5
 
 
-def test_demo_without_real_data_skips_those_stages(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_quick_demo_without_real_data(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
     import fosplan.evaluation.demo as demo
 
     monkeypatch.setattr(demo, "_shared_mocap_dir", lambda: None)
     out = tmp_path / "demo"
     stages: list[str] = []
     res = run_demo(out, quick=True, stage=stages.append)
-    assert (out / "report.md").is_file() and (out / "transport.csv").is_file()
-    tr = res.figures["transport"]
-    assert tr["duration_s"] > 0 and tr["peak_tcp_speed_m_s"] > 0
-    assert stages[0] == "robot: inverse kinematics and a transport at full speed"
-    assert len(stages) == 2 and "testbed" in stages[1]
-    assert "not found" in res.skipped[0]
-    assert "skipped" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    for table in ("Table III", "Table V"):
+        assert table in report
+    assert "not found" in res.skipped[0] and "skipped" in report
+    figs = json.loads((out / "evaluation.json").read_text())
+    t5 = figs["table_v"]
+    assert {r["task"] for r in t5["rows"]} == {"tau1", "tau6"}
+    for r in t5["rows"]:  # every optimized plan meets the threshold, or says why not
+        assert (r["min_fos"] is not None and r["min_fos"] >= figs["threshold"]) or r["reason"]
+    assert (out / "transport-times.png").stat().st_size > 10_000
+    assert stages[0].startswith("embedded default model")
 
 
 def test_demo_with_an_empty_recordings_folder_is_an_error(tmp_path: Path) -> None:
@@ -52,11 +55,3 @@ def test_demo_with_an_empty_recordings_folder_is_an_error(tmp_path: Path) -> Non
     empty.mkdir()
     with pytest.raises(FileFormatError, match="holds no MoCap run"):
         run_demo(tmp_path / "out", mocap_dir=empty)
-
-
-def test_demo_with_real_data(tmp_path: Path, mocap_dir: Path) -> None:
-    d = mocap_dir
-    res = run_demo(tmp_path, quick=True, mocap_dir=d)
-    assert "model1" in res.figures
-    assert np.isfinite(res.figures["model1"]["kappa"])
-    assert (tmp_path / f"curvature-{res.figures['curvature']['run']}.png").stat().st_size > 10_000

@@ -72,6 +72,9 @@ def run_demo(
     from fosplan.models.predictor import FOSPredictor
 
     out_dir = Path(out_dir)
+    # Check the real recordings before hours of work: an empty folder is an error.
+    mocap_dir = mocap_dir or _shared_mocap_dir()
+    runs = list_mocap_runs(mocap_dir) if mocap_dir is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     res = DemoResult()
     training = None
@@ -98,14 +101,12 @@ def run_demo(
     res.files += [out_dir / "report.md", out_dir / "evaluation.json"]
     res.files += [Path(p) for p in report.get("figures", {}).values()]
 
-    mocap_dir = mocap_dir or _shared_mocap_dir()
-    if mocap_dir is None:
+    if runs is None:
         res.skipped.append("real MoCap recordings not found: Model 1 on real runs skipped")
     else:
         stage("Model 1 on the real MoCap runs")
         from fosplan.evaluation.realdata import model1_on_runs
 
-        runs = list_mocap_runs(mocap_dir)
         chosen = [p for p in runs if p.stem in ("HHHLM", "HHLLL")] if quick else runs
         m1 = model1_on_runs(chosen).to_dict()
         res.figures["model1_real"] = {**m1["model1"],
