@@ -169,7 +169,8 @@ def build_report(
     if not quick:
         stage("Table IV: trajectories per predicted-FOS band")
         res["table_iv"] = table_four(mean_pred, repeats=repeats, seed=seed)
-    stage("Table V: fast, conservative and optimized transports, τ1-τ6 × P11-P19")
+    stage("Table V: fast, conservative and optimized transports, "
+          + ("τ1, τ6 × P11, P19 (quick)" if quick else "τ1-τ6 × P11-P19"))
     if quick:
         res["table_v"] = table_five(predictor, tasks=("tau1", "tau6"),
                                     packages=("P11", "P19"), repeats=3, seed=seed)
