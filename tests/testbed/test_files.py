@@ -69,3 +69,34 @@ def test_command_errors(tmp_path: Path) -> None:
     res = runner.invoke(app, ["execute", "--pickup", str(tmp_path / "x"), "--trajectory",
                               str(tmp_path / "t.csv")])
     assert res.exit_code == 2 and "not found" in res.output
+
+
+def test_plan_command_with_the_embedded_model(tmp_path: Path) -> None:
+    (tmp_path / "p.json").write_text(json.dumps(PKG))
+    res = runner.invoke(app, ["pickup", "--package", str(tmp_path / "p.json"), "--seed", "1",
+                              "--out", str(tmp_path / "pick")])
+    assert res.exit_code == 0, res.output
+    obs = str(tmp_path / "pick" / "observation.json")
+    res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
+                              str(tmp_path / "fast.csv"), "--strategy", "fast", "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert set(info) >= {"status", "reason", "duration_s", "min_fos", "planning_time_s"}
+    traj = Trajectory.read(tmp_path / "fast.csv")
+    assert traj.fos is not None and traj.fos.shape == (len(traj), 4)
+    assert info["min_fos"] == np.min(traj.fos) and info["duration_s"] == traj.duration
+    res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
+                              str(tmp_path / "u.csv"), "--strategy", "uniform", "--scale", "0.5",
+                              "--json"])
+    slow = json.loads(res.stdout)
+    assert res.exit_code == 0 and slow["duration_s"] > info["duration_s"]
+    # an impossible threshold is an infeasible plan: exit 1, nothing written
+    res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
+                              str(tmp_path / "none.csv"), "--threshold", "50", "--json"])
+    assert res.exit_code == 1 and json.loads(res.stdout)["status"] == "infeasible"
+    assert not (tmp_path / "none.csv").exists()
+    for bad, msg in ((["--strategy", "warp"], "choose one of"), (["--strategy", "uniform"],
+                                                                 "--scale")):
+        res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
+                                  str(tmp_path / "x.csv"), *bad])
+        assert res.exit_code == 2 and msg in res.output
