@@ -108,3 +108,12 @@ def test_simulate_training_campaign_writes_a_readable_dataset(tmp_path) -> None:
     assert 0 < summary["dropped"] == int(ds.experiments["dropped"].sum())
     fam = ds.experiments["metadata_json"].map(lambda m: json.loads(m)["family"])
     assert not ds.experiments["dropped"][fam == "static"].any()
+
+
+def test_evaluate_and_train_errors(tmp_path) -> None:
+    res = runner.invoke(app, ["evaluate", "--model", str(tmp_path / "none"), "--out",
+                              str(tmp_path / "e")])
+    assert res.exit_code == 2 and "none" in res.output
+    res = runner.invoke(app, ["evaluate", "--model", str(tmp_path), "--out", str(tmp_path / "e"),
+                              "--repeats", "0"])
+    assert res.exit_code == 2 and "--repeats 0" in res.output
