@@ -79,6 +79,7 @@ from fosplan.planning.timing import (
 
 __all__ = [
     "RefineStatus",
+    "RefinementOutcome",
     "RetimeIteration",
     "RetimeResult",
     "retime",
@@ -138,8 +139,36 @@ class RetimeIteration:
     phase: str
 
 
+class RefinementOutcome:
+    """Checks and properties shared by the results of both refinements (no fields).
+
+    Subclasses are frozen dataclasses with ``status`` (:class:`RefineStatus`) and
+    ``trajectory`` (Trajectory or None).
+    """
+
+    status: RefineStatus
+    trajectory: Trajectory | None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.status, RefineStatus):
+            raise ValidationError(
+                f"status = {self.status!r} must be one of {[s.name for s in RefineStatus]}")
+        if self.status is RefineStatus.SUCCESS and self.trajectory is None:
+            raise ValidationError(f"a successful {type(self).__name__} needs a trajectory")
+
+    @property
+    def success(self) -> bool:
+        """True when the FOS constraint is met."""
+        return self.status is RefineStatus.SUCCESS
+
+    @property
+    def duration_s(self) -> float:
+        """Duration of the trajectory, s (NaN without one)."""
+        return math.nan if self.trajectory is None else self.trajectory.duration
+
+
 @dataclass(frozen=True, eq=False)
-class RetimeResult:
+class RetimeResult(RefinementOutcome):
     """Result of :func:`retime`.
 
     Attributes
@@ -175,22 +204,6 @@ class RetimeResult:
     history: tuple[RetimeIteration, ...] = ()
     compute_time_s: float = 0.0
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.status, RefineStatus):
-            raise ValidationError(
-                f"status = {self.status!r} must be one of {[s.name for s in RefineStatus]}")
-        if self.status is RefineStatus.SUCCESS and self.trajectory is None:
-            raise ValidationError("a successful RetimeResult needs a trajectory")
-
-    @property
-    def success(self) -> bool:
-        """True when the FOS constraint is met."""
-        return self.status is RefineStatus.SUCCESS
-
-    @property
-    def duration_s(self) -> float:
-        """Duration of the trajectory, s (NaN without one)."""
-        return math.nan if self.trajectory is None else self.trajectory.duration
 
 
 # ------------------------------------------------------------------ toppra pieces

@@ -77,7 +77,7 @@ from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
 from fosplan.planning.fos import FOSFunction, evaluate_fos, history_of, rest_fos
-from fosplan.planning.retime import RefineStatus
+from fosplan.planning.retime import RefinementOutcome, RefineStatus
 from fosplan.planning.timing import (
     GeometricPath,
     PathProfile,
@@ -143,7 +143,7 @@ class SQPHorizon:
 
 
 @dataclass(frozen=True, eq=False)
-class SQPResult:
+class SQPResult(RefinementOutcome):
     """Result of :func:`sqp`.
 
     Attributes
@@ -183,22 +183,6 @@ class SQPResult:
     initial_stretch: float
     compute_time_s: float = 0.0
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.status, RefineStatus):
-            raise ValidationError(
-                f"status = {self.status!r} must be one of {[s.name for s in RefineStatus]}")
-        if self.status is RefineStatus.SUCCESS and self.trajectory is None:
-            raise ValidationError("a successful SQPResult needs a trajectory")
-
-    @property
-    def success(self) -> bool:
-        """True when the FOS constraint is met."""
-        return self.status is RefineStatus.SUCCESS
-
-    @property
-    def duration_s(self) -> float:
-        """Duration of the trajectory, s (NaN without one)."""
-        return math.nan if self.trajectory is None else self.trajectory.duration
 
 
 # ------------------------------------------------------------------ knot trajectories
