@@ -263,12 +263,39 @@ def test_artifact_round_trip_gives_identical_predictions() -> None:
         AmplitudeModel.from_artifact(bad, arrays)
 
 
-def test_clipped_prediction_stays_in_the_training_range() -> None:
+def test_clipped_prediction_stays_in_the_training_domain() -> None:
     x, u, a, _ = _known_system()
     model = AmplitudeModel(threshold=0.02, alpha=1e-8).fit(x, u, a)
     assert model.amplitude_max_ == pytest.approx(np.max(a))
+    z = np.hstack([x, u])
+    np.testing.assert_array_equal(model.input_min_, z.min(axis=0))
+    np.testing.assert_array_equal(model.input_max_, z.max(axis=0))
+    # inside the training box: only the output is clipped
+    np.testing.assert_array_equal(model.predict_clipped(x, u),
+                                  np.clip(model.predict(x, u), 0, model.amplitude_max_))
     far_x, far_u = x[:50] * 10, u[:50] * 10   # far outside the training inputs
     raw = model.predict(far_x, far_u)
-    clipped = model.predict_clipped(far_x, far_u)
     assert raw.max() > model.amplitude_max_ or raw.min() < 0   # the polynomial extrapolates
-    np.testing.assert_array_equal(clipped, np.clip(raw, 0, model.amplitude_max_))
+    clipped = model.predict_clipped(far_x, far_u)
+    n = x.shape[1]
+    zc = np.clip(np.hstack([far_x, far_u]), z.min(axis=0), z.max(axis=0))
+    np.testing.assert_array_equal(
+        clipped, np.clip(model.predict(zc[:, :n], zc[:, n:]), 0, model.amplitude_max_))
+    assert 0 <= clipped.min() and clipped.max() <= model.amplitude_max_
+
+
+def test_artifact_keeps_the_input_box() -> None:
+    from fosplan.errors import ArtifactError
+
+    x, u, a, _ = _known_system()
+    model = AmplitudeModel(threshold=0.02, alpha=1e-8).fit(x, u, a)
+    params, arrays = model.to_artifact()
+    back = AmplitudeModel.from_artifact(json.loads(json.dumps(params)), arrays)
+    np.testing.assert_array_equal(back.predict_clipped(x * 10, u * 10),
+                                  model.predict_clipped(x * 10, u * 10))
+    with pytest.raises(ArtifactError, match="malformed"):
+        AmplitudeModel.from_artifact(params, {k: v for k, v in arrays.items()
+                                              if k != "input_min"})
+    swapped = dict(arrays, input_min=arrays["input_max"], input_max=arrays["input_min"])
+    with pytest.raises(ArtifactError, match="ordered"):
+        AmplitudeModel.from_artifact(params, swapped)

@@ -272,11 +272,15 @@ def render_markdown(res: dict[str, Any]) -> str:
               "below 1 dropped.", ""]
     t5 = res["table_v"]
     L += ["## Table V: transport time (s), fast / conservative / optimized / oracle", "",
-          "| path | package | fast | conservative | optimized | oracle | min FOS | "
-          "optimized drops | planning (ms) |", "|---|---|---|---|---|---|---|---|---|"]
+          "| path | package | fast | conservative | optimized (mean of plans) | oracle | "
+          "min FOS | optimized drops | planning, median (ms) |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for r in t5["rows"]:
-        drops = "-" if r["optimized_drops"] is None else f"{r['optimized_drops']}/{t5['repeats']}"
+        drops = ("-" if r["optimized_drops"] is None
+                 else f"{r['optimized_drops']}/{r['optimized_executions']}")
         opt = _fmt(r["optimized_s"], ".3f") if r["optimized_s"] else f"infeasible: {r['reason']}"
+        if r["optimized_s"] and r.get("infeasible_plans"):
+            opt += f" ({r['infeasible_plans']} of {r['plans']} plans infeasible)"
         L.append(f"| {r['task']} | {r['package']} | {r['fast_s']:.3f} | "
                  f"{_fmt(r['conservative_s'], '.3f')} | {opt} | {_fmt(r['oracle_s'], '.3f')} | "
                  f"{_fmt(r['min_fos'], '.3f')} | {drops} | {1e3 * r['planning_time_s']:.0f} |")
@@ -286,11 +290,16 @@ def render_markdown(res: dict[str, Any]) -> str:
           f"{PAPER_TABLE_V['improvement_percent_mean']} % ± "
           f"{PAPER_TABLE_V['improvement_percent_std']} %).",
           f"- Optimized drops: **{t5['optimized_drops']} of {t5['optimized_executions']}** "
-          f"executions (paper: none); infeasible plans: {t5['infeasible']}.",
+          f"executions (paper: none); infeasible plans: {t5['infeasible']} of "
+          f"{t5['plans']}"
+          + (" (each pickup planned from its own observation)." if t5["plan_per_pickup"]
+             else " (one plan per package and path, from its first pickup)."),
           f"- Optimized vs oracle (fastest uniform scaling the testbed shows safe): "
           f"{_fmt(gap['mean'], '.1f')} % slower on average (max {_fmt(gap['max'], '.1f')} %).",
           f"- Planning latency over {lat['n']} plans: median {1e3 * lat['median']:.0f} ms, "
-          f"95th percentile {1e3 * lat['p95']:.0f} ms.", ""]
+          f"95th percentile {1e3 * lat['p95']:.0f} ms"
+          + (f"; {lat['unrefined_n']} needed no refinement, median "
+             f"{1e3 * lat['unrefined_median']:.0f} ms." if lat["unrefined_n"] else "."), ""]
     figs = res.get("figures", {})
     for key, caption in (("transport_times", "Table V"), ("fos_profile", "FOS per edge"),
                          ("curvature_amplitude", "curvature and amplitude"),

@@ -14,8 +14,12 @@ For every path τ1-τ6 and package P11-P19:
 
 Each of the ``repeats`` executions of a package uses its own pickup (fresh packing,
 cloud and mass estimate, seeded by package and repeat), the same pickups for every
-strategy; the optimized trajectory is planned once per package and path, from the
-observation of the first pickup.
+strategy. As a cell would, the optimized trajectory is planned for every pickup from
+that pickup's own observation and executed with it (``plan_per_pickup=True``, the
+default); ``plan_per_pickup=False`` plans once per package and path, from the first
+pickup's observation, and executes that one trajectory with every pickup. A row's
+``optimized_s`` is the mean duration of its feasible plans, and its drops count the
+executions of those plans.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ def table_five(
     repeats: int = 10,
     seed: int = 2,
     strategy: str = "optimized",
+    plan_per_pickup: bool = True,
     progress: Callable[[str], None] = lambda msg: None,
 ) -> dict[str, Any]:
     """Measure Table V on the virtual cell (see the module docstring)."""
@@ -79,6 +84,7 @@ def table_five(
     rows: list[dict[str, Any]] = []
     per_task: dict[str, Any] = {}
     latencies: list[float] = []
+    unrefined: list[float] = []
     for task in tasks:
         progress(f"{task}: paths and fast timing")
         jp = joint_path(robot, load_task(task))
@@ -110,23 +116,43 @@ def table_five(
                 conservative = f
         progress(f"{task}: optimized plans")
         for p in packages:
-            state = PackageState.from_observation(picks[p][0].observation)
-            t0 = time.perf_counter()
-            res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
-                       threshold=predictor.threshold)
-            latencies.append(time.perf_counter() - t0)
-            row: dict[str, Any] = {"task": task, "package": p,
-                                   "fast_s": fast.duration,
-                                   "conservative_s": (scaled[conservative].duration
-                                                      if conservative else None),
-                                   "status": res.status.name.lower(), "reason": res.reason,
-                                   "planning_time_s": res.planning_time_s,
-                                   "min_fos": res.min_fos}
-            if res.trajectory is not None:
-                d = _run(cell, picks[p], [res.trajectory] * repeats, seed, f"{task}:{p}:opt")
-                row.update(optimized_s=res.trajectory.duration, optimized_drops=int(d.sum()))
+            results = []
+            for r in range(repeats if plan_per_pickup else 1):
+                state = PackageState.from_observation(picks[p][r].observation)
+                t0 = time.perf_counter()
+                res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
+                           threshold=predictor.threshold)
+                latencies.append(time.perf_counter() - t0)
+                if not res.refined_with:
+                    unrefined.append(latencies[-1])
+                results.append(res)
+            if plan_per_pickup:
+                pairs = [(picks[p][r], res.trajectory) for r, res in enumerate(results)
+                         if res.trajectory is not None]
             else:
-                row.update(optimized_s=None, optimized_drops=None)
+                pairs = ([(pk, results[0].trajectory) for pk in picks[p]]
+                         if results[0].trajectory is not None else [])
+            ok = [res for res in results if res.trajectory is not None]
+            bad = [res for res in results if res.trajectory is None]
+            row: dict[str, Any] = {
+                "task": task, "package": p, "fast_s": fast.duration,
+                "conservative_s": scaled[conservative].duration if conservative else None,
+                "status": ("ok" if not bad else "infeasible" if not ok else "partial"),
+                "reason": bad[0].reason if bad else ok[0].reason,
+                "plans": len(results), "infeasible_plans": len(bad),
+                "planning_time_s": float(np.median([res.planning_time_s for res in results])),
+                "min_fos": min((res.min_fos for res in ok), default=None)}
+            if pairs:
+                d = _run(cell, [a for a, _ in pairs], [b for _, b in pairs], seed,
+                         f"{task}:{p}:opt")
+                durations = [res.trajectory.duration for res in ok]
+                row.update(optimized_s=float(np.mean(durations)),
+                           optimized_min_s=float(np.min(durations)),
+                           optimized_max_s=float(np.max(durations)),
+                           optimized_drops=int(d.sum()), optimized_executions=len(pairs))
+            else:
+                row.update(optimized_s=None, optimized_min_s=None, optimized_max_s=None,
+                           optimized_drops=None, optimized_executions=0)
             o = oracle[p]
             row["oracle_s"] = scaled[o].duration if o else None
             row["oracle_factor"] = o
@@ -148,10 +174,15 @@ def table_five(
                                 "n": len(imp)},
         "oracle_gap_percent": {"mean": float(np.mean(gap)) if gap else None,
                                "max": float(np.max(gap)) if gap else None},
+        "plan_per_pickup": plan_per_pickup,
         "optimized_drops": int(sum(r["optimized_drops"] or 0 for r in rows)),
-        "optimized_executions": repeats * sum(r["optimized_s"] is not None for r in rows),
-        "infeasible": sum(r["optimized_s"] is None for r in rows),
+        "optimized_executions": int(sum(r["optimized_executions"] for r in rows)),
+        "infeasible": int(sum(r["infeasible_plans"] for r in rows)),
+        "plans": int(sum(r["plans"] for r in rows)),
         "planning_latency_s": {"median": float(np.median(lat)),
-                               "p95": float(np.quantile(lat, 0.95)), "n": int(lat.size)},
+                               "p95": float(np.quantile(lat, 0.95)), "n": int(lat.size),
+                               "unrefined_median": (float(np.median(unrefined)) if unrefined
+                                                    else None),
+                               "unrefined_n": len(unrefined)},
         "paper": PAPER_TABLE_V,
     }

@@ -428,6 +428,9 @@ class AmplitudeModel:
         Largest envelope among the training rows, rad: the polynomial library
         extrapolates without bound outside the training motions, so
         :meth:`predict_clipped` limits predictions to [0, amplitude_max_].
+    input_min_, input_max_ : ndarray, shape (n_features_x_ + n_features_u_,)
+        Per-column range of [X, U] over the finite training rows: :meth:`predict_clipped`
+        clamps its inputs to this box before evaluating the library.
     """
 
     def __init__(
@@ -690,6 +693,8 @@ class AmplitudeModel:
             logger.info("Model 2: dropping %d of %d rows where A is NaN", int((~ok).sum()), ok.size)
         z = np.hstack([xa, ua])[ok]
         a = a[ok]
+        if z.shape[0]:
+            self.input_min_, self.input_max_ = z.min(axis=0), z.max(axis=0)
         g = g[ok] if g is not None else None
         rng = np.random.default_rng(self.random_state)
         if self.max_samples is not None and a.size > int(self.max_samples):
@@ -782,7 +787,9 @@ class AmplitudeModel:
                   "validation_mse": (None if self.validation_mse_ is None else
                                      [[k, v] for k, v in self.validation_mse_.items()])}
         return params, {"coef": np.asarray(self.coef_, dtype=np.float64),
-                        "cols": np.asarray(self._cols_, dtype=np.int64)}
+                        "cols": np.asarray(self._cols_, dtype=np.int64),
+                        "input_min": np.asarray(self.input_min_, dtype=np.float64),
+                        "input_max": np.asarray(self.input_max_, dtype=np.float64)}
 
     @classmethod
     def from_artifact(cls, params: dict, arrays: dict[str, np.ndarray]) -> AmplitudeModel:
@@ -806,11 +813,18 @@ class AmplitudeModel:
             names = [str(v) for v in params["feature_names"]]
             coef = np.asarray(arrays["coef"], dtype=np.float64)
             cols = np.asarray(arrays["cols"], dtype=np.int64)
+            box = (np.asarray(arrays["input_min"], dtype=np.float64),
+                   np.asarray(arrays["input_max"], dtype=np.float64))
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(where, f"malformed AmplitudeModel params: {exc!r}") from None
         if coef.shape != (len(names),) or not np.isfinite(coef).all():
             raise ArtifactError(where, f"coef has shape {coef.shape}, expected ({len(names)},) "
                                 "finite values")
+        if any(b.shape != (n_x + n_u,) or not np.isfinite(b).all() for b in box) \
+                or (box[0] > box[1]).any():
+            raise ArtifactError(where, f"input_min / input_max must be finite, ordered and of "
+                                f"shape ({n_x + n_u},)")
+        model.input_min_, model.input_max_ = box
         model.n_features_x_, model.n_features_u_ = n_x, n_u
         inputs = _input_names("x", n_x) + _input_names("u", n_u)
         model._lib_, model._cols_, rebuilt = model._build_library(np.zeros((1, n_x + n_u)),
@@ -876,14 +890,21 @@ class AmplitudeModel:
         return self._active_theta(z) @ self._active_coef_
 
     def predict_clipped(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """:meth:`predict` limited to the envelopes seen in training, [0, amplitude_max_], rad.
+        """:meth:`predict` kept to the training domain: the envelope, rad, shape (N,).
 
-        An envelope is >= 0 by definition; above the largest training envelope the
-        polynomial terms extrapolate (on motions unlike any in training they can predict
-        several radians), and the largest value ever measured is the most the data
-        support.
+        The library is polynomial and trigonometric in the raw inputs, so outside the
+        box of the training rows it extrapolates without bound (on motions unlike any
+        in training, e.g. poses and headings the campaign never visited, it predicts
+        several radians). Each column of X and U is therefore clamped to its training
+        range (``input_min_``, ``input_max_``) and the result to [0, amplitude_max_]:
+        an envelope is >= 0 by definition and the largest one measured is the most the
+        data support. Inside the box this equals ``clip(predict(X, U), 0, max)``.
         """
-        return np.clip(self.predict(X, U), 0.0, self.amplitude_max_)
+        self._check_fitted()
+        xa, ua = self._check_inputs(X, U, self.n_features_x_, self.n_features_u_)
+        z = np.clip(np.hstack([xa, ua]), self.input_min_, self.input_max_)
+        n_x = self.n_features_x_
+        return np.clip(self.predict(z[:, :n_x], z[:, n_x:]), 0.0, self.amplitude_max_)
 
     def score(self, X: np.ndarray, U: np.ndarray, A: np.ndarray) -> float:
         """Root-mean-square error of :meth:`predict` against ``A`` on its finite rows, rad."""

@@ -1,0 +1,64 @@
+"""Table V protocol: conservative and oracle searches, plans per pickup."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fosplan.evaluation.table5 import FACTORS, _pickups, table_five
+from fosplan.models.predictor import FOSPredictor, PackageState
+from fosplan.planning import joint_path, load_task, plan
+from fosplan.robot import Robot
+from fosplan.testbed import VirtualCell, table_one
+
+
+@pytest.fixture(scope="module")
+def predictor() -> FOSPredictor:
+    # the GPR mean: the cheaper rule, same protocol
+    return FOSPredictor.default().with_options(conservative_z=None)
+
+
+def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredictor) -> None:
+    packages, repeats, seed = ("P11", "P19"), 2, 5
+    res = table_five(predictor, tasks=("tau3",), packages=packages, repeats=repeats, seed=seed)
+    assert res["plan_per_pickup"] and res["plans"] == len(packages) * repeats
+    assert res["planning_latency_s"]["n"] == res["plans"]
+    # replay the plans: same pickups (same seeds), each planned on its own observation
+    robot = Robot()
+    cell = VirtualCell(robot)
+    path = joint_path(robot, load_task("tau3")).path
+    for row in res["rows"]:
+        picks = _pickups(cell, table_one()[row["package"]], repeats, seed, row["package"])
+        durations = []
+        for pk in picks:
+            r = plan(robot, path, predictor.for_planning(
+                PackageState.from_observation(pk.observation)), threshold=predictor.threshold)
+            if r.trajectory is not None:
+                durations.append(r.trajectory.duration)
+        assert row["optimized_executions"] == len(durations)
+        assert row["infeasible_plans"] == repeats - len(durations)
+        if durations:
+            assert row["optimized_s"] == pytest.approx(np.mean(durations), rel=1e-12)
+            assert row["min_fos"] >= predictor.threshold
+            assert 0 <= row["optimized_drops"] <= len(durations)
+        # the oracle is a factor of the search at which this package never dropped, and
+        # the path's conservative factor (if any) is no faster than any package's oracle
+        cons = res["tasks"]["tau3"]["conservative_factor"]
+        if row["oracle_factor"] is not None:
+            assert row["oracle_factor"] in FACTORS
+            if cons is not None:
+                assert cons <= row["oracle_factor"]
+    imp = res["improvement_percent"]
+    expect = [100 * (r["conservative_s"] - r["optimized_s"]) / r["conservative_s"]
+              for r in res["rows"] if r["optimized_s"] and r["conservative_s"]]
+    assert imp["n"] == len(expect)
+    if expect:
+        assert imp["mean"] == pytest.approx(np.mean(expect))
+
+
+def test_one_plan_per_package_executed_with_every_pickup(predictor: FOSPredictor) -> None:
+    res = table_five(predictor, tasks=("tau2",), packages=("P12",), repeats=3, seed=5,
+                     plan_per_pickup=False)
+    (row,) = res["rows"]
+    assert row["plans"] == 1 and not res["plan_per_pickup"]
+    assert row["optimized_executions"] == (3 if row["optimized_s"] else 0)
