@@ -62,3 +62,24 @@ def test_one_plan_per_package_executed_with_every_pickup(predictor: FOSPredictor
     (row,) = res["rows"]
     assert row["plans"] == 1 and not res["plan_per_pickup"]
     assert row["optimized_executions"] == (3 if row["optimized_s"] else 0)
+
+
+def test_planning_in_processes_gives_the_same_table(predictor: FOSPredictor) -> None:
+    kw = {"tasks": ("tau3",), "packages": ("P13", "P19"), "repeats": 2, "seed": 4}
+    one = table_five(predictor, **kw)
+    two = table_five(predictor, workers=2, **kw)
+    keys = ("status", "optimized_s", "optimized_drops", "optimized_executions", "min_fos",
+            "conservative_s", "oracle_s", "infeasible_plans", "refined_plans")
+    assert [{k: r[k] for k in keys} for r in one["rows"]] == \
+        [{k: r[k] for k in keys} for r in two["rows"]]
+
+
+def test_bad_arguments_are_refused(predictor: FOSPredictor) -> None:
+    from fosplan.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="repeats = 0"):
+        table_five(predictor, repeats=0)
+    with pytest.raises(ValidationError, match="workers = 0"):
+        table_five(predictor, workers=0)
+    with pytest.raises(ValidationError, match="P99"):
+        table_five(predictor, packages=("P99",))

@@ -25,13 +25,20 @@ executions of those plans.
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import tempfile
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 
 from fosplan.core import Trajectory
+from fosplan.data.recording import PackageObservation
+from fosplan.errors import ValidationError
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, uniform
 from fosplan.robot import Robot
@@ -62,6 +69,57 @@ def _run(cell: VirtualCell, pickups: list, trajs: list[Trajectory], seed: int,
     return np.array([e.recording.dropped for e in cell.run_batch(pickups, trajs, rngs)])
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """What Table V keeps of one plan (picklable, unlike the refinement internals)."""
+
+    trajectory: Trajectory | None
+    reason: str
+    min_fos: float | None
+    planning_time_s: float
+    refined: bool
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(model_dir: str) -> None:
+    # one BLAS thread per worker: the workers already use the cores
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    _WORKER["predictor"] = FOSPredictor.load(model_dir)
+    _WORKER["robot"] = Robot()
+
+
+def _plan_group(job: tuple[str, list[PackageObservation], str, int | None],
+                predictor: FOSPredictor | None = None, robot: Robot | None = None
+                ) -> list[_Plan]:
+    """Plan ``task`` for each observation (in a worker, or here with ``predictor``)."""
+    from fosplan.planning import plan
+
+    task, observations, strategy, _ = job
+    predictor = predictor or _WORKER["predictor"]
+    robot = robot or _WORKER["robot"]
+    path = _task_path(robot, task)
+    out = []
+    for obs in observations:
+        state = PackageState.from_observation(obs)
+        t0 = time.perf_counter()
+        res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
+                   threshold=predictor.threshold)
+        out.append(_Plan(res.trajectory, res.reason, res.min_fos if res.ok else None,
+                         time.perf_counter() - t0, bool(res.refined_with)))
+    return out
+
+
+def _task_path(robot: Robot, task: str):
+    jp = joint_path(robot, load_task(task))
+    if jp.path is None:
+        raise RuntimeError(f"{task}: {jp.reason}")
+    return jp.path
+
+
 def table_five(
     predictor: FOSPredictor,
     *,
@@ -71,26 +129,59 @@ def table_five(
     seed: int = 2,
     strategy: str = "optimized",
     plan_per_pickup: bool = True,
+    workers: int = 1,
     progress: Callable[[str], None] = lambda msg: None,
 ) -> dict[str, Any]:
-    """Measure Table V on the virtual cell (see the module docstring)."""
-    from fosplan.planning import plan
+    """Measure Table V on the virtual cell (see the module docstring).
 
+    Parameters
+    ----------
+    predictor : FOSPredictor
+        Planning model (its threshold and decision rule are used as they are).
+    tasks : sequence of str, optional
+        Shipped task names (default: all, τ1-τ6).
+    packages : sequence of str
+        Table I package names (default P11-P19).
+    repeats : int
+        Pickups (and executions) per package and strategy.
+    seed : int
+        Seeds the pickups and every execution.
+    strategy : str
+        Planner strategy of the optimized trajectories.
+    plan_per_pickup : bool
+        Plan every pickup from its own observation (see the module docstring).
+    workers : int
+        Processes for the planning (1: in this process). The results do not depend
+        on it; only the planning latencies, measured inside each process, do.
+    progress : callable
+        Called with a short message at each stage.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per path and package), ``tasks`` (fast and conservative per
+        path), the improvement, the oracle gap, drops, infeasible plans and the
+        planning latency over all plans (JSON-ready).
+    """
+    if repeats < 1:
+        raise ValidationError(f"repeats = {repeats} must be >= 1")
+    if workers < 1:
+        raise ValidationError(f"workers = {workers} must be >= 1")
     robot = Robot()
     cell = VirtualCell(robot)
     specs = table_one()
+    unknown = sorted(set(packages) - set(specs))
+    if unknown:
+        raise ValidationError(f"unknown package(s) {unknown}; Table I has {sorted(specs)}")
     tasks = list(tasks or list_tasks())
     picks = {p: _pickups(cell, specs[p], repeats, seed, p) for p in packages}
-    rows: list[dict[str, Any]] = []
-    per_task: dict[str, Any] = {}
-    latencies: list[float] = []
-    unrefined: list[float] = []
+    n_plans = repeats if plan_per_pickup else 1
+
+    # Phase 1: per path, the fast trajectory and the conservative / oracle searches.
+    searched: dict[str, dict[str, Any]] = {}
     for task in tasks:
-        progress(f"{task}: paths and fast timing")
-        jp = joint_path(robot, load_task(task))
-        if jp.path is None:
-            raise RuntimeError(f"{task}: {jp.reason}")
-        path = jp.path
+        progress(f"{task}: fast timing and the conservative / oracle scaling search")
+        path = _task_path(robot, task)
         fast = time_optimal(path, robot.limits).trajectory
         scaled: dict[float, Trajectory] = {}
         # Descend the factors; at each, execute the packages that still need it. A
@@ -114,18 +205,37 @@ def table_five(
             if conservative is None and all(drops[p].get(f, 0) == 0 for p in packages) \
                     and len(need) == len(packages):
                 conservative = f
-        progress(f"{task}: optimized plans")
+        searched[task] = {"fast": fast, "scaled": scaled, "drops": drops, "oracle": oracle,
+                          "conservative": conservative}
+
+    # Phase 2: the optimized plans, per path and package (optionally in processes).
+    jobs = [(task, [picks[p][r].observation for r in range(n_plans)], strategy, None)
+            for task in tasks for p in packages]
+    progress(f"planning {len(jobs) * n_plans} optimized trajectories"
+             + (f" in {workers} processes" if workers > 1 else ""))
+    if workers == 1:
+        planned = [_plan_group(job, predictor, robot) for job in jobs]
+    else:
+        with tempfile.TemporaryDirectory(prefix="fosplan-table5-") as tmp:
+            predictor.save(Path(tmp) / "model")
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                     initargs=(str(Path(tmp) / "model"),)) as pool:
+                planned = list(pool.map(_plan_group, jobs))
+
+    # Phase 3: execute the plans with their pickups.
+    rows: list[dict[str, Any]] = []
+    latencies: list[float] = []
+    unrefined: list[float] = []
+    groups = iter(planned)
+    for task in tasks:
+        progress(f"{task}: executing the optimized trajectories")
+        sr = searched[task]
+        fast, scaled, conservative = sr["fast"], sr["scaled"], sr["conservative"]
         for p in packages:
-            results = []
-            for r in range(repeats if plan_per_pickup else 1):
-                state = PackageState.from_observation(picks[p][r].observation)
-                t0 = time.perf_counter()
-                res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
-                           threshold=predictor.threshold)
-                latencies.append(time.perf_counter() - t0)
-                if not res.refined_with:
-                    unrefined.append(latencies[-1])
-                results.append(res)
+            results = next(groups)
+            latencies += [r.planning_time_s for r in results]
+            unrefined += [r.planning_time_s for r in results if not r.refined]
             if plan_per_pickup:
                 pairs = [(picks[p][r], res.trajectory) for r, res in enumerate(results)
                          if res.trajectory is not None]
@@ -140,12 +250,13 @@ def table_five(
                 "status": ("ok" if not bad else "infeasible" if not ok else "partial"),
                 "reason": bad[0].reason if bad else ok[0].reason,
                 "plans": len(results), "infeasible_plans": len(bad),
-                "planning_time_s": float(np.median([res.planning_time_s for res in results])),
-                "min_fos": min((res.min_fos for res in ok), default=None)}
+                "refined_plans": sum(r.refined for r in results),
+                "planning_time_s": float(np.median([r.planning_time_s for r in results])),
+                "min_fos": min((r.min_fos for r in ok), default=None)}
             if pairs:
                 d = _run(cell, [a for a, _ in pairs], [b for _, b in pairs], seed,
                          f"{task}:{p}:opt")
-                durations = [res.trajectory.duration for res in ok]
+                durations = [r.trajectory.duration for r in ok]
                 row.update(optimized_s=float(np.mean(durations)),
                            optimized_min_s=float(np.min(durations)),
                            optimized_max_s=float(np.max(durations)),
@@ -153,14 +264,16 @@ def table_five(
             else:
                 row.update(optimized_s=None, optimized_min_s=None, optimized_max_s=None,
                            optimized_drops=None, optimized_executions=0)
-            o = oracle[p]
+            o = sr["oracle"][p]
             row["oracle_s"] = scaled[o].duration if o else None
             row["oracle_factor"] = o
-            row["fast_drops"] = drops[p].get(1.0)
+            row["fast_drops"] = sr["drops"][p].get(1.0)
             rows.append(row)
-        per_task[task] = {"fast_s": fast.duration, "conservative_factor": conservative,
-                          "conservative_s": scaled[conservative].duration if conservative
-                          else None}
+    per_task = {task: {"fast_s": sr["fast"].duration,
+                       "conservative_factor": sr["conservative"],
+                       "conservative_s": (sr["scaled"][sr["conservative"]].duration
+                                          if sr["conservative"] else None)}
+                for task, sr in searched.items()}
     imp = [100.0 * (r["conservative_s"] - r["optimized_s"]) / r["conservative_s"]
            for r in rows if r["optimized_s"] is not None and r["conservative_s"]]
     gap = [100.0 * (r["optimized_s"] - r["oracle_s"]) / r["oracle_s"]
