@@ -117,3 +117,9 @@ def test_evaluate_and_train_errors(tmp_path) -> None:
     res = runner.invoke(app, ["evaluate", "--model", str(tmp_path), "--out", str(tmp_path / "e"),
                               "--repeats", "0"])
     assert res.exit_code == 2 and "--repeats 0" in res.output
+    res = runner.invoke(app, ["evaluate", "--model", str(tmp_path), "--out", str(tmp_path / "e"),
+                              "--workers", "0"])
+    assert res.exit_code == 2 and "--workers 0" in res.output
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--workers", "-1"])
+    assert res.exit_code == 2 and "--workers -1" in res.output
+    assert not (tmp_path / "d").exists()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -486,6 +487,8 @@ def evaluate(
                                            "use another than the training seed.")] = 1,
     repeats: Annotated[int, typer.Option(help="Executions per trajectory (Tables IV-V).")] = 10,
     quick: Annotated[bool, typer.Option(help="Reduced tables for a first look.")] = False,
+    workers: Annotated[int | None, typer.Option(
+        help="Processes for the Table V planning (default: the CPU count).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
 ) -> None:
     """Regenerate every table (III-VI) and figure of the report for a trained model."""
@@ -495,11 +498,13 @@ def evaluate(
 
     if repeats < 1:
         raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
+    workers = _workers(workers)
     try:
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       transient=True, console=_stderr_console()) as bar:
             task = bar.add_task("loading the model", total=None)
             res = evaluate_model(model, out, seed=seed, repeats=repeats, quick=quick,
+                                 workers=workers,
                                  stage=lambda name: bar.update(task, description=name))
     except (FosplanError, ValueError, OSError) as exc:
         raise _fail(exc) from None
@@ -658,6 +663,9 @@ def demo(
         Path | None, typer.Option(help="Real MoCap recordings; found beside the repo if omitted.")
     ] = None,
     seed: Annotated[int, typer.Option(help="Training seed; the evaluation uses seed + 1.")] = 0,
+    workers: Annotated[int | None, typer.Option(
+        help="Processes for the simulation and the Table V planning (default: the CPU "
+             "count).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
 ) -> None:
     """Simulate, train, plan τ1-τ6 for P11-P19, execute, and report Tables II-VI."""
@@ -667,6 +675,7 @@ def demo(
 
     from fosplan.evaluation.demo import run_demo
 
+    workers = _workers(workers)
     console = Console(stderr=True)
     console.print(
         "[bold]fosplan demo[/bold]: " + (
@@ -681,7 +690,8 @@ def demo(
             status.update(name)
 
         try:
-            res = run_demo(out, quick=quick, mocap_dir=mocap_dir, seed=seed, stage=stage)
+            res = run_demo(out, quick=quick, mocap_dir=mocap_dir, seed=seed, workers=workers,
+                           stage=stage)
         except (FosplanError, OSError) as exc:
             raise _fail(exc) from None
     if as_json:
@@ -689,6 +699,15 @@ def demo(
         return
     typer.echo((out / "report.md").read_text())
     typer.echo(f"report: {out / 'report.md'} ({time.perf_counter() - t_start:.1f} s)")
+
+
+def _workers(workers: int | None) -> int:
+    """``--workers``: validated, or the CPU count when omitted."""
+    if workers is None:
+        return max(1, os.cpu_count() or 1)
+    if workers < 1:
+        raise _fail(ValueError(f"--workers {workers} must be >= 1"))
+    return workers
 
 
 def main() -> None:

@@ -51,6 +51,7 @@ def run_demo(
     quick: bool = False,
     mocap_dir: Path | None = None,
     seed: int = 0,
+    workers: int = 1,
     stage: Callable[[str], None] = lambda name: None,
 ) -> DemoResult:
     """Run the demo and write ``out_dir/report.md`` with its figures.
@@ -65,6 +66,8 @@ def run_demo(
         Folder of real recordings; found beside the repository when omitted.
     seed : int
         Training campaign and training seed; the evaluation uses ``seed + 1``.
+    workers : int
+        Processes for the campaign simulation and the Table V planning.
     stage : callable
         Called with the name of each stage as it starts (progress display).
     """
@@ -87,7 +90,7 @@ def run_demo(
         from fosplan.testbed.campaign import run_campaign
 
         stage("training campaign on the virtual cell (P1-P10)")
-        training = run_campaign("training", seed)
+        training = run_campaign("training", seed, workers=workers)
         stage("training Models 1-3 and the threshold")
         predictor, _ = fit_predictor(training, seed=seed, progress=stage)
         predictor.save(out_dir / "model", overwrite=True)
@@ -95,7 +98,7 @@ def run_demo(
         name = str(out_dir / "model")
     report = build_report(predictor, out_dir, training=training, seed=seed + 1,
                           repeats=3 if quick else 10, quick=quick, model_name=name,
-                          stage=stage)
+                          workers=workers, stage=stage)
     del training
     res.figures.update(report)
     res.files += [out_dir / "report.md", out_dir / "evaluation.json"]

@@ -111,6 +111,7 @@ def build_report(
     repeats: int = 10,
     quick: bool = False,
     model_name: str = "",
+    workers: int = 1,
     stage: Callable[[str], None] = lambda name: None,
 ) -> dict[str, Any]:
     """Compute Tables II-VI and the figures for ``predictor``; write them into ``out``.
@@ -131,6 +132,8 @@ def build_report(
         A reduced run for a first look: a tenth of the evaluation campaign, τ1 and τ6
         with P11 and P19 and 3 repeats for Table V, Tables IV and VI and the
         out-of-range study skipped.
+    workers : int
+        Processes for the Table V planning (the tables do not depend on it).
     """
     from fosplan.testbed.campaign import build_campaign, run_campaign, run_experiments
 
@@ -173,10 +176,11 @@ def build_report(
           + ("τ1, τ6 × P11, P19 (quick)" if quick else "τ1-τ6 × P11-P19"))
     if quick:
         res["table_v"] = table_five(predictor, tasks=("tau1", "tau6"),
-                                    packages=("P11", "P19"), repeats=3, seed=seed)
+                                    packages=("P11", "P19"), repeats=3, seed=seed,
+                                    workers=workers)
     else:
         res["table_v"] = table_five(predictor, packages=EVALUATION_PACKAGES, repeats=repeats,
-                                    seed=seed, progress=stage)
+                                    seed=seed, workers=workers, progress=stage)
     if not quick:
         stage("Table VI: curvature ablation at critical speed")
         res["table_vi"] = table_six(seed=seed)
@@ -194,12 +198,12 @@ def build_report(
 
 
 def evaluate_model(model_dir: str | Path, out: str | Path, *, seed: int = 1,
-                   repeats: int = 10, quick: bool = False,
+                   repeats: int = 10, quick: bool = False, workers: int = 1,
                    stage: Callable[[str], None] = lambda name: None) -> dict[str, Any]:
     """``fosplan evaluate``: :func:`build_report` for a model folder (no Table II)."""
     predictor = FOSPredictor.load(model_dir)
     return build_report(predictor, out, seed=seed, repeats=repeats, quick=quick,
-                        model_name=str(model_dir), stage=stage)
+                        model_name=str(model_dir), workers=workers, stage=stage)
 
 
 def _pct(conf: dict[str, Any], n: int) -> str:
