@@ -359,6 +359,8 @@ def simulate(
     scheduler: Annotated[
         str | None, typer.Option(help="Dask scheduler address, e.g. tcp://10.0.0.5:8786.")
     ] = None,
+    with_paths: Annotated[bool, typer.Option(
+        help="Add the paths family: τ1-τ6 timed by TOPP-RA at seven speeds.")] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable summary.")] = False,
 ) -> None:
@@ -384,9 +386,10 @@ def simulate(
                 bar.update(task, completed=done, total=max(total, done))
 
             recs = run_campaign(campaign, seed, workers=workers, scheduler=scheduler,
-                                progress=progress)
+                                progress=progress, paths=with_paths)
         write_dataset(out, recs, overwrite=overwrite,
-                      metadata={"campaign": campaign, "seed": seed, "source": "virtual cell"})
+                      metadata={"campaign": campaign, "seed": seed, "source": "virtual cell",
+                                "paths_family": with_paths})
     except FosplanError as exc:
         raise _fail(exc) from None
     elapsed = time.perf_counter() - t0
@@ -410,6 +413,10 @@ def train(
     evaluation: Annotated[Path | None, typer.Option(
         help="A second dataset, never used in fitting, scored as the paper's Table III."
     )] = None,
+    decision: Annotated[str, typer.Option(
+        help="Decision rule stored with the model: mean (the GPR mean, the paper's rule) "
+             "or lower-bound (mean - 1.645 std). Thresholds are chosen and reported for "
+             "both.")] = "mean",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing model folder.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print report.json.")] = False,
 ) -> None:
@@ -424,6 +431,7 @@ def train(
 
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    z = _decision_z(decision)
     t0 = time.perf_counter()
     try:
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
@@ -431,7 +439,8 @@ def train(
             task = bar.add_task(f"reading {data}", total=None)
             recs = list(read_dataset(data).recordings())
             predictor, report = fit_predictor(
-                recs, seed=seed, progress=lambda stage: bar.update(task, description=stage))
+                recs, seed=seed, conservative_z=z,
+                progress=lambda stage: bar.update(task, description=stage))
             del recs
             if evaluation is not None:
                 bar.update(task, description=f"Table III on {evaluation}")
@@ -564,6 +573,10 @@ def plan(
     scale: Annotated[float | None, typer.Option(
         help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
     threshold: Annotated[float, typer.Option(help="FOS threshold (dimensionless).")] = 1.06,
+    decision: Annotated[str | None, typer.Option(
+        help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
+             "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
+             "the model's own.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
@@ -587,10 +600,11 @@ def plan(
         raise _fail(ValueError(f"--threshold {threshold:g} must be > 0"))
     if out.suffix.lower() not in (".csv", ".json"):
         raise _fail(ValueError(f"--out {out}: write a .csv or .json trajectory"))
+    z = _decision_z(decision) if decision is not None else "keep"
     try:
         obs = read_observation(observation)
         predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
-        predictor = predictor.with_options(threshold=threshold)
+        predictor = predictor.with_options(threshold=threshold, conservative_z=z)
         state = PackageState.from_observation(obs)
         task = resolve_task(path)
         robot = Robot()
@@ -699,6 +713,17 @@ def demo(
         return
     typer.echo((out / "report.md").read_text())
     typer.echo(f"report: {out / 'report.md'} ({time.perf_counter() - t_start:.1f} s)")
+
+
+#: ``--decision`` values and the lower-bound z they stand for (None: the GPR mean).
+DECISIONS = {"mean": None, "lower-bound": 1.645}
+
+
+def _decision_z(decision: str) -> float | None:
+    if decision not in DECISIONS:
+        raise _fail(ValueError(f"--decision {decision!r}: choose one of "
+                               f"{', '.join(DECISIONS)}"))
+    return DECISIONS[decision]
 
 
 def _workers(workers: int | None) -> int:

@@ -103,7 +103,9 @@ def test_feasible_plans_meet_the_threshold_and_are_no_faster_than_time_optimal(
                 continue
             assert e["min_fos"] >= THRESHOLD, (row["package"], s)
             assert e["meets_threshold"]
-            # durations are multiples of the 4 ms sample period: exact up to rounding
+            # Not a law for "sqp" (it may leave the path within its tube, and did beat the
+            # time-optimal tau6 by 1 % with the embedded model); here the FOS binds far
+            # below the time-optimal peak, or the plan is the time-optimal one itself.
             assert e["duration_s"] >= fast_s - 1e-9, (row["package"], s)
             assert e["executions"] == REPEATS and 0 <= e["drops"] <= REPEATS
 
@@ -141,7 +143,7 @@ def test_summary_counts_equal_the_rows(result: dict) -> None:
         ok = [e for e in es if e["status"] == "ok"]
         assert m["plans"] == len(rows) == 3
         assert (m["ok"], m["infeasible"]) == (len(ok), len(es) - len(ok)) == (2, 1)
-        assert m["refined"] == sum(e["refined"] for e in es) == 1
+        assert m["refined"] == m["refined_ok"] == sum(e["refined"] for e in es) == 1
         assert m["drops"] == sum(e["drops"] for e in ok)
         assert m["executions"] == REPEATS * len(ok)
         assert m["iterations"] == sum(e["iterations"] for e in es)
@@ -188,7 +190,7 @@ def test_result_is_json_and_renders(result: dict) -> None:
     assert cells[SAFE][6] == f"{_row(result, SAFE)['strategies']['retime']['drops']}/{REPEATS}"
     assert "| path | package | time-optimal s | retime s |" in text
     assert sum(ln.startswith("- **") for ln in text.splitlines()) == 2
-    assert "duration / retime" in text
+    assert "ratio to retime over the 1 common refined rows" in text
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [

@@ -29,7 +29,8 @@ def recordings():
 
 @pytest.fixture(scope="module")
 def fitted(recordings):
-    return fit_predictor(recordings, seed=0, n_iter=3, amplitude_params=FAST)
+    return fit_predictor(recordings, seed=0, n_iter=3, amplitude_params=FAST,
+                         conservative_z=1.645)
 
 
 def test_report_and_threshold_rule(fitted) -> None:
@@ -91,7 +92,17 @@ def test_train_command_writes_artifact_and_report(recordings, tmp_path, monkeypa
     on_disk = json.loads((tmp_path / "m" / "report.json").read_text())
     assert on_disk["threshold"] == report["threshold"] and on_disk["data"] == str(tmp_path / "ds")
     back = FOSPredictor.load(tmp_path / "m")
-    assert back.threshold == report["threshold"] and back.conservative_z == 1.645
+    # the default decision is the GPR mean (the paper's rule); --decision picks the bound
+    assert back.threshold == report["threshold"] and back.conservative_z is None
+    assert report["decision"] == "mean"
+    res = runner.invoke(app, ["train", "--data", str(tmp_path / "ds"), "--out",
+                              str(tmp_path / "lb"), "--decision", "lower-bound"])
+    assert res.exit_code == 0, res.output
+    assert FOSPredictor.load(tmp_path / "lb").conservative_z == 1.645
+    res = runner.invoke(app, ["train", "--data", str(tmp_path / "ds"), "--out",
+                              str(tmp_path / "x"), "--decision", "median"])
+    assert res.exit_code == 2 and "--decision 'median'" in res.output
+    assert not (tmp_path / "x").exists()
     # an existing model folder is not overwritten without --overwrite
     res = runner.invoke(app, ["train", "--data", str(tmp_path / "ds"), "--out",
                               str(tmp_path / "m")])

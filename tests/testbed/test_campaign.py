@@ -6,9 +6,14 @@ import numpy as np
 import pytest
 
 from fosplan.errors import ValidationError
+from fosplan.planning import joint_path, list_tasks, load_task, time_optimal
+from fosplan.robot import Robot
 from fosplan.testbed.campaign import (
+    PATH_PREFIX,
+    PATH_SPEEDS,
     SPEEDS,
     ExperimentSpec,
+    _trajectory,
     build_campaign,
     campaign_moves,
     run_experiments,
@@ -60,6 +65,11 @@ def test_campaign_structure() -> None:
     assert all(s.move in moves for s in train)
     transport = [s for s in train if s.family == "transport"]
     assert len(transport) == 10 * 2 * 4 * len(SPEEDS)
+    with_paths = build_campaign("training", paths=True)
+    assert [s for s in with_paths if s.family != "paths"] == train
+    paths = [s for s in with_paths if s.family == "paths"]
+    assert len(paths) == 10 * len(list_tasks()) * len(PATH_SPEEDS)
+    assert {s.move for s in paths} == {f"{PATH_PREFIX}{t}" for t in list_tasks()}
     # outcomes that flip between two speeds add boundary repeats between them
     flips = {s.experiment_id: s.slowdown < 1.6 for s in transport}
     boundary = [s for s in build_campaign("training", flips) if s.family == "boundary"]
@@ -67,3 +77,19 @@ def test_campaign_structure() -> None:
     assert {s.package for s in build_campaign("evaluation")} == {f"P{i}" for i in range(11, 20)}
     with pytest.raises(ValidationError, match="campaign = 'tests'"):
         build_campaign("tests")
+
+
+def test_path_moves_are_the_planner_timing_scaled() -> None:
+    robot = Robot()
+    path = joint_path(robot, load_task("tau5")).path
+    fast = time_optimal(path, robot.limits).trajectory
+    for slowdown in (1.0, 2.0):
+        tr = _trajectory(f"{PATH_PREFIX}tau5", slowdown, robot)
+        # the same geometric path, end to end, within the scaled limits
+        np.testing.assert_allclose(tr.q[0], path(0.0, 0), atol=1e-9)
+        np.testing.assert_allclose(tr.q[-1], path(1.0, 0), atol=1e-9)
+        assert np.all(np.abs(tr.qd) <= robot.limits.velocity / slowdown * (1 + 1e-6))
+        assert np.all(np.abs(tr.qdd) <= robot.limits.acceleration / slowdown * (1 + 1e-6))
+        assert tr.duration >= fast.duration * (1 if slowdown == 1 else 1.2) - 1e-9
+    recs = run_experiments([ExperimentSpec("p", "P9", "paths", f"{PATH_PREFIX}tau5", 2.0, 1)], 3)
+    assert recs[0].metadata["move"] == f"{PATH_PREFIX}tau5"

@@ -157,12 +157,21 @@ def compare_refinements(
         an infeasible plan);
         ``common_feasible`` / ``common_refined``: how many rows are feasible (and
         refined) in every strategy;
-        ``summary``: per strategy ``plans``, ``ok``, ``infeasible``, ``refined``,
-        ``mean_duration_s`` (over the common feasible rows, s), ``duration_ratio``
-        and ``planning_time_ratio`` (mean of this strategy's value over the
-        reference's, per common refined row), ``min_fos``, ``planning_time_s``
+        ``summary``: per strategy ``plans``, ``ok``, ``infeasible``, ``refined`` (a
+        refinement ran) and ``refined_ok`` (and gave a plan), ``mean_duration_s``
+        (over the common feasible rows, s), ``duration_ratio`` and
+        ``planning_time_ratio`` (mean of this strategy's value over the reference's,
+        per common refined row; None without one), ``min_fos``, ``planning_time_s``
         (``median``, ``p95``, ``max`` over all plans, s), ``iterations`` (total),
         ``drops`` and ``executions``.
+
+    Notes
+    -----
+    Planning times are wall times of :func:`~fosplan.planning.plan` in this process;
+    the first refinement of a process also pays one-off costs (importing CVXPY for
+    the SQP), so warm the strategies up first when the times matter
+    (``benchmarks/compare_refinements.py`` does). A plan may be shorter than
+    ``fast_s``: the SQP may leave the geometric path within its tube.
 
     Raises
     ------
@@ -257,6 +266,7 @@ def _summarise(rows: list[dict[str, Any]], strategies: list[str]) -> dict[str, A
         summary[s] = {
             "plans": len(es), "ok": len(ok), "infeasible": len(es) - len(ok),
             "refined": sum(e["refined"] for e in es),
+            "refined_ok": sum(e["refined"] for e in ok),
             "mean_duration_s": (float(np.mean([r["strategies"][s]["duration_s"]
                                                for r in common])) if common else None),
             "duration_ratio": ratio("duration_s"),
@@ -334,12 +344,14 @@ def render_markdown(result: Mapping[str, Any]) -> str:
         m = result["summary"][s]
         lat = m["planning_time_s"]
         ratios = ("" if s == ref else
-                  f"; per refined plan, duration / {ref} {_fmt(m['duration_ratio'], '.4f')}, "
-                  f"planning time / {ref} {_fmt(m['planning_time_ratio'], '.1f')}")
+                  f"; mean per-plan ratio to {ref} over the {result['common_refined']} "
+                  f"common refined rows: duration {_fmt(m['duration_ratio'], '.4f')}, "
+                  f"planning time {_fmt(m['planning_time_ratio'], '.1f')}")
         lines.append(
             f"- **{s}**: {m['plans']} plans, {m['infeasible']} infeasible, {m['refined']} "
-            f"refined; mean duration {_fmt(m['mean_duration_s'], '.4f')} s over the common "
-            f"feasible rows{ratios}; min predicted FOS {_fmt(m['min_fos'], '.4f')}; planning "
-            f"time median {1000.0 * lat['median']:.0f} ms, p95 {1000.0 * lat['p95']:.0f} ms; "
-            f"drops {m['drops']}/{m['executions']}")
+            f"refined ({m['refined_ok']} of them feasible); mean duration "
+            f"{_fmt(m['mean_duration_s'], '.4f')} s over the {result['common_feasible']} "
+            f"common feasible rows{ratios}; min predicted FOS {_fmt(m['min_fos'], '.4f')}; "
+            f"planning time median {1000.0 * lat['median']:.0f} ms, "
+            f"p95 {1000.0 * lat['p95']:.0f} ms; drops {m['drops']}/{m['executions']}")
     return "\n".join(lines) + "\n"

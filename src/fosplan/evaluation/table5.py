@@ -213,15 +213,27 @@ def table_five(
             for task in tasks for p in packages]
     progress(f"planning {len(jobs) * n_plans} optimized trajectories"
              + (f" in {workers} processes" if workers > 1 else ""))
+    names = [f"{task} {p}" for task in tasks for p in packages]
+    planned: list[list[_Plan]] = []
+
+    def done(group: list[_Plan]) -> None:
+        planned.append(group)
+        n_ok = sum(r.trajectory is not None for r in group)
+        progress(f"planned {names[len(planned) - 1]} ({len(planned)}/{len(jobs)}): "
+                 f"{n_ok}/{len(group)} feasible, median "
+                 f"{np.median([r.planning_time_s for r in group]):.2f} s")
+
     if workers == 1:
-        planned = [_plan_group(job, predictor, robot) for job in jobs]
+        for job in jobs:
+            done(_plan_group(job, predictor, robot))
     else:
         with tempfile.TemporaryDirectory(prefix="fosplan-table5-") as tmp:
             predictor.save(Path(tmp) / "model")
             ctx = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
                                      initargs=(str(Path(tmp) / "model"),)) as pool:
-                planned = list(pool.map(_plan_group, jobs))
+                for group in pool.map(_plan_group, jobs):
+                    done(group)
 
     # Phase 3: execute the plans with their pickups.
     rows: list[dict[str, Any]] = []

@@ -149,7 +149,7 @@ def fit_predictor(
     window_s: float = 0.25,
     stride: int = 6,
     n_iter: int = 20,
-    conservative_z: float | None = 1.645,
+    conservative_z: float | None = None,
     amplitude_params: dict[str, Any] | None = None,
     progress: Callable[[str], None] = lambda stage: None,
 ) -> tuple[FOSPredictor, dict[str, Any]]:
@@ -170,11 +170,12 @@ def fit_predictor(
         Frames skipped between feature rows (240 Hz / 6 = 40 Hz).
     n_iter : int
         Bayesian optimisation steps after its initial points.
-    conservative_z : float or None, default 1.645
-        Decision rule of the returned predictor: FOS = GPR mean − z·std (a one-sided
-        95 % lower bound), or the mean as in the paper when None. Planned packages
-        may lie outside the training range, where the mean alone is over-confident
-        (``docs/fos.md``). Thresholds are chosen for both rules and reported.
+    conservative_z : float or None, default None
+        Decision rule of the returned predictor: the GPR mean as in the paper (None),
+        or FOS = mean − z·std (z = 1.645: a one-sided 95 % lower bound), safer for
+        packages outside the training range but slower to plan with and much more
+        conservative (``docs/fos.md``, ``docs/planning.md``). Thresholds are chosen for
+        both rules and reported.
     amplitude_params : dict, optional
         Extra :class:`AmplitudeModel` parameters.
     progress : callable

@@ -12,8 +12,16 @@ Families (Sec. VI of the paper):
   axes and holds, so the package hangs quasi-statically at each tilt.
 - ``transport`` (Model 2): two moves (long and short) to four final orientations
   (0-45 deg roll) at seven speeds, from full speed to 4x slower.
+- ``paths`` (Models 2-3): the cell's own transport paths τ1-τ6, timed as the planner
+  times them (TOPP-RA, every joint velocity and acceleration limit scaled by one
+  factor) at seven speeds: bang-bang accelerations, tilts about the tool's y axis,
+  turns about z and a curved lift, which the quintic ``transport`` moves do not hold.
+  A cell records these with its training packages before it plans for new ones.
+  Opt-in (``paths=True``, ``fosplan simulate --with-paths``): measured in
+  ``docs/planning.md``, it trades drops for refused plans and is not the default.
 - ``boundary`` (Model 3): per package and move, repeats at speeds bracketing the
-  failure boundary found by the ``transport`` family (where the outcome flips).
+  failure boundary found by the ``transport`` and ``paths`` families (where the
+  outcome flips).
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ from fosplan.core import PackageSpec, Trajectory
 from fosplan.core.moves import joint_quintic, quintic_duration
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
+from fosplan.planning import joint_path, list_tasks, load_task, uniform
 from fosplan.robot import Robot
 from fosplan.testbed.cell import VirtualCell
 from fosplan.testbed.package import table_one
@@ -55,6 +64,10 @@ SPEEDS = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0)
 #: Final roll of the tool about its x axis, deg (four orientations as in Sec. VI-B).
 ROLLS_DEG = (0.0, 15.0, 30.0, 45.0)
 STATIC_TILTS_DEG = (15.0, 30.0, 45.0)
+#: Slow-down factors of the paths family: the limits are scaled by 1 / slowdown.
+PATH_SPEEDS = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 8.0)
+#: Prefix of the paths family's move names (``"path-tau1"`` ...).
+PATH_PREFIX = "path-"
 STATIC_SLOWDOWN = 8.0
 #: Speeds tried between two transport speeds whose outcomes differ, and fresh pickups
 #: at each (Sec. VI-B: trajectories "where minor adjustments in speed could alter the
@@ -80,7 +93,7 @@ class ExperimentSpec:
         Unique, stable name (it keys the random streams).
     package : str
         Table I package name.
-    family : {"static", "transport", "boundary"}
+    family : {"static", "transport", "paths", "boundary"}
     move : str
         Key of :func:`campaign_moves`.
     slowdown : float
@@ -143,16 +156,19 @@ def campaign_moves(robot: Robot | None = None) -> dict[str, tuple[np.ndarray, np
     return out
 
 
-def build_campaign(name: str, outcomes: dict[str, bool] | None = None) -> list[ExperimentSpec]:
+def build_campaign(name: str, outcomes: dict[str, bool] | None = None, *,
+                   paths: bool = False) -> list[ExperimentSpec]:
     """The experiments of campaign ``name`` (``"training"`` or ``"evaluation"``).
 
     Parameters
     ----------
     name : {"training", "evaluation"}
     outcomes : dict, optional
-        Drop outcome by experiment id of the ``transport`` family; when given, the
-        ``boundary`` family is added around each (package, move) speed where the
-        outcome flips.
+        Drop outcome by experiment id of the ``transport`` and ``paths`` families;
+        when given, the ``boundary`` family is added around each (package, move) speed
+        where the outcome flips.
+    paths : bool, default False
+        Add the ``paths`` family (τ1-τ6 timed by TOPP-RA at seven speeds).
     """
     if name not in CAMPAIGNS:
         raise ValidationError(f"campaign = {name!r}; valid: {', '.join(CAMPAIGNS)}")
@@ -170,6 +186,11 @@ def build_campaign(name: str, outcomes: dict[str, bool] | None = None) -> list[E
                 for k, s in enumerate(SPEEDS):
                     specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "transport", move,
                                                 s, 1 + k % 3))
+        for task in list_tasks() if paths else ():
+            move = f"{PATH_PREFIX}{task}"
+            for k, s in enumerate(PATH_SPEEDS):
+                specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "paths", move, s,
+                                            1 + k % 3))
     if outcomes is not None:
         specs += _boundary(specs, outcomes)
     return specs
@@ -178,7 +199,7 @@ def build_campaign(name: str, outcomes: dict[str, bool] | None = None) -> list[E
 def _boundary(specs: Sequence[ExperimentSpec], outcomes: dict[str, bool]) -> list[ExperimentSpec]:
     groups: dict[tuple[str, str], list[ExperimentSpec]] = {}
     for s in specs:
-        if s.family == "transport":
+        if s.family in ("transport", "paths"):
             groups.setdefault((s.package, s.move), []).append(s)
     out = []
     for (pkg, move), items in groups.items():
@@ -198,15 +219,29 @@ def _seed_key(text: str) -> list[int]:
     return list(text.encode())
 
 
-def _trajectory(move: tuple[np.ndarray, np.ndarray], slowdown: float, robot: Robot) -> Trajectory:
-    q0, q1 = move
+def _trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
+    if move.startswith(PATH_PREFIX):
+        timed = uniform(_task_path(move[len(PATH_PREFIX):], robot), robot.limits,
+                        1.0 / slowdown)
+        if timed.trajectory is None:
+            raise FosplanError(f"campaign move {move!r} at slowdown {slowdown:g}: "
+                               f"{timed.reason}")
+        return timed.trajectory
+    q0, q1 = campaign_moves(robot)[move]
     return joint_quintic(q0, q1, quintic_duration(q0, q1, robot.limits, slowdown=slowdown))
+
+
+@lru_cache(maxsize=16)
+def _task_path(task: str, robot: Robot):
+    jp = joint_path(robot, load_task(task))
+    if jp.path is None:
+        raise FosplanError(f"campaign path {task!r}: {jp.reason}")
+    return jp.path
 
 
 def _run_chunk(specs: Sequence[ExperimentSpec], seed: int) -> list[Recording]:
     """Run experiments in one batch (a worker's unit of work)."""
     cell = VirtualCell()
-    moves = campaign_moves(cell.robot)
     packages = table_one()
     trajs: dict[tuple[str, float], Trajectory] = {}
     pickups, trajectories, rngs = [], [], []
@@ -218,7 +253,7 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int) -> list[Recording]:
         pickups.append(cell.pickup(spec, p_rng))
         key = (s.move, s.slowdown)
         if key not in trajs:
-            trajs[key] = _trajectory(moves[s.move], s.slowdown, cell.robot)
+            trajs[key] = _trajectory(s.move, s.slowdown, cell.robot)
         trajectories.append(trajs[key])
         rngs.append(np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"run:{s.experiment_id}"),))))
@@ -282,6 +317,7 @@ def run_campaign(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Callable[[int, int], None] = lambda done, total: None,
+    paths: bool = False,
 ) -> list[Recording]:
     """Run campaign ``name`` on the virtual cell.
 
@@ -297,23 +333,26 @@ def run_campaign(
         ``dask.distributed`` cluster's address.
     progress : callable
         Called as ``progress(done, total)`` after every chunk.
+    paths : bool, default False
+        Include the ``paths`` family (:func:`build_campaign`).
 
     Returns
     -------
     list of Recording
-        In campaign order: the ``transport`` (and ``static``) families first, then
-        the ``boundary`` family built from their outcomes.
+        In campaign order: the ``static``, ``transport`` and ``paths`` families
+        first, then the ``boundary`` family built from their outcomes.
     """
     if int(seed) != seed or seed < 0:
         raise ValidationError(f"seed = {seed!r} must be a non-negative integer")
     workers = os.cpu_count() or 1 if workers is None else int(workers)
     if workers < 1:
         raise ValidationError(f"workers = {workers} must be >= 1")
-    first = build_campaign(name)
+    first = build_campaign(name, paths=paths)
     recs = run_experiments(first, int(seed), workers=workers, scheduler=scheduler,
                            progress=progress)
     outcomes = {r.experiment_id: r.dropped for r in recs}
-    boundary = [s for s in build_campaign(name, outcomes) if s.family == "boundary"]
+    boundary = [s for s in build_campaign(name, outcomes, paths=paths)
+                if s.family == "boundary"]
     if boundary:
         recs += run_experiments(boundary, int(seed), workers=workers, scheduler=scheduler,
                                 progress=progress)
