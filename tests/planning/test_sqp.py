@@ -240,3 +240,22 @@ def test_sqp_with_default_settings_on_every_task(robot: Robot, fos: Acceleration
     robot.limits.check(traj.q, traj.qd, traj.qdd)
     rt = retime(path, robot.limits, fos, initial=init)
     assert res.duration_s <= 1.05 * rt.duration_s
+
+
+def test_a_feasible_starting_iterate_ends_its_horizon_at_once(
+        robot: Robot, paths: dict[str, JointPath], fast: dict[str, TimingResult]) -> None:
+    # a safe limit just under the time-optimal trajectory's peak TCP acceleration: the
+    # stretched start of the first horizon already meets the FOS at knots and samples,
+    # so that horizon needs no QP step (it used to wait for a step the merit accepts)
+    tr = fast["tau1"].trajectory
+    peak = np.linalg.norm(robot.tcp_motion(tr.q, tr.qd, tr.qdd).linear_acceleration,
+                          axis=1).max()
+    fos = AccelerationFOS.with_safe_limit(robot, 0.97 * peak, threshold=THRESHOLD)
+    res = sqp(paths["tau1"], robot.limits, fos, threshold=THRESHOLD, initial=fast["tau1"],
+              **FAST_SETTINGS)
+    assert res.status is RefineStatus.SUCCESS
+    first = res.horizons[0]
+    assert first.success and first.iterations == 0 and first.min_fos >= THRESHOLD
+    assert res.trajectory.duration <= first.duration_s + 1e-9
+    assert np.min(fos(res.trajectory.t, res.trajectory.q, res.trajectory.qd,
+                      res.trajectory.qdd)) >= THRESHOLD

@@ -697,6 +697,17 @@ def sqp(
         solves = 0
         best_min = float(F.min())
         reason = "no QP step accepted"
+        output_note = ""
+        if F.min() >= threshold:
+            # the starting knots (a warm start re-timed to N) may meet the FOS already
+            out = opt.output(X, N)
+            if not isinstance(out, str) and out[1].min() >= threshold:
+                horizons.append(SQPHorizon(N, N * h, True, 0, float(out[1].min()),
+                                           "the starting iterate is feasible"))
+                return X, sigma, out[0], out[1]
+            output_note = (out if isinstance(out, str) else
+                           f"re-integrated output has min FOS {out[1].min():.4g} < "
+                           f"{threshold:g}")
         while solves < max_iterations:
             opt.set_bounds(X, sigma, N, radius)
             sol = opt.qp.solve((X, sigma))
@@ -727,7 +738,11 @@ def sqp(
                 reason = (f"abandoned: best min FOS {best_min:.4g} after {solves} QP solves, "
                           f"more than {_ABANDON_GAP:g} below {threshold:g}")
                 break
-            if rho >= _ACCEPT or (actual >= 0 and predicted <= 1e-12):
+            # At a fixed horizon the goal is feasibility: a step that meets the FOS
+            # everywhere ends this horizon even when its merit ratio would reject it
+            # (the smoothing objective may rise while the violation falls to zero).
+            feasible_step = Fn.min() >= threshold
+            if rho >= _ACCEPT or (actual >= 0 and predicted <= 1e-12) or feasible_step:
                 X, sigma, F, merit = Xn, sn, Fn, merit_n
                 if rho >= _GROW:
                     radius = min(2.0 * radius, _R_MAX)
@@ -743,6 +758,7 @@ def sqp(
                                   f"{threshold:g}")
                     else:
                         reason = out
+                    output_note = reason
                 W = opt.linearise(X, N, F)
                 opt.set_linearisation(X, N, F, W)
                 opt.set_tube(sigma)
@@ -753,6 +769,9 @@ def sqp(
                     break
         if reason == "no QP step accepted" and solves >= max_iterations:
             reason = f"best min FOS {best_min:.4g} < {threshold:g} after {solves} QP solves"
+        if output_note and output_note != reason:
+            # the knots met the FOS, the output samples between them did not
+            reason += f"; an iterate meeting the FOS at the knots failed: {output_note}"
         horizons.append(SQPHorizon(N, N * h, False, solves, best_min, reason))
         return None
 
