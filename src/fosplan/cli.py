@@ -427,7 +427,7 @@ def train(
 
     from fosplan.core.io import atomic_write
     from fosplan.data import read_dataset
-    from fosplan.models.pipeline import evaluate_predictor, fit_predictor
+    from fosplan.models.pipeline import evaluate_rules, fit_predictor
 
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
@@ -445,12 +445,12 @@ def train(
             if evaluation is not None:
                 bar.update(task, description=f"Table III on {evaluation}")
                 ev_recs = list(read_dataset(evaluation).recordings())
-                report["evaluation"] = {"dataset": str(evaluation)}
-                for rule, z in (("mean", None), ("lower_bound", 1.645)):
-                    ev = evaluate_predictor(predictor.with_options(
-                        conservative_z=z, threshold=report["thresholds"][rule]), ev_recs)
-                    ev.pop("per_experiment")
-                    report["evaluation"][rule] = ev
+                report["evaluation"] = {"dataset": str(evaluation)} | evaluate_rules(
+                    predictor, ev_recs, {rule: (z, report["thresholds"][rule])
+                                         for rule, z in (("mean", None),
+                                                         ("lower_bound", 1.645))})
+                for rule in ("mean", "lower_bound"):
+                    report["evaluation"][rule].pop("per_experiment")
                 del ev_recs
             report["data"] = str(data)
             report["seconds"]["total"] = round(time.perf_counter() - t0, 1)

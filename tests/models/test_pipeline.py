@@ -67,6 +67,25 @@ def test_evaluation_matches_a_direct_prediction(fitted, recordings) -> None:
     assert sum(ev["percent"].values()) == pytest.approx(100.0)
 
 
+def test_several_rules_at_once_equal_one_rule_at_a_time(fitted, recordings) -> None:
+    from fosplan.models.pipeline import evaluate_rules
+
+    predictor, _ = fitted
+    recs = recordings[:8]
+    rules = {"mean": (None, 1.06), "lb": (1.645, 1.1), "wide": (3.0, 1.0)}
+    both = evaluate_rules(predictor, recs, rules)
+    for name, (z, thr) in rules.items():
+        one = evaluate_predictor(predictor.with_options(conservative_z=z, threshold=thr), recs)
+        assert both[name]["confusion"] == one["confusion"]
+        np.testing.assert_allclose([r["min_fos"] for r in both[name]["per_experiment"]],
+                                   [r["min_fos"] for r in one["per_experiment"]], rtol=1e-12)
+    # a wider bound is lower everywhere
+    assert all(a["min_fos"] > b["min_fos"] for a, b in zip(
+        both["lb"]["per_experiment"], both["wide"]["per_experiment"], strict=True))
+    with pytest.raises(ValidationError, match="rules is empty"):
+        evaluate_rules(predictor, recs, {})
+
+
 def test_too_few_failures_is_a_clear_error(recordings) -> None:
     held = [r for r in recordings if not r.dropped][:20]
     with pytest.raises(ValidationError, match="Model 3 needs at least 4 failures"):

@@ -31,7 +31,7 @@ from fosplan.data.recording import Recording
 from fosplan.evaluation.amplitude import PAPER_TABLE_II, evaluate_on_recordings
 from fosplan.evaluation.fos import PAPER_TABLE_VI, conservative_study, table_four, table_six
 from fosplan.evaluation.table5 import EVALUATION_PACKAGES, PAPER_TABLE_V, table_five
-from fosplan.models.pipeline import evaluate_predictor
+from fosplan.models.pipeline import evaluate_rules
 from fosplan.models.predictor import FOSPredictor
 
 __all__ = ["PAPER_TABLE_III", "build_report", "evaluate_model", "render_markdown"]
@@ -160,12 +160,11 @@ def build_report(
         recs = run_experiments(specs, seed)
     else:
         recs = run_campaign("evaluation", seed)
-    res["table_iii"] = {}
-    for rule, z in (("mean", None), ("lower_bound", predictor.conservative_z or 1.645)):
-        thr = float(thresholds.get(rule, predictor.threshold))
-        ev = evaluate_predictor(predictor.with_options(conservative_z=z, threshold=thr), recs)
+    rules = {rule: (z, float(thresholds.get(rule, predictor.threshold)))
+             for rule, z in (("mean", None), ("lower_bound", predictor.conservative_z or 1.645))}
+    res["table_iii"] = evaluate_rules(predictor, recs, rules)
+    for ev in res["table_iii"].values():
         ev.pop("per_experiment")
-        res["table_iii"][rule] = ev
     del recs
     mean_pred = predictor.with_options(conservative_z=None,
                                        threshold=float(thresholds.get("mean", 1.06)))

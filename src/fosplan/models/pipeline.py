@@ -54,6 +54,7 @@ __all__ = [
     "THRESHOLD_GRID",
     "FeatureSet",
     "evaluate_predictor",
+    "evaluate_rules",
     "fit_predictor",
     "recording_features",
 ]
@@ -312,22 +313,62 @@ def evaluate_predictor(
         each cell, the ``sweep`` over ``thresholds``, and per experiment
         ``{"experiment_id", "min_fos", "dropped"}``.
     """
-    rows = []
+    return evaluate_rules(predictor, recordings,
+                          {"rule": (predictor.conservative_z, predictor.threshold)},
+                          stride=stride, thresholds=thresholds)["rule"]
+
+
+def evaluate_rules(
+    predictor: FOSPredictor,
+    recordings: Sequence[Recording],
+    rules: dict[str, tuple[float | None, float]],
+    *,
+    stride: int = 6,
+    thresholds: Sequence[float] = THRESHOLD_GRID,
+) -> dict[str, dict[str, Any]]:
+    """:func:`evaluate_predictor` for several decision rules at the cost of one.
+
+    The features and the GPR mean and std of every recording are computed once; each
+    rule ``name: (z, threshold)`` then decides on ``mean - z * std`` (the mean when z is
+    None) against its threshold.
+
+    Returns
+    -------
+    dict
+        Per rule name, what :func:`evaluate_predictor` returns.
+    """
+    if not rules:
+        raise ValidationError("rules is empty: give at least one name: (z, threshold)")
+    want_std = any(z is not None for z, _ in rules.values())
+    mins: dict[str, list[float]] = {name: [] for name in rules}
+    ids, dropped = [], []
     for rec in recordings:
         state = _state(rec)
         keep = np.arange(0, rec.n_frames, int(stride))
-        tcp = rec.tcp
-        pred = predictor.predict_motion(state, rec.t, tcp)
-        rows.append({"experiment_id": rec.experiment_id,
-                     "min_fos": float(np.min(pred.fos[keep])), "dropped": bool(rec.dropped)})
-    if not rows:
+        feats, _ = predictor.features(state, rec.t, rec.tcp)
+        if want_std:
+            mean, std = predictor.fos.predict(feats[keep], return_std=True)
+        else:
+            mean, std = predictor.fos.predict(feats[keep]), None
+        for name, (z, _) in rules.items():
+            fos = mean if z is None else mean - z * std
+            mins[name].append(float(np.min(fos)))
+        ids.append(rec.experiment_id)
+        dropped.append(bool(rec.dropped))
+    if not ids:
         raise ValidationError("no recording to evaluate")
-    fmin = np.array([r["min_fos"] for r in rows])
-    drop = np.array([r["dropped"] for r in rows])
-    conf = confusion(fmin, drop, predictor.threshold)
-    n = len(rows)
+    drop = np.array(dropped)
+    n = len(ids)
     cells = ("safe_and_survived", "safe_but_dropped", "unsafe_but_survived",
              "unsafe_and_dropped")
-    return {"threshold": predictor.threshold, "experiments": n, "dropped": int(drop.sum()),
-            "confusion": conf, "percent": {k: 100.0 * conf[k] / n for k in cells},
-            "sweep": threshold_sweep(fmin, drop, thresholds), "per_experiment": rows}
+    out = {}
+    for name, (_, thr) in rules.items():
+        fmin = np.array(mins[name])
+        conf = confusion(fmin, drop, thr)
+        out[name] = {"threshold": thr, "experiments": n, "dropped": int(drop.sum()),
+                     "confusion": conf, "percent": {k: 100.0 * conf[k] / n for k in cells},
+                     "sweep": threshold_sweep(fmin, drop, thresholds),
+                     "per_experiment": [{"experiment_id": e, "min_fos": f, "dropped": d}
+                                        for e, f, d in zip(ids, mins[name], dropped,
+                                                           strict=True)]}
+    return out
