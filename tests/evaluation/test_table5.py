@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fosplan.evaluation.table5 import FACTORS, _pickups, table_five
+from fosplan.errors import ValidationError
+from fosplan.evaluation.table5 import FACTORS, BackgroundPlanning, _pickups, table_five
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, load_task, plan
 from fosplan.robot import Robot
@@ -67,16 +68,19 @@ def test_one_plan_per_package_executed_with_every_pickup(predictor: FOSPredictor
 def test_planning_in_processes_gives_the_same_table(predictor: FOSPredictor) -> None:
     kw = {"tasks": ("tau3",), "packages": ("P13", "P19"), "repeats": 2, "seed": 4}
     one = table_five(predictor, **kw)
-    two = table_five(predictor, workers=2, **kw)
+    with BackgroundPlanning(predictor, workers=2, **kw) as bg:
+        # started before the call, as the report does, handed to it afterwards
+        two = table_five(predictor, background=bg, **kw)
     keys = ("status", "optimized_s", "optimized_drops", "optimized_executions", "min_fos",
             "conservative_s", "oracle_s", "infeasible_plans", "refined_plans")
     assert [{k: r[k] for k in keys} for r in one["rows"]] == \
         [{k: r[k] for k in keys} for r in two["rows"]]
+    with BackgroundPlanning(predictor, workers=1, **kw) as bg, \
+            pytest.raises(ValidationError, match="other arguments"):
+        table_five(predictor, background=bg, **dict(kw, seed=5))
 
 
 def test_bad_arguments_are_refused(predictor: FOSPredictor) -> None:
-    from fosplan.errors import ValidationError
-
     with pytest.raises(ValidationError, match="repeats = 0"):
         table_five(predictor, repeats=0)
     with pytest.raises(ValidationError, match="workers = 0"):

@@ -17,6 +17,7 @@ paper's) and PNG figures:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
@@ -30,7 +31,12 @@ from fosplan.core.io import atomic_write
 from fosplan.data.recording import Recording
 from fosplan.evaluation.amplitude import PAPER_TABLE_II, evaluate_on_recordings
 from fosplan.evaluation.fos import PAPER_TABLE_VI, conservative_study, table_four, table_six
-from fosplan.evaluation.table5 import EVALUATION_PACKAGES, PAPER_TABLE_V, table_five
+from fosplan.evaluation.table5 import (
+    EVALUATION_PACKAGES,
+    PAPER_TABLE_V,
+    BackgroundPlanning,
+    table_five,
+)
 from fosplan.models.pipeline import evaluate_rules
 from fosplan.models.predictor import FOSPredictor
 
@@ -135,8 +141,6 @@ def build_report(
     workers : int
         Processes for the Table V planning (the tables do not depend on it).
     """
-    from fosplan.testbed.campaign import build_campaign, run_campaign, run_experiments
-
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -147,6 +151,44 @@ def build_report(
         "conservative_z": predictor.conservative_z, "threshold": predictor.threshold,
         "training": {k: predictor.report.get(k) for k in ("model1", "model2", "model3",
                                                            "thresholds", "seconds")}}
+    with contextlib.ExitStack() as stack:
+        background = None
+        if not quick and workers > 1:
+            # Table V's 540 plans are the longest stage: start them in worker processes
+            # now and compute Tables II-IV meanwhile (same results as planning later).
+            stage(f"Table V: planning started in {workers} background processes")
+            background = stack.enter_context(BackgroundPlanning(
+                predictor, packages=EVALUATION_PACKAGES, repeats=repeats, seed=seed,
+                workers=workers))
+        _tables_two_to_five(predictor, res, training, thresholds, quick=quick, seed=seed,
+                            repeats=repeats, workers=workers, background=background,
+                            stage=stage)
+    mean_pred = predictor.with_options(conservative_z=None,
+                                       threshold=float(thresholds.get("mean", 1.06)))
+    if not quick:
+        stage("Table VI: curvature ablation at critical speed")
+        res["table_vi"] = table_six(seed=seed)
+        stage("Beyond the paper: mean vs lower bound outside the training range")
+        res["conservative"] = conservative_study(
+            mean_pred, repeats=repeats, seed=seed, z=predictor.conservative_z or 1.645)
+    stage("figures")
+    res["figures"] = _figures(predictor, res["table_v"], out, seed)
+    res["seconds"] = round(time.perf_counter() - t0, 1)
+    with atomic_write(out / "evaluation.json") as fh:
+        fh.write(json.dumps(res, indent=2, default=float) + "\n")
+    with atomic_write(out / "report.md") as fh:
+        fh.write(render_markdown(res))
+    return res
+
+
+def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
+                        training: Sequence[Recording] | None, thresholds: dict[str, float],
+                        *, quick: bool, seed: int, repeats: int, workers: int,
+                        background: BackgroundPlanning | None,
+                        stage: Callable[[str], None]) -> None:
+    """Tables II-V of :func:`build_report` into ``res``."""
+    from fosplan.testbed.campaign import build_campaign, run_campaign, run_experiments
+
     if training is not None:
         stage("Table II: Model 2 on a split of the training campaign")
         kw = {"max_samples": 3000, "thresholds": (0.002, 0.005, 0.02)} if quick else {}
@@ -179,21 +221,8 @@ def build_report(
                                     workers=workers)
     else:
         res["table_v"] = table_five(predictor, packages=EVALUATION_PACKAGES, repeats=repeats,
-                                    seed=seed, workers=workers, progress=stage)
-    if not quick:
-        stage("Table VI: curvature ablation at critical speed")
-        res["table_vi"] = table_six(seed=seed)
-        stage("Beyond the paper: mean vs lower bound outside the training range")
-        res["conservative"] = conservative_study(
-            mean_pred, repeats=repeats, seed=seed, z=predictor.conservative_z or 1.645)
-    stage("figures")
-    res["figures"] = _figures(predictor, res["table_v"], out, seed)
-    res["seconds"] = round(time.perf_counter() - t0, 1)
-    with atomic_write(out / "evaluation.json") as fh:
-        fh.write(json.dumps(res, indent=2, default=float) + "\n")
-    with atomic_write(out / "report.md") as fh:
-        fh.write(render_markdown(res))
-    return res
+                                    seed=seed, workers=workers, background=background,
+                                    progress=stage)
 
 
 def evaluate_model(model_dir: str | Path, out: str | Path, *, seed: int = 1,

@@ -28,7 +28,7 @@ import logging
 import multiprocessing
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +44,7 @@ from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, un
 from fosplan.robot import Robot
 from fosplan.testbed import VirtualCell, table_one
 
-__all__ = ["EVALUATION_PACKAGES", "PAPER_TABLE_V", "table_five"]
+__all__ = ["EVALUATION_PACKAGES", "PAPER_TABLE_V", "BackgroundPlanning", "table_five"]
 
 logger = logging.getLogger(__name__)
 
@@ -120,6 +120,72 @@ def _task_path(robot: Robot, task: str):
     return jp.path
 
 
+class BackgroundPlanning:
+    """Table V's optimized plans, computed in worker processes from the moment it starts.
+
+    :func:`table_five` plans in its phase 2; the report starts the planning first with
+    this class and computes its other tables meanwhile, then hands it to
+    :func:`table_five` (``background=``), whose results are the same. Use it as a
+    context manager (or call :meth:`close`): the worker processes and the temporary
+    copy of the model end with it.
+
+    Parameters
+    ----------
+    predictor, tasks, packages, repeats, seed, strategy, plan_per_pickup
+        As for :func:`table_five` (they must match the call it is handed to).
+    workers : int
+        Worker processes (>= 1).
+    """
+
+    def __init__(self, predictor: FOSPredictor, *, tasks: Sequence[str] | None = None,
+                 packages: Sequence[str] = EVALUATION_PACKAGES, repeats: int = 10,
+                 seed: int = 2, strategy: str = "optimized", plan_per_pickup: bool = True,
+                 workers: int = 2) -> None:
+        if workers < 1:
+            raise ValidationError(f"workers = {workers} must be >= 1")
+        tasks = list(tasks or list_tasks())
+        self.key = _planning_key(predictor, tasks, packages, repeats, seed, strategy,
+                                 plan_per_pickup)
+        cell = VirtualCell(Robot())
+        specs = table_one()
+        n_plans = repeats if plan_per_pickup else 1
+        jobs = []
+        for task in tasks:
+            for p in packages:
+                picks = _pickups(cell, specs[p], repeats, seed, p)
+                jobs.append((task, [picks[r].observation for r in range(n_plans)], strategy,
+                             None))
+        self.n_jobs = len(jobs)
+        self._tmp = tempfile.TemporaryDirectory(prefix="fosplan-table5-")
+        model = Path(self._tmp.name) / "model"
+        predictor.save(model)
+        self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_worker_init, initargs=(str(model),))
+        self._futures = [self._pool.submit(_plan_group, job) for job in jobs]
+
+    def results(self) -> Iterator[list[_Plan]]:
+        """The plan groups in job order (path-major, then package), as they finish."""
+        for fut in self._futures:
+            yield fut.result()
+
+    def close(self) -> None:
+        """Stop the workers (pending plans are cancelled) and remove the model copy."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._tmp.cleanup()
+
+    def __enter__(self) -> BackgroundPlanning:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _planning_key(predictor: FOSPredictor, tasks: Sequence[str], packages: Sequence[str],
+                  repeats: int, seed: int, strategy: str, plan_per_pickup: bool) -> tuple:
+    return (tuple(tasks), tuple(packages), int(repeats), int(seed), strategy,
+            bool(plan_per_pickup), float(predictor.threshold), predictor.conservative_z)
+
+
 def table_five(
     predictor: FOSPredictor,
     *,
@@ -130,6 +196,7 @@ def table_five(
     strategy: str = "optimized",
     plan_per_pickup: bool = True,
     workers: int = 1,
+    background: BackgroundPlanning | None = None,
     progress: Callable[[str], None] = lambda msg: None,
 ) -> dict[str, Any]:
     """Measure Table V on the virtual cell (see the module docstring).
@@ -153,6 +220,8 @@ def table_five(
     workers : int
         Processes for the planning (1: in this process). The results do not depend
         on it; only the planning latencies, measured inside each process, do.
+    background : BackgroundPlanning, optional
+        Plans already started for the same arguments (``workers`` is then unused).
     progress : callable
         Called with a short message at each stage.
 
@@ -223,17 +292,22 @@ def table_five(
                  f"{n_ok}/{len(group)} feasible, median "
                  f"{np.median([r.planning_time_s for r in group]):.2f} s")
 
-    if workers == 1:
+    if background is not None:
+        if background.key != _planning_key(predictor, tasks, packages, repeats, seed,
+                                           strategy, plan_per_pickup):
+            raise ValidationError("background planning was started for other arguments "
+                                  "than this table_five call")
+        for group in background.results():
+            done(group)
+    elif workers == 1:
         for job in jobs:
             done(_plan_group(job, predictor, robot))
     else:
-        with tempfile.TemporaryDirectory(prefix="fosplan-table5-") as tmp:
-            predictor.save(Path(tmp) / "model")
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                     initargs=(str(Path(tmp) / "model"),)) as pool:
-                for group in pool.map(_plan_group, jobs):
-                    done(group)
+        with BackgroundPlanning(predictor, tasks=tasks, packages=packages, repeats=repeats,
+                                seed=seed, strategy=strategy,
+                                plan_per_pickup=plan_per_pickup, workers=workers) as bg:
+            for group in bg.results():
+                done(group)
 
     # Phase 3: execute the plans with their pickups.
     rows: list[dict[str, Any]] = []
