@@ -87,3 +87,17 @@ def test_bad_arguments_are_refused(predictor: FOSPredictor) -> None:
         table_five(predictor, workers=0)
     with pytest.raises(ValidationError, match="P99"):
         table_five(predictor, packages=("P99",))
+
+
+def test_factor_predictions_with_and_without_the_bound(predictor: FOSPredictor) -> None:
+    from fosplan.evaluation.fos import predict_factors
+
+    robot = Robot()
+    obs = VirtualCell(robot).pickup(table_one()["P15"], np.random.default_rng(1)).observation
+    state = PackageState.from_observation(obs)
+    factors = (0.3, 0.6, 1.0)
+    both = predict_factors(predictor, state, "tau2", robot, factors=factors)
+    mean_only = predict_factors(predictor, state, "tau2", robot, factors=factors, z=None)
+    np.testing.assert_array_equal(both.min_mean, mean_only.min_mean)
+    assert np.isnan(mean_only.min_lower).all() and (both.min_lower < both.min_mean).all()
+    assert np.all(np.diff(both.durations_s) < 0)   # faster factors, shorter trajectories

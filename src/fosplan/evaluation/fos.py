@@ -66,8 +66,13 @@ class FactorPrediction:
 
 
 def predict_factors(predictor: FOSPredictor, state: PackageState, task: str, robot: Robot,
-                    factors: Sequence[float] = FACTORS, z: float = 1.645) -> FactorPrediction:
-    """Time ``task`` at every factor and predict its minimum FOS (mean and mean − z·std)."""
+                    factors: Sequence[float] = FACTORS, z: float | None = 1.645
+                    ) -> FactorPrediction:
+    """Time ``task`` at every factor and predict its minimum FOS (mean and mean − z·std).
+
+    With ``z=None`` only the mean is predicted (a third of the cost) and the lower
+    bound is NaN.
+    """
     jp = joint_path(robot, load_task(task))
     if jp.path is None:
         raise ValidationError(f"task {task!r} has no joint path: {jp.reason}")
@@ -77,11 +82,11 @@ def predict_factors(predictor: FOSPredictor, state: PackageState, task: str, rob
         if res.trajectory is None:
             raise ValidationError(f"task {task!r} at factor {f}: {res.reason}")
         traj = res.trajectory
-        p = predictor.predict(state, traj, return_std=True)
+        p = predictor.predict(state, traj, return_std=z is not None)
         trajs.append(traj)
         durs.append(traj.duration)
         mean.append(float(p.mean.min()))
-        lower.append(float((p.mean - z * p.std).min()))
+        lower.append(float((p.mean - z * p.std).min()) if z is not None else np.nan)
     return FactorPrediction(task, np.asarray(factors, dtype=np.float64), np.asarray(durs),
                             np.asarray(mean), np.asarray(lower), tuple(trajs))
 
@@ -128,7 +133,7 @@ def table_four(
     for k, (name, task) in enumerate((p, t) for p in packages for t in tasks):
         spec = specs[name]
         state = _nominal_state(cell, spec, seed)
-        fp = predict_factors(predictor, state, task, robot)
+        fp = predict_factors(predictor, state, task, robot, z=None)  # bands use the mean
         chosen = {
             "below_1": np.flatnonzero(fp.min_mean < 1.0),
             "between": np.flatnonzero((fp.min_mean >= 1.0) & (fp.min_mean < thr)),
