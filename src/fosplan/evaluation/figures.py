@@ -561,6 +561,11 @@ def plot_transport_times(
         if imp is not None:
             ax.text(x[i], tops[i] + 0.03 * ymax, _improvement_label(imp), ha="center",
                     va="bottom", fontsize=8)
+        elif summary[task]["conservative"] is None:
+            # no uniform scaling dropped none: say so where its bar would be
+            ax.text(x[i] + (1 - (len(series) - 1) / 2) * width, 0.02 * ymax,
+                    "no safe\nscaling", ha="center", va="bottom", fontsize=7,
+                    rotation=90, color="C0")
     ax.set_ylim(0, 1.12 * ymax)
     ax.set_xticks(x, [_task_label(task) for task in tasks])
     ax.set_xlabel("task (path)")
