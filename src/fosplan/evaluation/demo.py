@@ -5,8 +5,10 @@
 1. simulates the training campaign on the virtual cell (P1-P10, seed 0);
 2. trains Models 1-3 and the threshold from those recordings only;
 3. builds the evaluation report (:func:`~fosplan.evaluation.report.build_report`):
-   Tables II-VI next to the paper's, planning τ1-τ6 for P11-P19 and executing the
-   plans on the virtual cell, with figures;
+   Tables II-VI next to the paper's, planning τ1-τ6 for every pickup of P11-P19 (in
+   background processes while Tables II-IV are computed) and executing the plans on
+   the virtual cell, with figures; the study beyond the paper on packages outside the
+   training range is left to ``fosplan evaluate``, to keep the demo within minutes;
 4. when the real MoCap recordings are found beside the repository, adds Model 1 on
    them.
 
@@ -98,7 +100,7 @@ def run_demo(
         name = str(out_dir / "model")
     report = build_report(predictor, out_dir, training=training, seed=seed + 1,
                           repeats=3 if quick else 10, quick=quick, model_name=name,
-                          workers=workers, stage=stage)
+                          workers=workers, out_of_range=False, stage=stage)
     del training
     res.figures.update(report)
     res.files += [out_dir / "report.md", out_dir / "evaluation.json"]

@@ -118,6 +118,7 @@ def build_report(
     quick: bool = False,
     model_name: str = "",
     workers: int = 1,
+    out_of_range: bool = True,
     stage: Callable[[str], None] = lambda name: None,
 ) -> dict[str, Any]:
     """Compute Tables II-VI and the figures for ``predictor``; write them into ``out``.
@@ -140,6 +141,9 @@ def build_report(
         out-of-range study skipped.
     workers : int
         Processes for the Table V planning (the tables do not depend on it).
+    out_of_range : bool
+        Also run the study beyond the paper, mean vs lower bound on packages outside
+        the training range (about 25 s; not in quick mode).
     """
     t0 = time.perf_counter()
     out = Path(out)
@@ -168,6 +172,7 @@ def build_report(
     if not quick:
         stage("Table VI: curvature ablation at critical speed")
         res["table_vi"] = table_six(seed=seed)
+    if not quick and out_of_range:
         stage("Beyond the paper: mean vs lower bound outside the training range")
         res["conservative"] = conservative_study(
             mean_pred, repeats=repeats, seed=seed, z=predictor.conservative_z or 1.645)
@@ -368,5 +373,8 @@ def render_markdown(res: dict[str, Any]) -> str:
         sm = cs["summary"]
         L += ["| **all** | | " + " | ".join(f"{sm[k]['drops']}/{sm[k]['executions']}"
                                           for k in ("mean", "lower_bound")) + " |", ""]
+    elif not res.get("quick"):
+        L += ["The study beyond the paper (GPR mean vs lower bound on packages outside the "
+              "training range) is in `fosplan evaluate --model MODEL --out DIR`.", ""]
     L += [f"Report built in {res['seconds']:.0f} s.", ""]
     return "\n".join(L)
