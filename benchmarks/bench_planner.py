@@ -80,7 +80,9 @@ def run(repeats: int = 5, *, sqp_repeats: int = 1) -> list[dict[str, object]]:
         time of one plan, s), ``repeats``, and notes: ``duration_s`` (s), ``min_fos``,
         ``iterations`` (TOPP-RA or QP solves), ``status``. Then per task the
         "optimized" strategy with the FOS padded to 3 ms per call (``fos_calls``), and
-        one row for a plan whose time-optimal trajectory is already safe.
+        one row for a plan whose time-optimal trajectory is already safe; and the
+        "optimized" strategy with the embedded predictor per task and package
+        (:func:`_trained_model_rows`).
     """
     robot = Robot()
     fos = AccelerationFOS.with_safe_limit(robot, A_SAFE)
@@ -104,6 +106,7 @@ def run(repeats: int = 5, *, sqp_repeats: int = 1) -> list[dict[str, object]]:
                         f"{REAL_FOS_COST_S * 1000:g} ms per call)",
                         time_call(lambda p=path, m=padded: plan(robot, p, m), repeats),
                         duration_s=res.duration_s, fos_calls=calls))
+    rows += _trained_model_rows(robot, max(1, repeats // 2))
     safe = AccelerationFOS.with_safe_limit(robot, 20.0)
     path = joint_path(robot, "tau1").path
     for label, model in (("analytic", safe), ("padded", PaddedFOS(safe, REAL_FOS_COST_S))):
@@ -111,6 +114,43 @@ def run(repeats: int = 5, *, sqp_repeats: int = 1) -> list[dict[str, object]]:
         rows.append(row(f"planner: optimized tau1, time-optimal already safe ({label} FOS)",
                         time_call(lambda m=model: plan(robot, path, m), repeats),
                         duration_s=res.duration_s, iterations=res.iterations))
+    return rows
+
+
+#: Packages planned with the embedded model: light and short, middle, heavy and long.
+TRAINED_PACKAGES = ("P11", "P15", "P19")
+
+
+def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
+    """``optimized`` with the embedded predictor (GPR mean), per task and package.
+
+    The package is the first Table V pickup (seed 2) of each of ``TRAINED_PACKAGES``;
+    the last row is the median over all of these plans.
+    """
+    from fosplan.evaluation.table5 import _pickups
+    from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.testbed import VirtualCell, table_one
+
+    predictor = FOSPredictor.default()
+    cell = VirtualCell(robot)
+    states = {p: PackageState.from_observation(
+        _pickups(cell, table_one()[p], 1, 2, p)[0].observation) for p in TRAINED_PACKAGES}
+    rows, medians = [], []
+    for name in list_tasks():
+        path = joint_path(robot, name).path
+        for p, state in states.items():
+            fos = predictor.for_planning(state)
+            res = plan(robot, path, fos, threshold=predictor.threshold)
+            times = time_call(lambda f=fos, q=path: plan(robot, q, f,
+                                                         threshold=predictor.threshold),
+                              repeats)
+            medians.append(float(np.median(times)))
+            rows.append(row(f"planner: optimized {name} {p} (embedded model, GPR mean)", times,
+                            duration_s=res.duration_s, min_fos=res.min_fos,
+                            refined_with=res.refined_with or "-", status=res.status.value))
+    rows.append(row(f"planner: optimized, embedded model, median over {len(medians)} plans "
+                    f"(tau1-tau6 x {', '.join(TRAINED_PACKAGES)})", medians,
+                    p95_s=float(np.quantile(medians, 0.95))))
     return rows
 
 

@@ -427,6 +427,7 @@ def train(
 
     from fosplan.core.io import atomic_write
     from fosplan.data import read_dataset
+    from fosplan.models.fos import LOWER_BOUND_Z
     from fosplan.models.pipeline import evaluate_rules, fit_predictor
 
     if out.exists() and any(out.iterdir()) and not overwrite:
@@ -448,7 +449,7 @@ def train(
                 report["evaluation"] = {"dataset": str(evaluation)} | evaluate_rules(
                     predictor, ev_recs, {rule: (z, report["thresholds"][rule])
                                          for rule, z in (("mean", None),
-                                                         ("lower_bound", 1.645))})
+                                                         ("lower_bound", LOWER_BOUND_Z))})
                 for rule in ("mean", "lower_bound"):
                     report["evaluation"][rule].pop("per_experiment")
                 del ev_recs
@@ -715,15 +716,18 @@ def demo(
     typer.echo(f"report: {out / 'report.md'} ({time.perf_counter() - t_start:.1f} s)")
 
 
-#: ``--decision`` values and the lower-bound z they stand for (None: the GPR mean).
-DECISIONS = {"mean": None, "lower-bound": 1.645}
+#: ``--decision`` values: the GPR mean, or its lower confidence bound.
+DECISIONS = ("mean", "lower-bound")
 
 
 def _decision_z(decision: str) -> float | None:
+    """The z of ``--decision`` (None: the mean)."""
     if decision not in DECISIONS:
         raise _fail(ValueError(f"--decision {decision!r}: choose one of "
                                f"{', '.join(DECISIONS)}"))
-    return DECISIONS[decision]
+    from fosplan.models.fos import LOWER_BOUND_Z
+
+    return None if decision == "mean" else LOWER_BOUND_Z
 
 
 def _workers(workers: int | None) -> int:

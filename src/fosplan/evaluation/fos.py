@@ -24,6 +24,7 @@ import numpy as np
 
 from fosplan.core import PackageSpec, Trajectory
 from fosplan.errors import ValidationError
+from fosplan.models.fos import LOWER_BOUND_Z
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, load_task, uniform
 from fosplan.robot import Robot
@@ -66,7 +67,7 @@ class FactorPrediction:
 
 
 def predict_factors(predictor: FOSPredictor, state: PackageState, task: str, robot: Robot,
-                    factors: Sequence[float] = FACTORS, z: float | None = 1.645
+                    factors: Sequence[float] = FACTORS, z: float | None = LOWER_BOUND_Z
                     ) -> FactorPrediction:
     """Time ``task`` at every factor and predict its minimum FOS (mean and mean − z·std).
 
@@ -180,7 +181,7 @@ def conservative_study(
     packages: dict[str, PackageSpec] | None = None,
     tasks: Sequence[str] = ("tau1", "tau3", "tau5"),
     repeats: int = 10,
-    z: float = 1.645,
+    z: float = LOWER_BOUND_Z,
     seed: int = 0,
     progress: Callable[[int, int], None] = lambda done, total: None,
 ) -> dict[str, Any]:

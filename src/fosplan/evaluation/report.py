@@ -37,6 +37,7 @@ from fosplan.evaluation.table5 import (
     BackgroundPlanning,
     table_five,
 )
+from fosplan.models.fos import LOWER_BOUND_Z
 from fosplan.models.pipeline import evaluate_rules
 from fosplan.models.predictor import FOSPredictor
 
@@ -175,7 +176,7 @@ def build_report(
     if not quick and out_of_range:
         stage("Beyond the paper: mean vs lower bound outside the training range")
         res["conservative"] = conservative_study(
-            mean_pred, repeats=repeats, seed=seed, z=predictor.conservative_z or 1.645)
+            mean_pred, repeats=repeats, seed=seed, z=predictor.conservative_z or LOWER_BOUND_Z)
     stage("figures")
     res["figures"] = _figures(predictor, res["table_v"], out, seed)
     res["seconds"] = round(time.perf_counter() - t0, 1)
@@ -207,8 +208,9 @@ def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
         recs = run_experiments(specs, seed)
     else:
         recs = run_campaign("evaluation", seed)
+    z_lower = predictor.conservative_z or LOWER_BOUND_Z
     rules = {rule: (z, float(thresholds.get(rule, predictor.threshold)))
-             for rule, z in (("mean", None), ("lower_bound", predictor.conservative_z or 1.645))}
+             for rule, z in (("mean", None), ("lower_bound", z_lower))}
     res["table_iii"] = evaluate_rules(predictor, recs, rules)
     for ev in res["table_iii"].values():
         ev.pop("per_experiment")

@@ -39,6 +39,7 @@ from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
 __all__ = [
     "FOS_ARTIFACT_KIND",
     "FOS_MAX",
+    "LOWER_BOUND_Z",
     "CalibrationResult",
     "CalibrationStep",
     "FOSModel",
@@ -59,6 +60,9 @@ FOS_ARTIFACT_KIND: Final = "fos-model"
 #: Default cap of the pseudo FOS of synthetic points (far from every critical point
 #: the ratio P(C_f*) / P(C') grows without bound; the GPR needs a bounded target).
 FOS_MAX: Final = 3.0
+#: z of the lower confidence bound mean − z·std: 1.645, a one-sided 95 % bound of a
+#: Gaussian posterior.
+LOWER_BOUND_Z: Final = 1.645
 
 # Hyperparameter bounds of the kernel (inputs are standardized, targets are FOS ~ 1).
 _CONSTANT_BOUNDS: Final = (1e-3, 1e3)
@@ -419,7 +423,7 @@ class FOSModel:
             return mean.reshape(lead)
         return mean.reshape(lead), std.reshape(lead)
 
-    def lower_bound(self, x: np.ndarray, z: float = 1.645) -> np.ndarray:
+    def lower_bound(self, x: np.ndarray, z: float = LOWER_BOUND_Z) -> np.ndarray:
         """Conservative FOS: mean − z · std (one-sided 95 % for the default z).
 
         Parameters

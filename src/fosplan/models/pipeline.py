@@ -36,6 +36,7 @@ from fosplan.errors import FosplanError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel
 from fosplan.models.critical import critical_point, near_failure
 from fosplan.models.fos import (
+    LOWER_BOUND_Z,
     calibrate_proportional,
     confusion,
     min_fos,
@@ -248,7 +249,7 @@ def fit_predictor(
     cal_drop = np.asarray(cal.validation_dropped)
     cal_feats = [feats for feats, _ in validation_sets]
     cal_min = {"mean": np.asarray(cal.validation_fos_min),
-               "lower_bound": min_fos(cal.model, cal_feats, z=z if z else 1.645)}
+               "lower_bound": min_fos(cal.model, cal_feats, z=z if z else LOWER_BOUND_Z)}
     thresholds = {rule: _choose_threshold(cal_min[rule], cal_drop) for rule in cal_min}
     rule = "mean" if z is None else "lower_bound"
     threshold = thresholds[rule]
@@ -258,7 +259,7 @@ def fit_predictor(
     held_min = {"mean": np.array([float(np.min(cal.model.predict(f.features)))
                                   for f in held_sets]),
                 "lower_bound": min_fos(cal.model, [f.features for f in held_sets],
-                                       z=z if z else 1.645) if held_sets else np.empty(0)}
+                                       z=z if z else LOWER_BOUND_Z) if held_sets else np.empty(0)}
     report = {
         "experiments": {"total": len(recs), "fit": len(fit), "held_out": len(held),
                         "dropped_fit": int(sum(r.dropped for r in fit)),
