@@ -151,6 +151,24 @@ def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
     rows.append(row(f"planner: optimized, embedded model, median over {len(medians)} plans "
                     f"(tau1-tau6 x {', '.join(TRAINED_PACKAGES)})", medians,
                     p95_s=float(np.quantile(medians, 0.95))))
+    # Table V's 54 (package, path) plans, first pickups, each timed once.
+    from fosplan.evaluation.table5 import EVALUATION_PACKAGES
+
+    once, unrefined = [], []
+    for name in list_tasks():
+        path = joint_path(robot, name).path
+        for p in EVALUATION_PACKAGES:
+            state = PackageState.from_observation(
+                _pickups(cell, table_one()[p], 1, 2, p)[0].observation)
+            t0 = time.perf_counter()
+            res = plan(robot, path, predictor.for_planning(state), threshold=predictor.threshold)
+            once.append(time.perf_counter() - t0)
+            if not res.refined_with:
+                unrefined.append(once[-1])
+    rows.append(row(f"planner: optimized, embedded model, {len(once)} plans (tau1-tau6 x "
+                    "P11-P19, first pickups, once each)", once,
+                    p95_s=float(np.quantile(once, 0.95)), unrefined=len(unrefined),
+                    unrefined_median_s=float(np.median(unrefined)) if unrefined else None))
     return rows
 
 
