@@ -342,3 +342,29 @@ def test_optimized_falls_back_to_the_largest_safe_scaling(robot: Robot) -> None:
     assert best.status is PlanStatus.OK and res.duration_s >= best.duration_s - 0.004
     # and the next faster scaling checked by the search violates the threshold
     assert "largest uniform scaling" in res.reason
+
+
+def test_time_optimal_timing_is_reused_per_path_and_limits(robot: Robot,
+                                                           paths: dict[str, JointPath]) -> None:
+    import dataclasses
+
+    from fosplan.planning import planner
+
+    path = paths["tau1"]
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=THRESHOLD)
+    first = plan(robot, path, fos, threshold=THRESHOLD)
+    again = plan(robot, path, fos, threshold=THRESHOLD)
+    # a copy of the path (same geometry, another object) is timed afresh
+    fresh = plan(robot, JointPath(path.s.copy(), path.q.copy(), name=path.name), fos,
+                 threshold=THRESHOLD)
+    for other in (again, fresh):
+        np.testing.assert_array_equal(other.trajectory.q, first.trajectory.q)
+        np.testing.assert_array_equal(other.trajectory.fos, first.trajectory.fos)
+    assert planner._time_optimal_cached(path, robot.limits, 0.004) is \
+        planner._time_optimal_cached(path, robot.limits, 0.004)
+    # other limits are another entry, and the cached result is what time_optimal gives
+    slow = dataclasses.replace(robot.limits, velocity=0.5 * robot.limits.velocity)
+    cached = planner._time_optimal_cached(path, slow, 0.004)
+    assert cached.trajectory.duration == time_optimal(path, slow, dt=0.004).trajectory.duration
+    full = planner._time_optimal_cached(path, robot.limits, 0.004)
+    assert cached is not full and cached.trajectory.duration > full.trajectory.duration

@@ -48,7 +48,9 @@ import enum
 import logging
 import math
 import os
+import threading
 import time
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -308,8 +310,9 @@ def plan(
         return finish(PlanStatus.OK, f"{name}: limits x {scale:g}: {_fos_note(traj, threshold)}",
                       traj)
 
-    # Step 1: the time-optimal trajectory.
-    fast = time_optimal(path, limits, dt=dt)
+    # Step 1: the time-optimal trajectory (computed once per path object and limits:
+    # it does not depend on the package).
+    fast = _time_optimal_cached(path, limits, dt)
     if not fast.success:
         return finish(PlanStatus.INFEASIBLE, f"time-optimal timing failed: {fast.reason}")
     # Step 2: its FOS at every output sample and edge.
@@ -372,6 +375,34 @@ def plan(
             notes.append(f"{method}: {refinement.reason}")
     return finish(PlanStatus.INFEASIBLE, f"{name}: " + "; ".join(notes), iterations=iterations,
                   refined_with=order[-1], refinement=refinement)
+
+
+#: Time-optimal timings by path object (weakly held: dropped with the path) and limits.
+_FAST_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_FAST_LOCK = threading.Lock()
+
+
+def _time_optimal_cached(path: GeometricPath, limits: JointLimits, dt: float) -> TimingResult:
+    """:func:`time_optimal` of ``path``, reused while the same path object lives.
+
+    A cell plans the same few paths for every package; their time-optimal timing (two
+    thirds of an unrefined plan's time) depends on the path, the limits and ``dt`` only.
+    The result is immutable (read-only arrays), so sharing it is safe. Paths that cannot
+    be weakly referenced are timed every time.
+    """
+    key = (limits.lower.tobytes(), limits.upper.tobytes(), limits.velocity.tobytes(),
+           limits.acceleration.tobytes(), float(dt))
+    try:
+        with _FAST_LOCK:
+            hit = _FAST_CACHE.get(path, {}).get(key)
+    except TypeError:  # not weakly referenceable
+        return time_optimal(path, limits, dt=dt)
+    if hit is not None:
+        return hit
+    timed = time_optimal(path, limits, dt=dt)
+    with _FAST_LOCK:
+        _FAST_CACHE.setdefault(path, {})[key] = timed
+    return timed
 
 
 def _scaling_search(path: GeometricPath, limits: JointLimits, fos: FOSFunction,
