@@ -368,3 +368,21 @@ def test_time_optimal_timing_is_reused_per_path_and_limits(robot: Robot,
     assert cached.trajectory.duration == time_optimal(path, slow, dt=0.004).trajectory.duration
     full = planner._time_optimal_cached(path, robot.limits, 0.004)
     assert cached is not full and cached.trajectory.duration > full.trajectory.duration
+
+
+def test_optimized_returns_the_faster_of_retime_and_scaling(robot: Robot,
+                                                            paths: dict[str, JointPath]) -> None:
+    from fosplan.planning import planner
+
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=THRESHOLD)
+    for name in ("tau1", "tau5"):
+        res = plan(robot, paths[name], fos, threshold=THRESHOLD)
+        alone = plan(robot, paths[name], fos, strategy="retime", threshold=THRESHOLD,
+                     retime_options={"max_iterations": planner.OPTIMIZED_RETIME_ITERATIONS})
+        scaled, _, _ = planner._scaling_search(paths[name], robot.limits, fos, THRESHOLD,
+                                               0.004)
+        assert res.ok and alone.ok and scaled is not None
+        assert res.duration_s == min(alone.duration_s, scaled.duration)
+        # with a smooth FOS the cutting planes beat a uniform slow-down
+        assert res.refined_with == "retime" and alone.duration_s < scaled.duration
+        assert f"scaling {scaled.duration:.4f} s" in res.reason

@@ -11,9 +11,13 @@
 Strategies of :func:`plan`:
 
 ``"optimized"`` (default)
-    Step 3 with ``retime``; if that does not converge, the largest uniform limit
-    scaling whose FOS meets the threshold (a bisection, about 15 timings: slower
-    trajectories, but a bounded planning time and a plan whenever one scaling is safe).
+    Step 3 with ``retime`` (at most ``OPTIMIZED_RETIME_ITERATIONS`` TOPP-RA solves)
+    *and* the largest uniform limit scaling whose FOS meets the threshold (a
+    bisection, about 15 timings); the faster of the two feasible results is returned.
+    With the trained predictor the cutting planes can stall or settle on a slow law
+    where the chain's FOS is not smooth in the time law (τ6), and a plain scaling is
+    then faster; with a smooth FOS (the analytic models) retime wins. Measured in
+    ``docs/planning.md``: on τ6 this halved the planning time and shortened the plans.
     ``retime`` is the default because, on the six shipped tasks with the analytic FOS
     of the tests, its durations differ from the SQP's by at most 2.3 % either way (and
     are within the 4 ms rounding of the exact optimum on a straight line) at 30-150
@@ -338,43 +342,68 @@ def plan(
                           f"orientation: FOS {rest[k, j]:.4g} < {threshold:g} on edge {j + 1}")
 
     # Step 3: refinement, initialised with the time-optimal trajectory.
-    order = {"optimized": ("retime", "scaling"), "retime": ("retime",),
-             "sqp": ("sqp",)}[strategy]
+    if strategy == "optimized":
+        return _optimized(path, limits, fos, threshold, dt, fast, F, name,
+                          dict(retime_options or {}), finish)
+    if strategy == "retime":
+        refinement: RetimeResult | SQPResult = retime(
+            path, limits, fos, threshold=threshold, initial=fast, initial_fos=F,
+            **dict(retime_options or {}))
+    else:
+        refinement = sqp(path, limits, fos, threshold=threshold, initial=fast,
+                         **dict(sqp_options or {}))
+    done = {"iterations": refinement.iterations, "refined_with": strategy,
+            "refinement": refinement}
+    if refinement.status is RefineStatus.INFEASIBLE or not refinement.success:
+        return finish(PlanStatus.INFEASIBLE, f"{name}: {strategy}: {refinement.reason}"
+                      if refinement.status is not RefineStatus.INFEASIBLE
+                      else f"{name}: {refinement.reason}", **done)
+    checked = _final_check(path, refinement, limits, fos, threshold)
+    if not isinstance(checked, Trajectory):
+        return finish(PlanStatus.INFEASIBLE, f"{name}: {strategy}: {checked}", **done)
+    return finish(PlanStatus.OK, f"{name}: {strategy}: {refinement.reason}", checked, **done)
+
+
+#: TOPP-RA solves of the retime half of "optimized" (the scaling search is its fallback
+#: and its rival; ``retime_options={"max_iterations": ...}`` overrides it).
+OPTIMIZED_RETIME_ITERATIONS = 10
+
+
+def _optimized(path: GeometricPath, limits: JointLimits, fos: FOSFunction, threshold: float,
+               dt: float, fast: TimingResult, F: np.ndarray, name: str,
+               retime_options: dict[str, Any], finish: Any) -> PlanResult:
+    """Strategy "optimized": the faster of retime and the scaling search (both checked)."""
+    opts = {"max_iterations": OPTIMIZED_RETIME_ITERATIONS, **retime_options}
+    refinement = retime(path, limits, fos, threshold=threshold, initial=fast, initial_fos=F,
+                        **opts)
+    iterations = refinement.iterations
+    if refinement.status is RefineStatus.INFEASIBLE:
+        return finish(PlanStatus.INFEASIBLE, f"{name}: {refinement.reason}",
+                      iterations=iterations, refined_with="retime", refinement=refinement)
+    candidates: list[tuple[str, Trajectory, str]] = []
     notes = []
-    iterations = 0
-    refinement: RetimeResult | SQPResult | None = None
-    for method in order:
-        if method == "scaling":
-            scaled, why, n_eval = _scaling_search(path, limits, fos, threshold, dt)
-            iterations += n_eval
-            if scaled is not None:  # uniform() checked the limits on a dense sample
-                return finish(PlanStatus.OK, f"{name}: scaling: {why} ({'; '.join(notes)})",
-                              scaled, iterations=iterations, refined_with="scaling")
-            notes.append(f"scaling: {why}")
-            continue
-        if method == "retime":
-            refinement = retime(path, limits, fos, threshold=threshold, initial=fast,
-                                initial_fos=F, **dict(retime_options or {}))
+    if refinement.success:
+        checked = _final_check(path, refinement, limits, fos, threshold)
+        if isinstance(checked, Trajectory):
+            candidates.append(("retime", checked, refinement.reason))
         else:
-            refinement = sqp(path, limits, fos, threshold=threshold, initial=fast,
-                             **dict(sqp_options or {}))
-        iterations += refinement.iterations
-        if refinement.status is RefineStatus.INFEASIBLE:
-            return finish(PlanStatus.INFEASIBLE, f"{name}: {refinement.reason}",
-                          iterations=iterations, refined_with=method, refinement=refinement)
-        if refinement.success:
-            checked = _final_check(path, refinement, limits, fos, threshold)
-            if isinstance(checked, Trajectory):
-                return finish(PlanStatus.OK,
-                              f"{name}: {method}: {refinement.reason}"
-                              + (f" ({'; '.join(notes)})" if notes else ""),
-                              checked, iterations=iterations, refined_with=method,
-                              refinement=refinement)
-            notes.append(f"{method}: {checked}")
-        else:
-            notes.append(f"{method}: {refinement.reason}")
-    return finish(PlanStatus.INFEASIBLE, f"{name}: " + "; ".join(notes), iterations=iterations,
-                  refined_with=order[-1], refinement=refinement)
+            notes.append(f"retime: {checked}")
+    else:
+        notes.append(f"retime: {refinement.reason}")
+    scaled, why, n_eval = _scaling_search(path, limits, fos, threshold, dt)
+    iterations += n_eval
+    if scaled is not None:  # uniform() checked the limits on a dense sample
+        candidates.append(("scaling", scaled, why))
+    else:
+        notes.append(f"scaling: {why}")
+    if not candidates:
+        return finish(PlanStatus.INFEASIBLE, f"{name}: " + "; ".join(notes),
+                      iterations=iterations, refined_with="scaling", refinement=refinement)
+    method, traj, why = min(candidates, key=lambda c: c[1].duration)
+    others = [f"{m} {t.duration:.4f} s" for m, t, _ in candidates if m != method] + notes
+    return finish(PlanStatus.OK, f"{name}: {method}: {why}"
+                  + (f" (also {'; '.join(others)})" if others else ""),
+                  traj, iterations=iterations, refined_with=method, refinement=refinement)
 
 
 #: Time-optimal timings by path object (weakly held: dropped with the path) and limits.
