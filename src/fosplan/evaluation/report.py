@@ -334,7 +334,9 @@ def render_markdown(res: dict[str, Any]) -> str:
           + (" (each pickup planned from its own observation)." if t5["plan_per_pickup"]
              else " (one plan per package and path, from its first pickup)."),
           f"- Optimized vs oracle (fastest uniform scaling the testbed shows safe): "
-          f"{_fmt(gap['mean'], '.1f')} % slower on average (max {_fmt(gap['max'], '.1f')} %).",
+          + (f"{abs(gap['mean']):.1f} % {'slower' if gap['mean'] >= 0 else 'faster'} on "
+             f"average (most slower: {_fmt(gap['max'], '.1f')} %)." if gap["mean"] is not None
+             else "-."),
           f"- Planning latency over {lat['n']} plans: median {1e3 * lat['median']:.0f} ms, "
           f"95th percentile {1e3 * lat['p95']:.0f} ms"
           + (f"; {lat['unrefined_n']} needed no refinement, median "
