@@ -333,7 +333,7 @@ def render_markdown(res: dict[str, Any]) -> str:
           f"{t5['plans']}"
           + (" (each pickup planned from its own observation)." if t5["plan_per_pickup"]
              else " (one plan per package and path, from its first pickup)."),
-          f"- Optimized vs oracle (fastest uniform scaling the testbed shows safe): "
+          "- Optimized vs oracle (fastest uniform scaling the testbed shows safe): "
           + (f"{abs(gap['mean']):.1f} % {'slower' if gap['mean'] >= 0 else 'faster'} on "
              f"average (most slower: {_fmt(gap['max'], '.1f')} %)." if gap["mean"] is not None
              else "-."),
