@@ -92,13 +92,13 @@ def _worker_init(model_dir: str) -> None:
     _WORKER["robot"] = Robot()
 
 
-def _plan_group(job: tuple[str, list[PackageObservation], str, int | None],
+def _plan_group(job: tuple[str, list[PackageObservation], str],
                 predictor: FOSPredictor | None = None, robot: Robot | None = None
                 ) -> list[_Plan]:
     """Plan ``task`` for each observation (in a worker, or here with ``predictor``)."""
     from fosplan.planning import plan
 
-    task, observations, strategy, _ = job
+    task, observations, strategy = job
     predictor = predictor or _WORKER["predictor"]
     robot = robot or _WORKER["robot"]
     path = _task_path(robot, task)
@@ -153,8 +153,7 @@ class BackgroundPlanning:
         for task in tasks:
             for p in packages:
                 picks = _pickups(cell, specs[p], repeats, seed, p)
-                jobs.append((task, [picks[r].observation for r in range(n_plans)], strategy,
-                             None))
+                jobs.append((task, [picks[r].observation for r in range(n_plans)], strategy))
         self.n_jobs = len(jobs)
         self._tmp = tempfile.TemporaryDirectory(prefix="fosplan-table5-")
         model = Path(self._tmp.name) / "model"
@@ -278,7 +277,7 @@ def table_five(
                           "conservative": conservative}
 
     # Phase 2: the optimized plans, per path and package (optionally in processes).
-    jobs = [(task, [picks[p][r].observation for r in range(n_plans)], strategy, None)
+    jobs = [(task, [picks[p][r].observation for r in range(n_plans)], strategy)
             for task in tasks for p in packages]
     progress(f"planning {len(jobs) * n_plans} optimized trajectories"
              + (f" in {workers} processes" if workers > 1 else ""))
