@@ -361,6 +361,9 @@ def simulate(
     ] = None,
     with_paths: Annotated[bool, typer.Option(
         help="Add the paths family: τ1-τ6 timed by TOPP-RA at seven speeds.")] = False,
+    prior: Annotated[str, typer.Option(
+        help="Cell prior of the virtual cell: paper (the paper-faithful default) or stress "
+             "(harsher; docs/testbed.md, 'Cell priors').")] = "paper",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable summary.")] = False,
 ) -> None:
@@ -374,6 +377,7 @@ def simulate(
 
     if campaign not in CAMPAIGNS:
         raise _fail(ValueError(f"--campaign {campaign!r}: choose one of {', '.join(CAMPAIGNS)}"))
+    _check_prior(prior)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
     t0 = time.perf_counter()
@@ -386,10 +390,10 @@ def simulate(
                 bar.update(task, completed=done, total=max(total, done))
 
             recs = run_campaign(campaign, seed, workers=workers, scheduler=scheduler,
-                                progress=progress, paths=with_paths)
+                                progress=progress, paths=with_paths, prior=prior)
         write_dataset(out, recs, overwrite=overwrite,
                       metadata={"campaign": campaign, "seed": seed, "source": "virtual cell",
-                                "paths_family": with_paths})
+                                "paths_family": with_paths, "prior": prior})
     except FosplanError as exc:
         raise _fail(exc) from None
     elapsed = time.perf_counter() - t0
@@ -530,6 +534,9 @@ def pickup(
                                                "content_m, edge_distances_m [, testbed].")],
     out: Annotated[Path, typer.Option(help="Pickup folder to write.")],
     seed: Annotated[int, typer.Option(help="Seeds the packing state, cloud and mass.")] = 0,
+    prior: Annotated[str, typer.Option(
+        help="Cell prior of the virtual cell: paper (the paper-faithful default) or stress "
+             "(harsher; docs/testbed.md, 'Cell priors').")] = "paper",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing pickup folder.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
@@ -539,11 +546,12 @@ def pickup(
 
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    _check_prior(prior)
     try:
         spec, hidden = read_package_file(package)
-        cell = VirtualCell()
+        cell = VirtualCell(prior=prior)
         pick = cell.pickup(spec, seed, hidden=hidden)
-        write_pickup(out, pick, seed=seed)
+        write_pickup(out, pick, seed=seed, prior=prior)
     except (FosplanError, OSError) as exc:
         raise _fail(exc) from None
     info = {"package": spec.name, "mass_estimate_kg": pick.mass_estimate_kg,
@@ -638,17 +646,22 @@ def execute(
     seed: Annotated[int, typer.Option(help="Seeds the executions.")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
-    """Execute a trajectory on the virtual cell with the picked package, REPEATS times."""
+    """Execute a trajectory on the virtual cell with the picked package, REPEATS times.
+
+    The cell runs the cell prior the package was picked up on (``fosplan pickup
+    --prior``). ``margins`` in the JSON output are the runs' true Factors of Safety
+    (noise-free, evaluation only).
+    """
     import numpy as np
 
     from fosplan.core import Trajectory
     from fosplan.testbed import VirtualCell
-    from fosplan.testbed.files import read_pickup
+    from fosplan.testbed.files import pickup_prior, read_pickup
 
     if repeats < 1:
         raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
     try:
-        cell = VirtualCell()
+        cell = VirtualCell(prior=pickup_prior(pickup_dir))
         pick = read_pickup(pickup_dir, cell)
         traj = Trajectory.read(trajectory, limits=cell.robot.limits)
         rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(repeats)]
@@ -658,7 +671,9 @@ def execute(
     drops = [e.recording.drop_time_s for e in runs if e.recording.dropped]
     info = {"successes": repeats - len(drops), "drops": len(drops),
             "drop_times_s": [round(float(t), 4) for t in drops],
-            "duration_s": traj.duration, "package": pick.spec.name}
+            "duration_s": traj.duration, "package": pick.spec.name,
+            "prior": cell.prior_name,
+            "margins": [round(float(e.truth.margin), 4) for e in runs]}
     if as_json:
         typer.echo(json.dumps(info))
     else:
@@ -718,6 +733,73 @@ def demo(
 
 #: ``--decision`` values: the GPR mean, or its lower confidence bound.
 DECISIONS = ("mean", "lower-bound")
+
+
+def _check_prior(prior: str) -> None:
+    from fosplan.testbed import CELL_PRIORS
+
+    if prior not in CELL_PRIORS:
+        raise _fail(ValueError(f"--prior {prior!r}: choose one of {', '.join(CELL_PRIORS)}"))
+
+
+@app.command("testbed-check")
+def testbed_check(
+    seed: Annotated[int, typer.Option(help="Seeds every pickup and execution.")] = 1,
+    prior: Annotated[str, typer.Option(
+        help="Cell prior of the virtual cell: paper (the paper-faithful default) or stress "
+             "(harsher; docs/testbed.md, 'Cell priors').")] = "paper",
+    repeats: Annotated[int, typer.Option(
+        help="Pickups per package and path (the paper: 10).")] = 10,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Measure the virtual cell against the paper's cell (Tables V-VI, Sec. VI-D/E).
+
+    Prints the packing spread per package, per path the fast trajectory's drops and
+    smallest true margin, the conservative uniform scaling and its duration, the share
+    of pickups that cannot be held at rest, and the rigid-vs-deformable contrast, each
+    next to the paper's figure.
+    """
+    from fosplan.evaluation.testbed_check import testbed_check as check
+
+    _check_prior(prior)
+    if repeats < 1:
+        raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
+    console = _stderr_console()
+    try:
+        res = check(prior=prior, seed=seed, repeats=repeats,
+                    progress=lambda msg: console.print(msg) if not as_json else None)
+    except FosplanError as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(res, indent=2))
+        return
+    typer.echo(f"cell prior {prior}, seed {seed}, {repeats} pickups per package "
+               f"({res['elapsed_s']:.0f} s)")
+    paper = res["paper"]
+    typer.echo("\npacking spread (min initial curvature over the edges, rad):")
+    for name, row in res["packing_spread_rad"].items():
+        ref = paper["packing_spread_rad"].get(name)
+        typer.echo(f"  {name:>4}: {row['median_rad']:.3f} ± {row['sd_rad']:.3f} (observed "
+                   f"± {row['observed_sd_rad']:.3f})"
+                   + (f"   paper ± {ref:.3f}" if ref is not None else ""))
+    typer.echo("\npath  fast s  drops  min margin  conservative  cons. s (paper)  unholdable")
+    for task, row in res["paths"].items():
+        p = row["paper"] or {}
+        cons = (f"x{row['conservative_factor']:<5g}" if row["conservative_factor"]
+                else "none  ")
+        cons_s = (f"{row['conservative_s']:6.2f}" if row["conservative_s"] else "     -")
+        typer.echo(f"{task:5} {row['fast_s']:6.2f} {row['fast_drops']:6d} "
+                   f"{row['fast_min_margin']:11.3f}  {cons:>12}  {cons_s} "
+                   f"({p.get('conservative_s', float('nan')):5.2f})  "
+                   f"{row['unholdable_pickups']}/{row['rest_pickups']}")
+    typer.echo("\nrigid vs deformable at full speed (paper: 48 % vs 0 % fail):")
+    for key, row in res["ablation"].items():
+        fr = row["fail_rad"]
+        sr = row["success_rad"]
+        typer.echo(f"  {key}: deformable {100 * row['deformable_fail_share']:.0f} % fail, "
+                   f"rigid {100 * row['rigid_fail_share']:.0f} %; θ0 success "
+                   + (f"{sr[0]:.2f}±{sr[1]:.2f}" if sr else "-") + ", fail "
+                   + (f"{fr[0]:.2f}±{fr[1]:.2f}" if fr else "-"))
 
 
 def _decision_z(decision: str) -> float | None:

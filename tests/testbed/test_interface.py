@@ -120,11 +120,21 @@ def test_capacity_factors_vary_a_few_percent() -> None:
 
 def test_hinge_moment_is_shared_between_the_lips_and_the_sheet() -> None:
     model = SuctionModel()
-    # D b_j for D = 0.04 N·m on the 0.26 x 0.22 m envelope of P8: χ = n k_t / (n k_t + D b / s)
+    k_t = model.cup_tilt_stiffness_nm_rad
+    # D b_j for D = 0.04 N·m on the 0.26 x 0.22 m envelope of P8, pitch s = 0.04 m to the
+    # next row, n = n' = 2 cups on the x edges and 3 on the y edges:
+    # χ = n k_t / (n k_t + K_s), a = D b / s
     db = 0.04 * np.array([0.22, 0.26, 0.22, 0.26])
+    a = db / 0.04
+    n = np.array([2, 3, 2, 3])
+    # restrained span (the default): K_s = a (4 - 4 a / (4 a + n' k_t)), here n' = n
+    k_s = a * (4 - 4 * a / (4 * a + n * k_t))
     chi = model.lip_share(DIRS[None], db[None])[0]
-    want_chi = [0.06 / (0.06 + db[0] / 0.04), 0.09 / (0.09 + db[1] / 0.04)] * 2
-    np.testing.assert_allclose(chi, want_chi)
+    np.testing.assert_allclose(chi, n * k_t / (n * k_t + k_s), rtol=1e-12)
+    # free span: K_s = a; softer, so the lips take more of the moment
+    chi_free = SuctionModel(sheet_span="free").lip_share(DIRS[None], db[None])[0]
+    np.testing.assert_allclose(chi_free, n * k_t / (n * k_t + a), rtol=1e-12)
+    assert (chi_free > chi).all()
     # an overhang moment M on edge 1 loads the lips of the +x cups with χ M / 2 each
     loads = wrench([[0, 0, 0.0]], [[0, 0, 0]])
     hinge = np.zeros((1, 1, 4))

@@ -12,6 +12,8 @@ equation, in ``docs/testbed.md``.
 - :mod:`~fosplan.testbed.interface`: dynamic curvature, cup loads, suction capacity,
   drop.
 - :mod:`~fosplan.testbed.sensors`: depth camera, MoCap, mass and wrench estimates.
+- :mod:`~fosplan.testbed.priors`: the named worlds of the cell (``"paper"``, the
+  default, and ``"stress"``).
 - :mod:`~fosplan.testbed.cell`: :class:`VirtualCell` (pickup, execute, batches).
 - :mod:`~fosplan.testbed.calibration`: fit of the swing to real MoCap recordings.
 """
@@ -61,6 +63,7 @@ from fosplan.testbed.package import (
     sag_angle,
     table_one,
 )
+from fosplan.testbed.priors import CELL_PRIORS, DEFAULT_CELL_PRIOR, CellPrior, cell_prior
 from fosplan.testbed.sensors import (
     MOCAP_RATE_HZ,
     DepthCamera,
@@ -82,6 +85,8 @@ from fosplan.testbed.swing import (
 
 __all__ = [
     "CALIBRATED_KINDS",
+    "CELL_PRIORS",
+    "DEFAULT_CELL_PRIOR",
     "DEFAULT_CUP_SD",
     "DEFAULT_DWELL_S",
     "DEFAULT_FRICTION",
@@ -92,6 +97,7 @@ __all__ = [
     "GRAVITY_M_S2",
     "MOCAP_RATE_HZ",
     "REST_TOLERANCE_RAD_S",
+    "CellPrior",
     "ContentLoads",
     "DepthCamera",
     "EdgeModel",
@@ -116,6 +122,7 @@ __all__ = [
     "VirtualCell",
     "WrenchSensor",
     "calibrated_defaults",
+    "cell_prior",
     "content_loads",
     "edge_curvature",
     "fit_swing",

@@ -44,6 +44,7 @@ from fosplan.planning import joint_path, list_tasks, load_task, uniform
 from fosplan.robot import Robot
 from fosplan.testbed.cell import VirtualCell
 from fosplan.testbed.package import table_one
+from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
 __all__ = [
     "CAMPAIGNS",
@@ -239,9 +240,10 @@ def _task_path(task: str, robot: Robot):
     return jp.path
 
 
-def _run_chunk(specs: Sequence[ExperimentSpec], seed: int) -> list[Recording]:
-    """Run experiments in one batch (a worker's unit of work)."""
-    cell = VirtualCell()
+def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
+               prior: str = DEFAULT_CELL_PRIOR) -> list[Recording]:
+    """Run experiments in one batch (a worker's unit of work) on the cell prior ``prior``."""
+    cell = VirtualCell(prior=prior)
     packages = table_one()
     trajs: dict[tuple[str, float], Trajectory] = {}
     pickups, trajectories, rngs = [], [], []
@@ -275,12 +277,15 @@ def run_experiments(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] = lambda done, total: None,
     chunk: int = CHUNK,
+    prior: str = DEFAULT_CELL_PRIOR,
 ) -> list[Recording]:
     """Run experiments in chunks of ``chunk``, locally or on a Dask cluster.
 
     The result does not depend on ``workers``, ``scheduler`` or ``chunk``: every
-    experiment's random streams are keyed by its id and the seed.
+    experiment's random streams are keyed by its id and the seed. ``prior`` names the
+    cell prior (:mod:`fosplan.testbed.priors`).
     """
+    cell_prior(prior)
     specs = list(specs)
     chunks = [specs[i:i + chunk] for i in range(0, len(specs), chunk)]
     done = 0
@@ -289,7 +294,7 @@ def run_experiments(
         from dask.distributed import Client, as_completed
 
         with Client(scheduler) as client:
-            futures = {client.submit(_run_chunk, c, seed, pure=False): i
+            futures = {client.submit(_run_chunk, c, seed, prior, pure=False): i
                        for i, c in enumerate(chunks)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
@@ -297,12 +302,12 @@ def run_experiments(
                 progress(done, len(specs))
     elif workers <= 1:
         for i, c in enumerate(chunks):
-            results[i] = _run_chunk(c, seed)
+            results[i] = _run_chunk(c, seed, prior)
             done += len(c)
             progress(done, len(specs))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = [pool.submit(_run_chunk, c, seed) for c in chunks]
+            futs = [pool.submit(_run_chunk, c, seed, prior) for c in chunks]
             for i, f in enumerate(futs):
                 results[i] = f.result()
                 done += len(chunks[i])
@@ -318,6 +323,7 @@ def run_campaign(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] = lambda done, total: None,
     paths: bool = False,
+    prior: str = DEFAULT_CELL_PRIOR,
 ) -> list[Recording]:
     """Run campaign ``name`` on the virtual cell.
 
@@ -335,6 +341,8 @@ def run_campaign(
         Called as ``progress(done, total)`` after every chunk.
     paths : bool, default False
         Include the ``paths`` family (:func:`build_campaign`).
+    prior : str, default "paper"
+        Cell prior of the virtual cell (:mod:`fosplan.testbed.priors`).
 
     Returns
     -------
@@ -349,13 +357,13 @@ def run_campaign(
         raise ValidationError(f"workers = {workers} must be >= 1")
     first = build_campaign(name, paths=paths)
     recs = run_experiments(first, int(seed), workers=workers, scheduler=scheduler,
-                           progress=progress)
+                           progress=progress, prior=prior)
     outcomes = {r.experiment_id: r.dropped for r in recs}
     boundary = [s for s in build_campaign(name, outcomes, paths=paths)
                 if s.family == "boundary"]
     if boundary:
         recs += run_experiments(boundary, int(seed), workers=workers, scheduler=scheduler,
-                                progress=progress)
+                                progress=progress, prior=prior)
     logger.info("campaign %s: %d experiments, %d dropped", name, len(recs),
                 sum(r.dropped for r in recs))
     return recs

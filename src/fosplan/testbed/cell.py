@@ -39,6 +39,7 @@ from fosplan.testbed.package import (
     PackageInstance,
     PackagePrior,
 )
+from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, CellPrior, cell_prior
 from fosplan.testbed.sensors import (
     DepthCamera,
     MassSensor,
@@ -158,6 +159,17 @@ class RunTruth:
     drop_cause : str or None
         ``"cup k"`` (1-based) or ``"friction"``: which limit opened first in the dwell
         that ended in the drop; None when the package held.
+    nominal_demand : ndarray, shape (T,)
+        The overall demand/capacity ratio at the frames with the run's capacity factors
+        set to 1 (no run-to-run or cup-to-cup vacuum variation): the noise-free demand,
+        computed as if the package stayed attached.
+    held_peak_demand : float
+        Largest level that ``nominal_demand`` keeps for a whole dwell window (the
+        largest over frames k of the smallest ratio in frames k - n_dwell .. k, the
+        window the drop rule D1 uses): the demand the drop rule actually sees.
+    margin : float
+        ``1 / held_peak_demand``: the run's true Factor of Safety (> 1 holds with the
+        nominal vacuum, < 1 drops). For evaluation only; the method layer never reads it.
     """
 
     t: np.ndarray
@@ -171,6 +183,9 @@ class RunTruth:
     peak_time_s: float
     capacity_factors: np.ndarray
     drop_cause: str | None
+    nominal_demand: np.ndarray
+    held_peak_demand: float
+    margin: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,10 +218,14 @@ class VirtualCell:
         Kinematics of the arm (default: ``Robot()``, the iiwa 7 with a 0.10 m TCP).
     gripper : GripperSpec, optional
         Cup layout and vacuum (default: ``GripperSpec.paper_cell()``).
-    prior : PackagePrior, optional
-        Prior of the hidden package parameters.
+    prior : str, CellPrior or PackagePrior, optional
+        The world of the cell: a cell prior by name (``"paper"``, the default, or
+        ``"stress"``; :mod:`fosplan.testbed.priors`), which sets both the package prior
+        and the suction model, or a :class:`PackagePrior` alone (the suction model is
+        then the default one).
     suction : SuctionModel, optional
-        Capacity and drop rule; its gripper must be ``gripper``.
+        Capacity and drop rule; its gripper must be ``gripper``. Overrides the suction
+        model of a named prior.
     camera, mocap, mass_sensor, wrench_sensor : optional
         Sensor models (defaults of :mod:`fosplan.testbed.sensors`).
     substeps : int, default 5
@@ -220,7 +239,7 @@ class VirtualCell:
         robot: Robot | None = None,
         gripper: GripperSpec | None = None,
         *,
-        prior: PackagePrior | None = None,
+        prior: str | CellPrior | PackagePrior | None = None,
         suction: SuctionModel | None = None,
         camera: DepthCamera | None = None,
         mocap: MotionCapture | None = None,
@@ -235,14 +254,24 @@ class VirtualCell:
         if not isinstance(gripper, GripperSpec):
             raise ValidationError(f"gripper must be a GripperSpec, got {type(gripper).__name__}")
         self._gripper = gripper
+        world: CellPrior | None = None
+        explicit_suction = suction is not None
+        if prior is None or isinstance(prior, str | CellPrior):
+            world = cell_prior(DEFAULT_CELL_PRIOR if prior is None else prior)
+            prior = world.package
+        elif not isinstance(prior, PackagePrior):
+            raise ValidationError(f"prior must be a cell prior name, a CellPrior or a "
+                                  f"PackagePrior, got {type(prior).__name__}")
         if suction is None:
-            suction = SuctionModel(gripper)
+            suction = world.suction_model(gripper) if world is not None else SuctionModel(
+                gripper)
         elif not (np.array_equal(suction.gripper.cup_positions_m, gripper.cup_positions_m)
                   and suction.gripper.cup_radius_m == gripper.cup_radius_m
                   and suction.gripper.vacuum_kpa == gripper.vacuum_kpa):
             raise ValidationError("suction.gripper differs from gripper; give one gripper")
         self._suction = suction
-        self._prior = PackagePrior() if prior is None else prior
+        self._prior = prior
+        self._prior_name = ("custom" if world is None or explicit_suction else world.name)
         self._camera = DepthCamera() if camera is None else camera
         self._mocap = MotionCapture() if mocap is None else mocap
         self._mass = MassSensor() if mass_sensor is None else mass_sensor
@@ -276,6 +305,11 @@ class VirtualCell:
     def prior(self) -> PackagePrior:
         """Prior of the hidden package parameters."""
         return self._prior
+
+    @property
+    def prior_name(self) -> str:
+        """Name of the cell prior (``"paper"``, ``"stress"``), or ``"custom"``."""
+        return self._prior_name
 
     @property
     def dt_s(self) -> float:
@@ -499,12 +533,16 @@ class VirtualCell:
         dirs = np.array([q.spec.edge_directions for q in insts])
         state = self._suction.evaluate(loads, edge, dirs, seal, factors[idx])
         demand = np.array(state.demand)
+        nominal = np.array(self._suction.evaluate(loads, edge, dirs, seal,
+                                                  np.ones_like(factors[idx])).demand)
         n_frames = frames[idx]
         beyond = np.arange(demand.shape[1])[None, :] >= n_frames[:, None]
         demand[beyond] = 0.0
+        nominal[beyond] = 0.0
         dt = swing.dt_s
         first = self._suction.first_drop(demand, dt)
         n_dwell = max(round(self._suction.dwell_s / dt), 0)
+        held = self._suction.held_demand(nominal, dt)
         out = []
         for c, i in enumerate(idx):
             m = per[i]
@@ -531,7 +569,10 @@ class VirtualCell:
                 cup_peak_ratio=readonly(state.cup_ratio[c, :attached].max(axis=0)),
                 friction_peak_ratio=float(state.friction_ratio[c, :attached].max()),
                 peak_demand=float(dem[k_peak]), peak_time_s=float(m.t[k_peak]),
-                capacity_factors=readonly(factors[i]), drop_cause=cause)
+                capacity_factors=readonly(factors[i]), drop_cause=cause,
+                nominal_demand=readonly(nominal[c, :Kf]),
+                held_peak_demand=float(held[c]),
+                margin=float(1.0 / held[c]) if held[c] > 0 else math.inf)
             rec = Recording(
                 t=m.t, curvature=meas, tcp=m.tcp, trajectory=trajs[i], dropped=dropped,
                 drop_time_s=drop_t, observation=pickups[i].observation, wrench=wr_meas,
@@ -541,7 +582,8 @@ class VirtualCell:
         return out
 
     def _metadata(self) -> dict[str, Any]:
-        return {"source": "fosplan.testbed.VirtualCell", "integrator": "rk2",
+        return {"source": "fosplan.testbed.VirtualCell", "prior": self._prior_name,
+                "integrator": "rk2",
                 "dt_s": self.dt_s, "settle_s": self._settle,
                 "dwell_s": self._suction.dwell_s}
 

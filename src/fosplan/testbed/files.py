@@ -22,9 +22,10 @@ from fosplan.data.observation import read_observation, write_observation
 from fosplan.errors import FileFormatError, FosplanError
 from fosplan.testbed.cell import Pickup, VirtualCell
 from fosplan.testbed.package import HiddenParameters, PackageInstance
+from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
-__all__ = ["INSTANCE_FILE", "OBSERVATION_FILE", "read_package_file", "read_pickup",
-           "write_pickup"]
+__all__ = ["INSTANCE_FILE", "OBSERVATION_FILE", "pickup_prior", "read_package_file",
+           "read_pickup", "write_pickup"]
 
 OBSERVATION_FILE: Final = "observation.json"
 INSTANCE_FILE: Final = "testbed-instance.json"
@@ -64,17 +65,32 @@ def read_package_file(path: str | os.PathLike[str]
 
 
 def write_pickup(directory: str | os.PathLike[str], pickup: Pickup, *,
-                 seed: int | None = None) -> Path:
-    """Write a pickup folder: observation.json, cloud.ply and testbed-instance.json."""
+                 seed: int | None = None, prior: str = DEFAULT_CELL_PRIOR) -> Path:
+    """Write a pickup folder: observation.json, cloud.ply and testbed-instance.json.
+
+    ``prior`` (the cell prior the package was picked up on) is recorded so that
+    ``fosplan execute`` runs the same world (:func:`pickup_prior`).
+    """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     write_observation(d / OBSERVATION_FILE, pickup.observation)
-    doc = {"format": "fosplan-testbed-instance", "version": 1, "seed": seed,
+    doc = {"format": "fosplan-testbed-instance", "version": 1, "seed": seed, "prior": prior,
            "package": pickup.spec.to_dict(), "hidden": pickup.instance.hidden.to_dict(),
            "note": "testbed only: the physical package; planning never reads this file"}
     with atomic_write(d / INSTANCE_FILE) as fh:
         fh.write(json.dumps(doc, indent=2) + "\n")
     return d
+
+
+def pickup_prior(directory: str | os.PathLike[str]) -> str:
+    """The cell prior a pickup folder was written with (``"paper"`` when not recorded)."""
+    p = Path(directory) / INSTANCE_FILE
+    doc = _load_json(p)
+    name = doc.get("prior", DEFAULT_CELL_PRIOR) if isinstance(doc, dict) else None
+    try:
+        return cell_prior(name).name
+    except FosplanError as exc:
+        raise FileFormatError(p, str(exc)) from None
 
 
 def read_pickup(directory: str | os.PathLike[str], cell: VirtualCell | None = None) -> Pickup:

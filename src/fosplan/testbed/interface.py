@@ -39,9 +39,11 @@ from fosplan.testbed.swing import ContentLoads
 
 __all__ = [
     "DEFAULT_CUP_SD",
+    "DEFAULT_CUP_TILT_STIFFNESS",
     "DEFAULT_DWELL_S",
     "DEFAULT_FRICTION",
     "DEFAULT_RUN_SD",
+    "SHEET_SPANS",
     "EdgeModel",
     "EdgeState",
     "InterfaceState",
@@ -62,6 +64,21 @@ DEFAULT_DWELL_S: Final = 0.020
 DEFAULT_RUN_SD: Final = 0.03
 #: Cup-to-cup variation of each run (lip seating): relative standard deviation.
 DEFAULT_CUP_SD: Final = 0.02
+#: Tilt stiffness of one bellows cup, N·m/rad. No datasheet gives it; a bellows cup is
+#: built to follow tilted surfaces (20-30 deg of angle compensation under 0.01-0.02 N·m,
+#: i.e. 0.019-0.057 N·m/rad). Within that range two of the paper's observations bracket
+#: it (docs/testbed.md, "Cell priors"): the tilted paths need a slowdown from full speed
+#: (Table V, tau4 and tau5: >= ~0.04) and every package is held still in every pose of
+#: the paths (Sec. VI-D: <= ~0.055).
+DEFAULT_CUP_TILT_STIFFNESS: Final = 0.045
+#: Models of the sheet span from an edge's cup row to the next row (Eq. W5):
+#: "restrained" (default): the next row's cups hold the span's far end against
+#: deflection and, through their own tilt stiffness, against rotation, so the span's
+#: near-end rotational stiffness is (D b / s) (4 - 4 / (4 + n' k_t s / (D b))) by the
+#: slope-deflection equations (between 3 D b / s, pinned, and 4 D b / s, clamped);
+#: "free": D b / s, a span free at its far end (the testbed's earlier, softer model; the
+#: stress prior).
+SHEET_SPANS: Final = ("restrained", "free")
 
 
 # --------------------------------------------------------------------------- curvature
@@ -223,10 +240,15 @@ class SuctionModel:
         Relative standard deviation of the common capacity factor of a run.
     cup_sd : float, default 0.02
         Relative standard deviation of each cup's factor in a run.
-    cup_tilt_stiffness_nm_rad : float, default 0.03
+    cup_tilt_stiffness_nm_rad : float, default 0.045
         Tilt stiffness of one bellows cup, N·m/rad: a bellows cup is built to follow a
-        tilted surface (20-30 deg of angle compensation under 0.01-0.02 N·m). Sets how
-        much of an overhang's bending moment the lips of its row take (Eq. W5).
+        tilted surface (20-30 deg of angle compensation under 0.01-0.02 N·m: 0.019-0.057
+        N·m/rad). Sets how much of an overhang's bending moment the lips of its row take
+        (Eq. W5); see :data:`DEFAULT_CUP_TILT_STIFFNESS` for the value.
+    sheet_span : {"restrained", "free"}, default "restrained"
+        Model of the sheet span between an edge's cup row and the next (Eq. W5, see
+        :data:`SHEET_SPANS`): its far end held by the next row's cups
+        (``"restrained"``), or free (``"free"``, the stress prior's softer span).
     """
 
     gripper: GripperSpec = field(default_factory=GripperSpec.paper_cell)
@@ -234,7 +256,8 @@ class SuctionModel:
     dwell_s: float = DEFAULT_DWELL_S
     run_sd: float = DEFAULT_RUN_SD
     cup_sd: float = DEFAULT_CUP_SD
-    cup_tilt_stiffness_nm_rad: float = 0.03
+    cup_tilt_stiffness_nm_rad: float = DEFAULT_CUP_TILT_STIFFNESS
+    sheet_span: str = "restrained"
 
     def __post_init__(self) -> None:
         if not isinstance(self.gripper, GripperSpec):
@@ -267,6 +290,9 @@ class SuctionModel:
         object.__setattr__(self, "_friction_arm", readonly(np.sqrt(x**2 + y**2 + r**2)))
         check_positive("cup_tilt_stiffness_nm_rad", self.cup_tilt_stiffness_nm_rad,
                        unit="N·m/rad")
+        if self.sheet_span not in SHEET_SPANS:
+            raise ValidationError(f"sheet_span = {self.sheet_span!r}; valid: "
+                                  f"{', '.join(SHEET_SPANS)}")
 
     @property
     def nominal_cup_force_n(self) -> float:
@@ -286,9 +312,13 @@ class SuctionModel:
     def lip_share(self, edge_directions: np.ndarray, sheet_rigidity_nm2: np.ndarray) -> np.ndarray:
         """χ_j: share of overhang j's bending moment taken by the lips of its row (Eq. W5).
 
-        ``χ = n k_t / (n k_t + D b / s)``: the row's n cups (tilt stiffness k_t each)
-        and the sheet over the pitch s to the next row (bending stiffness D b / s)
-        share the moment as parallel springs; χ = 1 when the row has no inner neighbour.
+        ``χ = n k_t / (n k_t + K_s)``: the row's n cups (tilt stiffness k_t each) and
+        the sheet over the pitch s to the next row share the moment as parallel
+        springs. The sheet's end rotational stiffness K_s is, with a = D b / s and n'
+        cups in the next row, ``a (4 - 4 a / (4 a + n' k_t))`` for a span whose far
+        end the next row holds (``sheet_span="restrained"``: slope-deflection
+        equations of a beam with a rotational spring n' k_t at its far end) or ``a``
+        (``"free"``). χ = 1 when the row has no inner neighbour.
 
         Parameters
         ----------
@@ -311,7 +341,13 @@ class SuctionModel:
                     continue
                 pitch = levels[-1] - levels[-2]
                 lips = n_row * k_lip
-                out[b, j] = lips / (lips + sheet_rigidity_nm2[b, j] / pitch)
+                a = sheet_rigidity_nm2[b, j] / pitch
+                if self.sheet_span == "restrained" and a > 0:
+                    n_next = int((np.abs(proj[j] - levels[-2]) <= 1e-3).sum())
+                    sheet = a * (4.0 - 4.0 * a / (4.0 * a + n_next * k_lip))
+                else:
+                    sheet = a
+                out[b, j] = lips / (lips + sheet)
         return out
 
     def draw_factors(self, rng: np.random.Generator) -> np.ndarray:
@@ -377,6 +413,32 @@ class SuctionModel:
         fric = ft / np.maximum(mu * normal.sum(-1), 1e-9) + np.abs(M[..., 2]) / np.maximum(
             mu * (normal * self._friction_arm).sum(-1), 1e-12)
         return InterfaceState(readonly(ratio), readonly(fric), readonly(V), readonly(f_n))
+
+    def held_demand(self, demand: np.ndarray, dt_s: float) -> np.ndarray:
+        """Largest demand level held for a whole dwell window, per run (Eq. D1's view).
+
+        Parameters
+        ----------
+        demand : ndarray, shape (B, N)
+            Overall ratio per step.
+        dt_s : float
+            Step, s.
+
+        Returns
+        -------
+        ndarray, shape (B,)
+            ``max_k min(demand[k - n .. k])`` with n = round(dwell / dt) steps: a run
+            whose value exceeds 1 drops under :meth:`first_drop` (and conversely), so
+            ``1 / value`` is the run's margin against the drop rule.
+        """
+        d = np.asarray(demand, dtype=np.float64)
+        n_dwell = max(round(self.dwell_s / dt_s), 0)
+        if n_dwell == 0:
+            return d.max(axis=1)
+        if d.shape[1] <= n_dwell:
+            return np.zeros(d.shape[0])
+        windows = np.lib.stride_tricks.sliding_window_view(d, n_dwell + 1, axis=1)
+        return windows.min(axis=-1).max(axis=1)
 
     def first_drop(self, demand: np.ndarray, dt_s: float) -> np.ndarray:
         """Step index at which each run drops, or -1 (Eq. D1).

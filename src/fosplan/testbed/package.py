@@ -254,13 +254,16 @@ class PackagePrior:
     tightness_mean : float, default 0.65
         Mean of the Beta-distributed packing tightness of a pickup (the paper's
         packages are "tightly packed", Sec. III-A).
-    tightness_concentration : float, default 40.0
-        α + β of that Beta distribution (40 gives a standard deviation of 0.075).
+    tightness_concentration : float, default 110.0
+        α + β of that Beta distribution (110 gives a standard deviation of 0.045), fitted
+        to the curvature spread of Table VI (``benchmarks/fit_packing_prior.py``).
     tightness_edge_sd : float, default 0.03
         Standard deviation of each edge's tightness about the pickup's value.
-    damping_median : float, default 0.3
-        Median of the log-normal damping ratio ζ of the swing (docs/testbed.md,
-        "Calibration against the recordings" discusses the value).
+    damping_median : float, default 0.15
+        Median of the log-normal damping ratio ζ of the swing: the paper's packages
+        oscillate for several cycles (Sec. IV-B, Fig. 6: Model 2 tracks an envelope
+        over the oscillation), which a swing that loses 85 % of its amplitude per cycle
+        (ζ = 0.3) does not; at 0.15 it loses 61 % (docs/testbed.md, "Cell priors").
     damping_log_sd : float, default 0.2
         Standard deviation of ln ζ.
     seal_quality_range : tuple of float, default (0.90, 1.00)
@@ -275,9 +278,9 @@ class PackagePrior:
     rigidity_median_nm: float = 0.04
     rigidity_log_sd: float = 0.05
     tightness_mean: float = 0.65
-    tightness_concentration: float = 40.0
+    tightness_concentration: float = 110.0
     tightness_edge_sd: float = 0.03
-    damping_median: float = 0.3
+    damping_median: float = 0.15
     damping_log_sd: float = 0.2
     seal_quality_range: tuple[float, float] = (0.90, 1.00)
     inertia_factor_range: tuple[float, float] = (0.9, 1.1)
@@ -316,7 +319,7 @@ class PackagePrior:
     def for_package(cls, spec: PackageSpec) -> PackagePrior:
         """:meth:`calibrated` for a package of a calibrated kind, the default prior else.
 
-        The paper's 1.1-1.8 kg packages keep the default (ζ = 0.3): they oscillate.
+        The paper's 1.1-1.8 kg packages keep the default (ζ = 0.15): they oscillate.
         """
         kind = package_kind(spec)
         return cls() if kind is None else cls.calibrated(kind)
