@@ -750,6 +750,8 @@ def testbed_check(
              "(harsher; docs/testbed.md, 'Cell priors').")] = "paper",
     repeats: Annotated[int, typer.Option(
         help="Pickups per package and path (the paper: 10).")] = 10,
+    plot: Annotated[Path | None, typer.Option(
+        help="PNG of drops and true margin against the uniform scaling, per path.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Measure the virtual cell against the paper's cell (Tables V-VI, Sec. VI-D/E).
@@ -764,11 +766,16 @@ def testbed_check(
     _check_prior(prior)
     if repeats < 1:
         raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
-    console = _stderr_console()
+    if plot is not None and plot.suffix.lower() != ".png":
+        raise _fail(ValueError(f"--plot {plot}: write a .png file"))
     try:
         res = check(prior=prior, seed=seed, repeats=repeats,
-                    progress=lambda msg: console.print(msg) if not as_json else None)
-    except FosplanError as exc:
+                    progress=lambda msg: None if as_json else typer.echo(msg, err=True))
+        if plot is not None:
+            from fosplan.evaluation.plots import plot_testbed_check
+
+            plot_testbed_check(res, plot)
+    except (FosplanError, OSError) as exc:
         raise _fail(exc) from None
     if as_json:
         typer.echo(json.dumps(res, indent=2))
@@ -782,14 +789,16 @@ def testbed_check(
         typer.echo(f"  {name:>4}: {row['median_rad']:.3f} ± {row['sd_rad']:.3f} (observed "
                    f"± {row['observed_sd_rad']:.3f})"
                    + (f"   paper ± {ref:.3f}" if ref is not None else ""))
-    typer.echo("\npath  fast s  drops  min margin  conservative  cons. s (paper)  unholdable")
+    typer.echo("\npath  fast s (paper)  drops  min margin  unsafe  conservative  cons. s "
+               "(paper)  unholdable at rest")
     for task, row in res["paths"].items():
         p = row["paper"] or {}
         cons = (f"x{row['conservative_factor']:<5g}" if row["conservative_factor"]
                 else "none  ")
         cons_s = (f"{row['conservative_s']:6.2f}" if row["conservative_s"] else "     -")
-        typer.echo(f"{task:5} {row['fast_s']:6.2f} {row['fast_drops']:6d} "
-                   f"{row['fast_min_margin']:11.3f}  {cons:>12}  {cons_s} "
+        typer.echo(f"{task:5} {row['fast_s']:6.2f} ({p.get('fast_s', float('nan')):4.2f}) "
+                   f"{row['fast_drops']:6d} {row['fast_min_margin']:11.3f}  "
+                   f"{'yes' if row['fast_unsafe'] else 'NO':>6}  {cons:>12}  {cons_s} "
                    f"({p.get('conservative_s', float('nan')):5.2f})  "
                    f"{row['unholdable_pickups']}/{row['rest_pickups']}")
     typer.echo("\nrigid vs deformable at full speed (paper: 48 % vs 0 % fail):")
@@ -800,6 +809,8 @@ def testbed_check(
                    f"rigid {100 * row['rigid_fail_share']:.0f} %; θ0 success "
                    + (f"{sr[0]:.2f}±{sr[1]:.2f}" if sr else "-") + ", fail "
                    + (f"{fr[0]:.2f}±{fr[1]:.2f}" if fr else "-"))
+    if plot is not None:
+        typer.echo(f"\nwrote {plot}")
 
 
 def _decision_z(decision: str) -> float | None:

@@ -156,8 +156,10 @@ def testbed_check(
     started = time.perf_counter()
     robot = Robot()
     cell = VirtualCell(robot, prior=world)
+    # held still: the swing starts at static equilibrium, so 0.1 s without settling
+    # measures the static demand; capacity variation off (the nominal margin)
     quiet = VirtualCell(robot, prior=world.package, suction=SuctionModel(
-        **{**world.suction, "run_sd": 0.0, "cup_sd": 0.0}))
+        **{**world.suction, "run_sd": 0.0, "cup_sd": 0.0}), settle_s=0.0)
     tasks = list(tasks or list_tasks())
     known = set(list_tasks())
     bad = [t for t in tasks if t not in known]
