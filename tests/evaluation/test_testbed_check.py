@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -29,7 +30,7 @@ def test_paths_report_a_consistent_factor_search(small: dict) -> None:
     assert curve[0]["factor"] == 1.0 and row["fast_drops"] == curve[0]["drops"]
     assert row["fast_s"] == pytest.approx(curve[0]["duration_s"])
     durations = [c["duration_s"] for c in curve]
-    assert all(a < b for a, b in zip(durations, durations[1:], strict=False))  # slower
+    assert all(a < b for a, b in itertools.pairwise(durations))  # slower
     for c in curve:
         assert c["drops"] == sum(c["drops_by_package"].values())
         assert 0 <= c["drops"] <= 9 * 3

@@ -19,10 +19,11 @@ FAST = {"thresholds": (0.002, 0.01), "max_samples": 3000}
 @pytest.fixture(scope="module")
 def recordings():
     # the heavy, long-overhang packages of the training campaign on the rolling moves
-    # (where it drops), plus the slow tilts that Model 1 needs
+    # (where it drops), plus the slow tilts that Model 1 needs; on the harsher stress
+    # prior, whose looser packings give the pipeline enough failures in few experiments
     specs = [s for s in build_campaign("training") if s.package in ("P6", "P9", "P10")
              and (s.family == "static" or "roll" in s.move)]
-    recs = run_experiments(specs, seed=0)
+    recs = run_experiments(specs, seed=0, prior="stress")
     assert sum(r.dropped for r in recs) >= 6
     return recs
 
