@@ -100,8 +100,11 @@ THETA_CLIP_RAD: Final = 1.45
 #: Names of the harm features of :func:`margin_features`, in column order.
 MARGIN_FEATURE_NAMES: Final[tuple[str, ...]] = (
     "seal_erosion", "peel", "oscillation", "axial_load", "lateral_load", "seal_axial",
-    "weight",
+    "weight", "peel_axial", "packing", "packing_axial",
 )
+#: Inputs per waypoint and edge: Model 3's four, optionally followed by the edge's
+#: observed initial static curvature θ_j^s(0) (rad), which carries the packing.
+N_INPUTS_WITH_PACKING: Final = N_FEATURES + 1
 _N_MARGIN: Final = len(MARGIN_FEATURE_NAMES)
 _GRAVITY: Final = abs(float(STANDARD_GRAVITY[2]))  # m/s^2
 # Each annealing stage multiplies the temperature τ by this factor.
@@ -121,14 +124,18 @@ def _experiment(name: str, x: object) -> np.ndarray:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"{name} is not numeric: {exc}") from None
-    if a.ndim != 3 or a.shape[1:] != (N_EDGES, N_FEATURES):
+    if a.ndim != 3 or a.shape[1] != N_EDGES or a.shape[2] not in (N_FEATURES,
+                                                                   N_INPUTS_WITH_PACKING):
         raise ShapeError.expected(name, a.shape, f"(T, {N_EDGES}, {N_FEATURES}) with features "
-                                  "[theta (rad), amplitude (rad), lateral (N), axial (N)]")
+                                  "[theta (rad), amplitude (rad), lateral (N), axial (N)], "
+                                  f"or (T, {N_EDGES}, {N_INPUTS_WITH_PACKING}) with theta0 "
+                                  "(rad) last")
     return a
 
 
 def _harm(x: np.ndarray, mass_kg: float, reference_force_n: float) -> np.ndarray:
-    """Harm features (..., 7) of validated inputs (..., 4); NaN where an input is not finite."""
+    """Harm features (..., 10) of validated inputs (..., 4 or 5); NaN where an input is not
+    finite."""
     theta, amp, lateral, axial = (x[..., k] for k in range(N_FEATURES))
     seal = -np.log(np.cos(np.clip(theta, 0.0, THETA_CLIP_RAD)))
     axial_n = np.log1p(np.maximum(axial, 0.0) / reference_force_n)
@@ -140,6 +147,12 @@ def _harm(x: np.ndarray, mass_kg: float, reference_force_n: float) -> np.ndarray
     out[..., 4] = np.log1p(np.abs(lateral) / reference_force_n)
     out[..., 5] = seal * axial_n
     out[..., 6] = math.log1p(mass_kg * _GRAVITY / reference_force_n)
+    out[..., 7] = np.maximum(theta, 0.0) * axial_n
+    # the packing: the edge's observed initial curvature (0 when not given)
+    theta0 = (np.maximum(x[..., N_FEATURES], 0.0) if x.shape[-1] > N_FEATURES
+              else np.zeros(x.shape[:-1]))
+    out[..., 8] = theta0
+    out[..., 9] = theta0 * axial_n
     # clip(-inf) and max(-inf, 0) would turn a missing input into a finite feature.
     out[~np.isfinite(x).all(axis=-1)] = np.nan
     return out
@@ -465,9 +478,16 @@ class MarginModel:
             raise ValidationError("features is empty; at least one experiment is needed")
         masses = _masses(mass_kg, n)
         rows = []
+        want = getattr(self, "n_inputs_", None)
         for i, f in enumerate(features):
-            phi = _harm(_experiment(f"features[{i}]", f), float(masses[i]), c).reshape(
-                -1, _N_MARGIN)
+            x = _experiment(f"features[{i}]", f)
+            if want is None:
+                want = x.shape[-1]
+            if x.shape[-1] != want:
+                raise ShapeError(f"features[{i}] has {x.shape[-1]} inputs per row; the model "
+                                 f"{'was fitted on' if hasattr(self, 'n_inputs_') else 'got'}"
+                                 f" {want} (4: Model 3's, 5: with theta0)")
+            phi = _harm(x, float(masses[i]), c).reshape(-1, _N_MARGIN)
             phi = phi[np.isfinite(phi).all(axis=1)]
             if phi.shape[0] == 0:
                 raise ValidationError(f"features[{i}] holds no finite (waypoint, edge) row")
@@ -499,7 +519,9 @@ class MarginModel:
         from scipy.optimize import minimize
 
         c, tau0, lam = self._validate_params()
+        self.__dict__.pop("n_inputs_", None)
         rows = self._experiment_rows(features, mass_kg, c)
+        width = int(np.shape(features[0])[-1])
         n = len(rows)
         lo, hi = _bounds(lower, upper, n)
         informative = np.isfinite(lo) | np.isfinite(hi)
@@ -517,7 +539,11 @@ class MarginModel:
             return value, grad * to_params
 
         u = _initial_guess(d, informative) / to_params
-        bounds = [(None, None)] + [(0.0, None)] * _N_MARGIN
+        # a feature that is zero on every training row carries no information: its
+        # weight stays 0 (it would otherwise keep its initial value, untouched by the fit)
+        dead = np.abs(d.phi).max(axis=0) <= 1e-12
+        bounds = [(None, None)] + [(0.0, 0.0) if z else (0.0, None) for z in dead]
+        u[1:][dead] = 0.0
         best: tuple[float, np.ndarray, float] | None = None
         n_iter = 0
         tau = tau0
@@ -541,6 +567,7 @@ class MarginModel:
         exact, u, tau_best = best
         params = u * to_params
         s = _loss(params, d, math.inf, lam)[2]
+        self.n_inputs_ = width
         self._set_fitted(intercept=float(params[0]), coef=params[1:],
                          residual=interval_residual(s, lo, hi), objective=float(exact),
                          softness=float(tau_best), n_iter=n_iter)
@@ -580,7 +607,11 @@ class MarginModel:
         """
         self._check_fitted()
         c = check_positive("reference_force_n", self.reference_force_n, unit="N")
-        phi = margin_features(features, mass_kg, c)
+        x = _experiment("features", features)
+        if x.shape[-1] != self.n_inputs_:
+            raise ShapeError(f"features has {x.shape[-1]} inputs per row; the model was "
+                             f"fitted on {self.n_inputs_} (4: Model 3's, 5: with theta0)")
+        phi = margin_features(x, mass_kg, c)
         return self.intercept_ - phi @ self.coef_
 
     def predict(self, features: np.ndarray, mass_kg: float) -> np.ndarray:
@@ -645,6 +676,7 @@ class MarginModel:
             "objective": self.objective_,
             "softness": self.softness_,
             "n_iter": self.n_iter_,
+            "n_inputs": self.n_inputs_,
         }
         arrays = {"coef": np.array(self.coef_, dtype=np.float64),
                   "train_residual": np.array(self.train_residual_, dtype=np.float64)}
@@ -700,6 +732,11 @@ class MarginModel:
             model._validate_params()
         except ValidationError as exc:
             raise ArtifactError(where, f"invalid MarginModel parameters: {exc}") from None
+        n_inputs = params.get("n_inputs", N_FEATURES)
+        if n_inputs not in (N_FEATURES, N_INPUTS_WITH_PACKING):
+            raise ArtifactError(where, f"n_inputs = {n_inputs!r}; valid: {N_FEATURES}, "
+                                f"{N_INPUTS_WITH_PACKING}")
+        model.n_inputs_ = int(n_inputs)
         model._set_fitted(intercept=intercept, coef=got["coef"],
                           residual=got["train_residual"], objective=objective,
                           softness=softness, n_iter=n_iter)
