@@ -421,10 +421,18 @@ def train(
         help="Decision rule stored with the model: mean (the GPR mean, the paper's rule) "
              "or lower-bound (mean - 1.645 std). Thresholds are chosen and reported for "
              "both.")] = "mean",
+    fos_model: Annotated[str, typer.Option(
+        help="Model that decides by default: paper (Model 3, the paper's method) or margin "
+             "(fitted to measured margins; needs a dataset simulated with --derate). Both "
+             "are trained when the labels exist.")] = "paper",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing model folder.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print report.json.")] = False,
 ) -> None:
-    """Fit Models 1-3 and the FOS threshold from a dataset; write MODEL_DIR and its report."""
+    """Fit Models 1-3 and the FOS threshold from a dataset; write MODEL_DIR and its report.
+
+    When the dataset carries measured margins (vacuum derating), the margin model and
+    its calibrated offset are fitted too.
+    """
     import time
 
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
@@ -436,6 +444,7 @@ def train(
 
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    _check_fos_model(fos_model)
     z = _decision_z(decision)
     t0 = time.perf_counter()
     try:
@@ -444,7 +453,7 @@ def train(
             task = bar.add_task(f"reading {data}", total=None)
             recs = list(read_dataset(data).recordings())
             predictor, report = fit_predictor(
-                recs, seed=seed, conservative_z=z,
+                recs, seed=seed, conservative_z=z, fos_model=fos_model,
                 progress=lambda stage: bar.update(task, description=stage))
             del recs
             if evaluation is not None:
@@ -490,6 +499,13 @@ def train(
                        f"dropped {c['safe_but_dropped']}, unsafe but survived "
                        f"{c['unsafe_but_survived']}, unsafe & dropped "
                        f"{c['unsafe_and_dropped']}, F1 {c['f1']:.2f}")
+    if report.get("margin"):
+        mg = report["margin"]
+        typer.echo(f"margin model: {mg['experiments']} experiments with measured margins, "
+                   f"offset {mg['offset']:.3f} (safety factor {mg['safety_factor']:.3f}); "
+                   "held-out coverage " + ", ".join(
+                       f"{k} {v.get('coverage_with_offset', float('nan')):.3f}"
+                       for k, v in mg["held_out"].items()))
     typer.echo(f"wrote {out} in {report['seconds']['total']:.0f} s")
 
 
@@ -503,22 +519,30 @@ def evaluate(
     quick: Annotated[bool, typer.Option(help="Reduced tables for a first look.")] = False,
     workers: Annotated[int | None, typer.Option(
         help="Processes for the Table V planning (default: the CPU count).")] = None,
+    fos_model: Annotated[str | None, typer.Option(
+        help="paper or margin: the model that plans (default: the model's own).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print evaluation.json.")] = False,
 ) -> None:
-    """Regenerate every table (III-VI) and figure of the report for a trained model."""
+    """Regenerate every table (III-VI) and figure of the report for a trained model.
+
+    The JSON output carries a summary: ``table5`` (optimized_drops,
+    optimized_executions, improvement_percent, infeasible, tasks) and ``table3``.
+    """
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
     from fosplan.evaluation.report import evaluate_model
 
     if repeats < 1:
         raise _fail(ValueError(f"--repeats {repeats} must be >= 1"))
+    if fos_model is not None:
+        _check_fos_model(fos_model)
     workers = _workers(workers)
     try:
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                       transient=True, console=_stderr_console()) as bar:
             task = bar.add_task("loading the model", total=None)
             res = evaluate_model(model, out, seed=seed, repeats=repeats, quick=quick,
-                                 workers=workers,
+                                 workers=workers, fos_model=fos_model,
                                  stage=lambda name: bar.update(task, description=name))
     except (FosplanError, ValueError, OSError) as exc:
         raise _fail(exc) from None
@@ -581,7 +605,12 @@ def plan(
              "or one refinement: retime, sqp.")] = "optimized",
     scale: Annotated[float | None, typer.Option(
         help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
-    threshold: Annotated[float, typer.Option(help="FOS threshold (dimensionless).")] = 1.06,
+    threshold: Annotated[float | None, typer.Option(
+        help="FOS threshold (dimensionless); default: the model's own (1.06 or the trained "
+             "one for the paper's model, 1.0 for the calibrated margin model).")] = None,
+    fos_model: Annotated[str | None, typer.Option(
+        help="paper (Model 3) or margin (measured-margin model with its calibrated "
+             "offset); default: the model's own.")] = None,
     decision: Annotated[str | None, typer.Option(
         help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
              "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
@@ -605,15 +634,19 @@ def plan(
         raise _fail(ValueError("--strategy uniform needs --scale F, 0 < F <= 1"))
     if scale is not None and not 0 < scale <= 1:
         raise _fail(ValueError(f"--scale {scale:g} is outside (0, 1]"))
-    if not threshold > 0:
+    if threshold is not None and not threshold > 0:
         raise _fail(ValueError(f"--threshold {threshold:g} must be > 0"))
+    if fos_model is not None:
+        _check_fos_model(fos_model)
     if out.suffix.lower() not in (".csv", ".json"):
         raise _fail(ValueError(f"--out {out}: write a .csv or .json trajectory"))
     z = _decision_z(decision) if decision is not None else "keep"
     try:
         obs = read_observation(observation)
         predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
-        predictor = predictor.with_options(threshold=threshold, conservative_z=z)
+        predictor = predictor.with_options(threshold=threshold, conservative_z=z,
+                                           fos_model=fos_model)
+        threshold = predictor.active_threshold
         state = PackageState.from_observation(obs)
         task = resolve_task(path)
         robot = Robot()
@@ -624,6 +657,7 @@ def plan(
     except (FosplanError, OSError) as exc:
         raise _fail(exc) from None
     info = res.to_dict()
+    info["fos_model"] = predictor.fos_model
     if res.trajectory is not None:
         info["out"] = str(out)
     if as_json:
@@ -733,6 +767,13 @@ def demo(
 
 #: ``--decision`` values: the GPR mean, or its lower confidence bound.
 DECISIONS = ("mean", "lower-bound")
+
+
+def _check_fos_model(name: str) -> None:
+    from fosplan.models.predictor import FOS_MODELS
+
+    if name not in FOS_MODELS:
+        raise _fail(ValueError(f"--fos-model {name!r}: choose one of {', '.join(FOS_MODELS)}"))
 
 
 def _check_prior(prior: str) -> None:

@@ -37,9 +37,9 @@ from fosplan.evaluation.table5 import (
     BackgroundPlanning,
     table_five,
 )
-from fosplan.models.fos import LOWER_BOUND_Z
+from fosplan.models.fos import LOWER_BOUND_Z, confusion
 from fosplan.models.pipeline import evaluate_rules
-from fosplan.models.predictor import FOSPredictor
+from fosplan.models.predictor import FOSPredictor, PackageState
 
 __all__ = ["PAPER_TABLE_III", "build_report", "evaluate_model", "render_markdown"]
 
@@ -180,6 +180,13 @@ def build_report(
     stage("figures")
     res["figures"] = _figures(predictor, res["table_v"], out, seed)
     res["seconds"] = round(time.perf_counter() - t0, 1)
+    t5 = res["table_v"]
+    res["fos_model"] = predictor.fos_model
+    res["table5"] = {k: t5[k] for k in ("optimized_drops", "optimized_executions",
+                                         "improvement_percent", "oracle_gap_percent",
+                                         "infeasible", "plans", "planning_latency_s",
+                                         "tasks", "fos_model", "threshold")}
+    res["table3"] = {rule: ev["confusion"] for rule, ev in res["table_iii"].items()}
     with atomic_write(out / "evaluation.json") as fh:
         fh.write(json.dumps(res, indent=2, default=float) + "\n")
     with atomic_write(out / "report.md") as fh:
@@ -214,6 +221,15 @@ def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
     res["table_iii"] = evaluate_rules(predictor, recs, rules)
     for ev in res["table_iii"].values():
         ev.pop("per_experiment")
+    if predictor.margin is not None:
+        # the margin model with its calibrated offset, on the same experiments
+        view = predictor.with_options(fos_model="margin")
+        mins = np.array([view.predict_motion(PackageState.from_observation(r.observation),
+                                             r.t, r.tcp).min_fos for r in recs])
+        drops = np.array([r.dropped for r in recs])
+        conf = confusion(mins, drops, view.active_threshold)
+        res["table_iii"]["margin"] = {"threshold": view.active_threshold,
+                                      "experiments": len(recs), "confusion": conf}
     del recs
     mean_pred = predictor.with_options(conservative_z=None,
                                        threshold=float(thresholds.get("mean", 1.06)))
@@ -234,9 +250,16 @@ def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
 
 def evaluate_model(model_dir: str | Path, out: str | Path, *, seed: int = 1,
                    repeats: int = 10, quick: bool = False, workers: int = 1,
+                   fos_model: str | None = None,
                    stage: Callable[[str], None] = lambda name: None) -> dict[str, Any]:
-    """``fosplan evaluate``: :func:`build_report` for a model folder (no Table II)."""
+    """``fosplan evaluate``: :func:`build_report` for a model folder (no Table II).
+
+    ``fos_model`` ("paper" or "margin") chooses the model that plans (default: the
+    model's own).
+    """
     predictor = FOSPredictor.load(model_dir)
+    if fos_model is not None:
+        predictor = predictor.with_options(fos_model=fos_model)
     return build_report(predictor, out, seed=seed, repeats=repeats, quick=quick,
                         model_name=str(model_dir), workers=workers, stage=stage)
 

@@ -107,7 +107,7 @@ def _plan_group(job: tuple[str, list[PackageObservation], str],
         state = PackageState.from_observation(obs)
         t0 = time.perf_counter()
         res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
-                   threshold=predictor.threshold)
+                   threshold=predictor.active_threshold)
         out.append(_Plan(res.trajectory, res.reason, res.min_fos if res.ok else None,
                          time.perf_counter() - t0, bool(res.refined_with)))
     return out
@@ -182,7 +182,8 @@ class BackgroundPlanning:
 def _planning_key(predictor: FOSPredictor, tasks: Sequence[str], packages: Sequence[str],
                   repeats: int, seed: int, strategy: str, plan_per_pickup: bool) -> tuple:
     return (tuple(tasks), tuple(packages), int(repeats), int(seed), strategy,
-            bool(plan_per_pickup), float(predictor.threshold), predictor.conservative_z)
+            bool(plan_per_pickup), float(predictor.active_threshold), predictor.conservative_z,
+            predictor.fos_model)
 
 
 def table_five(
@@ -365,7 +366,8 @@ def table_five(
            for r in rows if r["optimized_s"] is not None and r["oracle_s"]]
     lat = np.asarray(latencies)
     return {
-        "strategy": strategy, "threshold": predictor.threshold, "repeats": repeats,
+        "strategy": strategy, "threshold": predictor.active_threshold,
+        "fos_model": predictor.fos_model, "repeats": repeats,
         "seed": seed, "rows": rows, "tasks": per_task,
         "improvement_percent": {"mean": float(np.mean(imp)) if imp else None,
                                 "std": float(np.std(imp, ddof=1)) if len(imp) > 1 else None,

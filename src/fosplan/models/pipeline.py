@@ -153,6 +153,7 @@ def fit_predictor(
     n_iter: int = 20,
     conservative_z: float | None = None,
     amplitude_params: dict[str, Any] | None = None,
+    fos_model: str = "paper",
     progress: Callable[[str], None] = lambda stage: None,
 ) -> tuple[FOSPredictor, dict[str, Any]]:
     """Fit Models 1-3 and the threshold from recordings; report held-out figures.
@@ -290,6 +291,33 @@ def fit_predictor(
         "seconds": {k: round(v, 2) for k, v in timings.items()},
         "seed": seed,
     }
+    # the margin model, when the fitting experiments carry measured margins
+    with_margin = [r for r in fit if getattr(r, "derating", None) is not None]
+    if with_margin:
+        from fosplan.models.margin_fit import fit_margin
+
+        progress("margin model: measured margins, calibrated offset")
+        t0 = time.perf_counter()
+        mfit = fit_margin(with_margin, predictor, stride=stride, progress=progress)
+        predictor.margin, predictor.margin_offset = mfit.model, mfit.offset
+        margin_view = predictor.with_options(fos_model="margin")
+        held_margin = [r for r in held if getattr(r, "derating", None) is not None]
+        if held_margin:
+            mins = np.array([margin_view.predict_motion(_state(r), r.t, r.tcp).min_fos
+                             for r in held_margin])
+            drops = np.array([r.dropped for r in held_margin])
+            mfit.report["held_out_confusion"] = confusion(
+                mins, drops, margin_view.active_threshold)
+        report["margin"] = mfit.report
+        timings["margin_s"] = time.perf_counter() - t0
+        report["seconds"] = {k: round(v, 2) for k, v in timings.items()}
+    elif fos_model == "margin":
+        raise ValidationError("fos_model = 'margin' needs recordings with measured margins "
+                              "(vacuum derating: 'fosplan simulate --derate')")
+    if fos_model not in ("paper", "margin"):
+        raise ValidationError(f"fos_model = {fos_model!r}; valid: paper, margin")
+    predictor.fos_model = fos_model
+    report["fos_model"] = fos_model
     predictor.report = report
     return predictor, report
 

@@ -13,7 +13,10 @@ FOS of every sample and edge:
    curvature θ̂_j = θ_j^s + A_j;
 4. loads (Eq. 9): L_l,j and L_a from the TCP acceleration and the mass estimate;
 5. Model 3: FOS_j(t) = GPR([θ̂_j, A_j, L_l,j, L_a]); in conservative mode its lower
-   confidence bound mean − z·std.
+   confidence bound mean − z·std (``fos_model="paper"``, the paper's method); or the
+   margin model (``fos_model="margin"``, :mod:`fosplan.models.margin`): a FOS fitted
+   to measured margins, monotone in every harmful input, with the packing θ_j^s(0) as
+   an input, divided by its calibrated safety factor exp(offset).
 
 It is saved as a versioned artifact (JSON + NPZ, :mod:`fosplan.data.artifact`; never
 pickle): loading a file of another format version, or one whose arrays were altered,
@@ -40,17 +43,20 @@ from fosplan.models.amplitude import AmplitudeModel, control_features, package_f
 from fosplan.models.critical import waypoint_features
 from fosplan.models.fos import FOSModel
 from fosplan.models.loads import package_loads
+from fosplan.models.margin import MarginModel
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
 from fosplan.robot import Robot
 
 __all__ = [
     "DEFAULT_THRESHOLD",
+    "FOS_MODELS",
     "PREDICTOR_ARTIFACT_KIND",
     "FOSPrediction",
     "FOSPredictor",
     "PackageState",
     "PlannerFOS",
     "default_model_dir",
+    "margin_inputs",
     "motion_features",
 ]
 
@@ -60,6 +66,9 @@ logger = logging.getLogger(__name__)
 PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
 #: FOS threshold of the paper (Sec. VI-B): a waypoint is safe when FOS >= 1.06.
 DEFAULT_THRESHOLD: Final = 1.06
+#: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
+#: and the margin model fitted to measured margins.
+FOS_MODELS: Final = ("paper", "margin")
 
 
 @dataclass(frozen=True, eq=False)
@@ -267,6 +276,16 @@ class FOSPredictor:
         Waypoints of Model 2's control input and their spacing, s (Eq. 4).
     report : dict
         Training figures carried in the artifact (JSON-ready).
+    margin : MarginModel, optional
+        The margin model (fitted on ``[θ̂, A, L_l, L_a, θ^s(0)]``), when the training
+        data carried measured margins.
+    margin_offset : float, default 0.0
+        Calibrated log safety offset of the margin model: its FOS is divided by
+        ``exp(margin_offset)`` (the worst held-out over-prediction, ``docs/fos.md``).
+    margin_threshold : float, default 1.0
+        Threshold used with the margin model (the offset already holds the margin).
+    fos_model : {"paper", "margin"}, default "paper"
+        Which model decides (:data:`FOS_MODELS`).
     """
 
     static: StaticCurvatureModel
@@ -278,9 +297,26 @@ class FOSPredictor:
     step_s: float = 0.02
     report: dict[str, Any] = field(default_factory=dict)
     robot: Robot | None = field(default=None, repr=False)
+    margin: MarginModel | None = None
+    margin_offset: float = 0.0
+    margin_threshold: float = 1.0
+    fos_model: str = "paper"
 
     def __post_init__(self) -> None:
         check_positive("threshold", self.threshold, unit="(FOS)")
+        if self.fos_model not in FOS_MODELS:
+            raise ValidationError(f"fos_model = {self.fos_model!r}; valid: "
+                                  f"{', '.join(FOS_MODELS)}")
+        if self.fos_model == "margin" and self.margin is None:
+            raise ValidationError("fos_model = 'margin' but this predictor has no margin "
+                                  "model (train it on recordings with measured margins: "
+                                  "'fosplan simulate --derate')")
+        if self.margin is not None and not hasattr(self.margin, "coef_"):
+            raise ValidationError("margin model is not fitted")
+        check_positive("margin_threshold", self.margin_threshold, unit="(FOS)")
+        if not np.isfinite(self.margin_offset) or self.margin_offset < 0:
+            raise ValidationError(f"margin_offset = {self.margin_offset!r} must be a finite "
+                                  "log factor >= 0")
         if self.conservative_z is not None:
             check_positive("conservative_z", self.conservative_z, unit="(std)", strict=False)
         for name, model, attr in (("static", self.static, "kappa_"),
@@ -315,6 +351,13 @@ class FOSPredictor:
                        reference_rotation: np.ndarray | None = None) -> FOSPrediction:
         """FOS along a TCP motion (see :meth:`predict`)."""
         feats, ths = self.features(state, t, tcp, reference_rotation)
+        if self.fos_model == "margin":
+            assert self.margin is not None  # checked in __post_init__
+            x = margin_inputs(feats, state.theta0)
+            mean = self.margin.predict(x, state.mass_kg) * float(np.exp(-self.margin_offset))
+            return FOSPrediction(np.asarray(t, dtype=np.float64), mean, mean,
+                                 np.full(feats.shape[:2], np.nan), feats, ths,
+                                 self.active_threshold)
         want_std = self.conservative_z is not None if return_std is None else return_std
         if want_std:
             mean, std = self.fos.predict(feats, return_std=True)
@@ -322,7 +365,12 @@ class FOSPredictor:
             mean, std = self.fos.predict(feats), np.full(feats.shape[:2], np.nan)
         fos = mean if self.conservative_z is None else mean - self.conservative_z * std
         return FOSPrediction(np.asarray(t, dtype=np.float64), fos, mean, std, feats, ths,
-                             self.threshold)
+                             self.active_threshold)
+
+    @property
+    def active_threshold(self) -> float:
+        """The threshold of the deciding model (``threshold`` or ``margin_threshold``)."""
+        return self.margin_threshold if self.fos_model == "margin" else self.threshold
 
     def predict(self, state: PackageState, trajectory: Trajectory, *,
                 times: np.ndarray | None = None,
@@ -392,8 +440,13 @@ class FOSPredictor:
         params = {"fosplan_version": __version__, "model1": self.static.to_dict(),
                   "model2": p2, "model3": p3, "threshold": self.threshold,
                   "conservative_z": self.conservative_z, "n_waypoints": int(self.n_waypoints),
-                  "step_s": self.step_s, "report": self.report}
+                  "step_s": self.step_s, "report": self.report, "fos_model": self.fos_model}
         arrays = {f"m2_{k}": v for k, v in a2.items()} | {f"m3_{k}": v for k, v in a3.items()}
+        if self.margin is not None:
+            p4, a4 = self.margin.to_artifact()
+            params["margin"] = {"model": p4, "offset": self.margin_offset,
+                                "threshold": self.margin_threshold}
+            arrays |= {f"m4_{k}": v for k, v in a4.items()}
         write_artifact(directory, PREDICTOR_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
 
     @classmethod
@@ -425,6 +478,12 @@ class FOSPredictor:
         try:
             a2 = {k[3:]: v for k, v in arrays.items() if k.startswith("m2_")}
             a3 = {k[3:]: v for k, v in arrays.items() if k.startswith("m3_")}
+            margin, offset, mthr = None, 0.0, 1.0
+            if params.get("margin") is not None:
+                a4 = {k[3:]: v for k, v in arrays.items() if k.startswith("m4_")}
+                margin = MarginModel.from_artifact(params["margin"]["model"], a4)
+                offset = float(params["margin"]["offset"])
+                mthr = float(params["margin"]["threshold"])
             return cls(StaticCurvatureModel.from_dict(params["model1"]),
                        AmplitudeModel.from_artifact(params["model2"], a2),
                        FOSModel.from_artifact(params["model3"], a3),
@@ -432,27 +491,63 @@ class FOSPredictor:
                        conservative_z=(None if params.get("conservative_z") is None
                                        else float(params["conservative_z"])),
                        n_waypoints=int(params["n_waypoints"]), step_s=float(params["step_s"]),
-                       report=dict(params.get("report") or {}))
+                       report=dict(params.get("report") or {}), margin=margin,
+                       margin_offset=offset, margin_threshold=mthr,
+                       fos_model=str(params.get("fos_model", "paper")))
         except ArtifactError as exc:
             raise ArtifactError(directory, exc.problem) from None
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(directory, f"malformed predictor parameters: {exc!r}") from None
 
     def with_options(self, *, threshold: float | None = None,
-                     conservative_z: float | str | None = "keep") -> FOSPredictor:
-        """A copy with another threshold and/or conservative mode (``None``: the mean)."""
+                     conservative_z: float | str | None = "keep",
+                     fos_model: str | None = None) -> FOSPredictor:
+        """A copy with another threshold, conservative mode (``None``: the mean) or model.
+
+        ``threshold`` sets the threshold of the deciding model (``fos_model``'s).
+        """
         z = self.conservative_z if conservative_z == "keep" else conservative_z
-        return FOSPredictor(self.static, self.amplitude, self.fos,
-                            threshold=self.threshold if threshold is None else threshold,
+        model = self.fos_model if fos_model is None else fos_model
+        thr, mthr = self.threshold, self.margin_threshold
+        if threshold is not None:
+            if model == "margin":
+                mthr = threshold
+            else:
+                thr = threshold
+        return FOSPredictor(self.static, self.amplitude, self.fos, threshold=thr,
                             conservative_z=z, n_waypoints=self.n_waypoints, step_s=self.step_s,
-                            report=self.report, robot=self.robot)
+                            report=self.report, robot=self.robot, margin=self.margin,
+                            margin_offset=self.margin_offset, margin_threshold=mthr,
+                            fos_model=model)
 
     def describe(self) -> Mapping[str, Any]:
         """Short JSON-ready summary of the three models."""
         return {"kappa": self.static.kappa_,
                 "model2_active_terms": len(self.amplitude.active_terms_),
                 "model3_train_points": int(self.fos.n_train_), "threshold": self.threshold,
-                "conservative_z": self.conservative_z}
+                "conservative_z": self.conservative_z, "fos_model": self.fos_model,
+                "margin_offset": self.margin_offset if self.margin is not None else None,
+                "margin_threshold": (self.margin_threshold if self.margin is not None
+                                     else None)}
+
+
+def margin_inputs(features: np.ndarray, theta0: np.ndarray) -> np.ndarray:
+    """The margin model's inputs: Model 3's ``[θ̂, A, L_l, L_a]`` and θ_j^s(0) per edge.
+
+    Parameters
+    ----------
+    features : ndarray, shape (T, 4, 4)
+        Model 3 inputs (:func:`motion_features`), rad, rad, N, N.
+    theta0 : ndarray, shape (4,)
+        Observed initial static curvature per edge, rad.
+
+    Returns
+    -------
+    ndarray, shape (T, 4, 5)
+    """
+    f = np.asarray(features, dtype=np.float64)
+    th = np.broadcast_to(np.asarray(theta0, dtype=np.float64), f.shape[:2])
+    return np.concatenate([f, th[..., None]], axis=-1)
 
 
 def default_model_dir() -> Path:
@@ -469,7 +564,7 @@ class PlannerFOS:
 
     @property
     def threshold(self) -> float:
-        return self.predictor.threshold
+        return self.predictor.active_threshold
 
     @property
     def history_s(self) -> float:
