@@ -27,7 +27,7 @@ V_MIN = 0.3
 CAP = math.log(1.0 / V_MIN)  # log FOS of a package that holds at the lowest vacuum tried
 # The true model: intercept and weights in MARGIN_FEATURE_NAMES order (two are 0).
 B_TRUE = 1.8
-W_TRUE = np.array([0.6, 0.4, 2.0, 0.0, 1.5, 0.8, 0.0, 0.0, 0.0, 0.0])
+W_TRUE = np.array([0.6, 0.4, 2.0, 0.0, 1.5, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 # (the packing features are 0 on inputs without theta0, so their weights must stay 0)
 T = 50  # samples per experiment
 
@@ -109,18 +109,23 @@ def test_margin_features_match_their_definitions() -> None:
     seal = -math.log(math.cos(0.5))
     axial = math.log1p(30.0 / C)
     np.testing.assert_allclose(phi[0, 0], [seal, 0.5, 0.1, axial, math.log1p(20.0 / C),
-                                           seal * axial, weight, 0.5 * axial, 0.0, 0.0],
+                                           seal * axial, weight, 0.5 * axial, 0.0, 0.0, 0.0, 0.0],
                                rtol=1e-14)
-    np.testing.assert_allclose(phi[0, 1], [0, 0, 0, 0, 0, 0, weight, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(phi[0, 1], [0, 0, 0, 0, 0, 0, weight, 0, 0, 0, 0, 0], atol=1e-15)
     np.testing.assert_allclose(phi[0, 2], [-math.log(math.cos(THETA_CLIP_RAD)), 2.0, 0.0, 0.0,
-                                           math.log(2.0), 0.0, weight, 0.0, 0.0, 0.0],
+                                           math.log(2.0), 0.0, weight, 0.0, 0.0, 0.0, 0.0, 0.0],
                                rtol=1e-14)
     # with the packing input theta0 (rad) as a fifth column: packing and packing x axial
     x5 = np.concatenate([x, np.array([[[0.3], [0.3], [-0.1], [0.3]]])], axis=-1)
     phi5 = margin_features(x5, 1.5)
     np.testing.assert_allclose(phi5[0, 0, :8], phi[0, 0, :8], rtol=1e-14)
-    np.testing.assert_allclose(phi5[0, 0, 8:], [0.3, 0.3 * axial], rtol=1e-14)
-    np.testing.assert_allclose(phi5[0, 2, 8:], [0.0, 0.0], atol=1e-15)  # theta0 < 0: no harm
+    np.testing.assert_allclose(phi5[0, 0, 8:10], [0.3, 0.3 * axial], rtol=1e-14)
+    # ... and the swing overshoot toward the edge (rad) as a sixth: only > 0 harms
+    x6 = np.concatenate([x5, np.array([[[0.2], [-0.2], [0.0], [0.1]]])], axis=-1)
+    phi6 = margin_features(x6, 1.5)
+    np.testing.assert_allclose(phi6[0, 0, 10:], [0.2, 0.2 * axial], rtol=1e-14)
+    np.testing.assert_allclose(phi6[0, 1, 10:], [0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(phi5[0, 2, 8:10], [0.0, 0.0], atol=1e-15)  # theta0 < 0: no harm
     assert np.isnan(phi[0, 3]).all()
 
 

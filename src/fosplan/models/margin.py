@@ -100,11 +100,15 @@ THETA_CLIP_RAD: Final = 1.45
 #: Names of the harm features of :func:`margin_features`, in column order.
 MARGIN_FEATURE_NAMES: Final[tuple[str, ...]] = (
     "seal_erosion", "peel", "oscillation", "axial_load", "lateral_load", "seal_axial",
-    "weight", "peel_axial", "packing", "packing_axial",
+    "weight", "peel_axial", "packing", "packing_axial", "swing", "swing_axial",
 )
 #: Inputs per waypoint and edge: Model 3's four, optionally followed by the edge's
 #: observed initial static curvature θ_j^s(0) (rad), which carries the packing.
 N_INPUTS_WITH_PACKING: Final = N_FEATURES + 1
+#: ... and then the swing beyond the quasi-static angle toward the edge (rad,
+#: :func:`fosplan.models.swing_response.swing_overshoot`).
+N_INPUTS_WITH_SWING: Final = N_FEATURES + 2
+_WIDTHS: Final = (N_FEATURES, N_INPUTS_WITH_PACKING, N_INPUTS_WITH_SWING)
 _N_MARGIN: Final = len(MARGIN_FEATURE_NAMES)
 _GRAVITY: Final = abs(float(STANDARD_GRAVITY[2]))  # m/s^2
 # Each annealing stage multiplies the temperature τ by this factor.
@@ -124,12 +128,12 @@ def _experiment(name: str, x: object) -> np.ndarray:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"{name} is not numeric: {exc}") from None
-    if a.ndim != 3 or a.shape[1] != N_EDGES or a.shape[2] not in (N_FEATURES,
-                                                                   N_INPUTS_WITH_PACKING):
+    if a.ndim != 3 or a.shape[1] != N_EDGES or a.shape[2] not in _WIDTHS:
         raise ShapeError.expected(name, a.shape, f"(T, {N_EDGES}, {N_FEATURES}) with features "
                                   "[theta (rad), amplitude (rad), lateral (N), axial (N)], "
                                   f"or (T, {N_EDGES}, {N_INPUTS_WITH_PACKING}) with theta0 "
-                                  "(rad) last")
+                                  f"(rad), or (T, {N_EDGES}, {N_INPUTS_WITH_SWING}) with "
+                                  "theta0 and the swing overshoot (rad)")
     return a
 
 
@@ -153,6 +157,10 @@ def _harm(x: np.ndarray, mass_kg: float, reference_force_n: float) -> np.ndarray
               else np.zeros(x.shape[:-1]))
     out[..., 8] = theta0
     out[..., 9] = theta0 * axial_n
+    swing = (np.maximum(x[..., N_FEATURES + 1], 0.0) if x.shape[-1] > N_FEATURES + 1
+             else np.zeros(x.shape[:-1]))
+    out[..., 10] = swing
+    out[..., 11] = swing * axial_n
     # clip(-inf) and max(-inf, 0) would turn a missing input into a finite feature.
     out[~np.isfinite(x).all(axis=-1)] = np.nan
     return out
@@ -486,7 +494,7 @@ class MarginModel:
             if x.shape[-1] != want:
                 raise ShapeError(f"features[{i}] has {x.shape[-1]} inputs per row; the model "
                                  f"{'was fitted on' if hasattr(self, 'n_inputs_') else 'got'}"
-                                 f" {want} (4: Model 3's, 5: with theta0)")
+                                 f" {want} (4: Model 3's, 5: with theta0, 6: and the swing)")
             phi = _harm(x, float(masses[i]), c).reshape(-1, _N_MARGIN)
             phi = phi[np.isfinite(phi).all(axis=1)]
             if phi.shape[0] == 0:
@@ -610,7 +618,8 @@ class MarginModel:
         x = _experiment("features", features)
         if x.shape[-1] != self.n_inputs_:
             raise ShapeError(f"features has {x.shape[-1]} inputs per row; the model was "
-                             f"fitted on {self.n_inputs_} (4: Model 3's, 5: with theta0)")
+                             f"fitted on {self.n_inputs_} (4: Model 3's, 5: with theta0, "
+                             "6: and the swing)")
         phi = margin_features(x, mass_kg, c)
         return self.intercept_ - phi @ self.coef_
 
@@ -733,9 +742,8 @@ class MarginModel:
         except ValidationError as exc:
             raise ArtifactError(where, f"invalid MarginModel parameters: {exc}") from None
         n_inputs = params.get("n_inputs", N_FEATURES)
-        if n_inputs not in (N_FEATURES, N_INPUTS_WITH_PACKING):
-            raise ArtifactError(where, f"n_inputs = {n_inputs!r}; valid: {N_FEATURES}, "
-                                f"{N_INPUTS_WITH_PACKING}")
+        if n_inputs not in _WIDTHS:
+            raise ArtifactError(where, f"n_inputs = {n_inputs!r}; valid: {_WIDTHS}")
         model.n_inputs_ = int(n_inputs)
         model._set_fitted(intercept=intercept, coef=got["coef"],
                           residual=got["train_residual"], objective=objective,

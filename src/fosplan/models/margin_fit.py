@@ -34,6 +34,7 @@ from fosplan.data.recording import Recording
 from fosplan.errors import ValidationError
 from fosplan.models.margin import MarginModel
 from fosplan.models.predictor import FOSPredictor, PackageState, margin_inputs
+from fosplan.models.swing_response import swing_overshoot
 
 __all__ = ["RELEVANT_FOS", "MarginFit", "fit_margin", "path_family", "recording_inputs"]
 
@@ -87,14 +88,17 @@ def recording_inputs(rec: Recording, predictor: FOSPredictor, *,
 
     Returns
     -------
-    inputs : ndarray, shape (T', 4, 5)
-        ``[θ̂, A, L_l, L_a, θ^s(0)]`` at every ``stride``-th frame, rad, rad, N, N, rad.
+    inputs : ndarray, shape (T', 4, 6)
+        ``[θ̂, A, L_l, L_a, θ^s(0), swing overshoot]`` at every ``stride``-th frame, rad,
+        rad, N, N, rad, rad.
     mass_kg : float
         The mass estimate of the pickup, kg.
     """
     state = PackageState.from_observation(rec.observation)
     feats, _ = predictor.features(state, rec.t, rec.tcp)
-    return margin_inputs(feats[:: int(stride)], state.theta0), float(state.mass_kg)
+    swing = swing_overshoot(rec.t, rec.tcp, state.edge_directions)
+    k = int(stride)
+    return margin_inputs(feats[::k], state.theta0, swing[::k]), float(state.mass_kg)
 
 
 def _labels(recs: Sequence[Recording]) -> tuple[np.ndarray, np.ndarray]:

@@ -45,6 +45,7 @@ from fosplan.models.fos import FOSModel
 from fosplan.models.loads import package_loads
 from fosplan.models.margin import MarginModel
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
+from fosplan.models.swing_response import swing_overshoot
 from fosplan.robot import Robot
 
 __all__ = [
@@ -353,7 +354,8 @@ class FOSPredictor:
         feats, ths = self.features(state, t, tcp, reference_rotation)
         if self.fos_model == "margin":
             assert self.margin is not None  # checked in __post_init__
-            x = margin_inputs(feats, state.theta0)
+            x = margin_inputs(feats, state.theta0,
+                              swing_overshoot(t, tcp, state.edge_directions))
             mean = self.margin.predict(x, state.mass_kg) * float(np.exp(-self.margin_offset))
             return FOSPrediction(np.asarray(t, dtype=np.float64), mean, mean,
                                  np.full(feats.shape[:2], np.nan), feats, ths,
@@ -531,8 +533,9 @@ class FOSPredictor:
                                      else None)}
 
 
-def margin_inputs(features: np.ndarray, theta0: np.ndarray) -> np.ndarray:
-    """The margin model's inputs: Model 3's ``[θ̂, A, L_l, L_a]`` and θ_j^s(0) per edge.
+def margin_inputs(features: np.ndarray, theta0: np.ndarray,
+                  overshoot: np.ndarray) -> np.ndarray:
+    """The margin model's inputs: Model 3's four, θ_j^s(0) and the swing overshoot.
 
     Parameters
     ----------
@@ -540,14 +543,20 @@ def margin_inputs(features: np.ndarray, theta0: np.ndarray) -> np.ndarray:
         Model 3 inputs (:func:`motion_features`), rad, rad, N, N.
     theta0 : ndarray, shape (4,)
         Observed initial static curvature per edge, rad.
+    overshoot : ndarray, shape (T, 4)
+        Swing beyond the quasi-static angle toward each edge, rad
+        (:func:`~fosplan.models.swing_response.swing_overshoot`).
 
     Returns
     -------
-    ndarray, shape (T, 4, 5)
+    ndarray, shape (T, 4, 6)
     """
     f = np.asarray(features, dtype=np.float64)
     th = np.broadcast_to(np.asarray(theta0, dtype=np.float64), f.shape[:2])
-    return np.concatenate([f, th[..., None]], axis=-1)
+    sw = np.asarray(overshoot, dtype=np.float64)
+    if sw.shape != f.shape[:2]:
+        raise ValidationError(f"overshoot has shape {sw.shape}; expected {f.shape[:2]}")
+    return np.concatenate([f, th[..., None], sw[..., None]], axis=-1)
 
 
 def default_model_dir() -> Path:
