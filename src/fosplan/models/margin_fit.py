@@ -44,8 +44,8 @@ logger = logging.getLogger(__name__)
 #: offset: the planner never accepts a plan there on the strength of the prediction
 #: alone, it accepts plans whose predicted FOS is near the threshold.
 RELEVANT_FOS: Final = 2.0
-#: Frames kept per recording (every ``stride``-th of 240 Hz: 40 Hz).
-DEFAULT_STRIDE: Final = 6
+#: Frames kept per recording (every ``stride``-th of 240 Hz: 20 Hz).
+DEFAULT_STRIDE: Final = 12
 
 
 @dataclass(frozen=True)
@@ -68,18 +68,19 @@ class MarginFit:
 
 
 def path_family(rec: Recording) -> str:
-    """The path family of a recording: its task, or the path part of its move name.
+    """The path family of a recording: the kind of motion it belongs to.
 
-    Campaign moves are named ``"{path}-roll{deg}"`` or ``"static-{axis}{deg}"``; the
-    generated and shipped paths carry ``metadata["task"]``.
+    The campaign's families (``metadata["family"]``: slow tilts in place, quintic
+    transports, TOPP-RA-timed generated paths, boundary repeats) are the folds of the
+    leave-one-path-family-out calibration; a recording without one falls back on the
+    path part of its move name (``"{path}-roll{deg}"``), then on ``"unknown"``.
     """
     meta = rec.metadata
-    task = meta.get("task")
-    if task:
-        return str(task)
-    family = str(meta.get("family", ""))
+    family = meta.get("family")
+    if family:
+        return str(family)
     move = str(meta.get("move", ""))
-    return f"{family}:{move.split('-')[0]}" if move else family or "unknown"
+    return move.split("-")[0] if move else "unknown"
 
 
 def recording_inputs(rec: Recording, predictor: FOSPredictor, *,

@@ -298,7 +298,7 @@ def fit_predictor(
 
         progress("margin model: measured margins, calibrated offset")
         t0 = time.perf_counter()
-        mfit = fit_margin(with_margin, predictor, stride=stride, progress=progress)
+        mfit = fit_margin(with_margin, predictor, progress=progress)
         predictor.margin, predictor.margin_offset = mfit.model, mfit.offset
         margin_view = predictor.with_options(fos_model="margin")
         held_margin = [r for r in held if getattr(r, "derating", None) is not None]
