@@ -12,10 +12,11 @@ the predictor computes for a planned trajectory — and fits
 left out, and with each path family left out; every held-out experiment gives a
 residual r = predicted log FOS − the upper end of its measured interval (r > 0: the
 model promised more margin than was measured). The offset is the largest such residual
-among the held-out experiments the planner would act on (predicted FOS, before the
-offset, at most ``relevant_fos``: a plan is only ever accepted near the threshold), so
-that on every held-out package and path family the offset-corrected prediction would
-have stayed at or below the measured margin. The held-out coverage (the share of
+among the held-out experiments the planner could accept (predicted FOS, before the
+offset, between 1 and ``relevant_fos``: below 1 a plan is refused whatever the offset,
+and plans are accepted near the threshold), so that on every held-out package and
+path family the offset-corrected prediction of every such experiment stayed at or
+below its measured margin. The held-out coverage (the share of
 held-out experiments whose corrected prediction does not exceed the measurement) is
 reported per fold kind.
 """
@@ -41,8 +42,7 @@ __all__ = ["RELEVANT_FOS", "MarginFit", "fit_margin", "path_family", "recording_
 logger = logging.getLogger(__name__)
 
 #: Held-out experiments predicted above this FOS (before the offset) do not set the
-#: offset: the planner never accepts a plan there on the strength of the prediction
-#: alone, it accepts plans whose predicted FOS is near the threshold.
+#: offset: the planner accepts plans whose predicted FOS is near the threshold.
 RELEVANT_FOS: Final = 2.0
 #: Frames kept per recording (every ``stride``-th of 240 Hz: 20 Hz).
 DEFAULT_STRIDE: Final = 12
@@ -179,7 +179,7 @@ def fit_margin(
             pred_fos[test] = np.exp(p)
             resid[test] = p - hi[test]          # > 0: promised more than was measured
         ok = np.isfinite(resid)
-        relevant = ok & (pred_fos <= relevant_fos)
+        relevant = ok & (pred_fos >= 1.0) & (pred_fos <= relevant_fos)
         worst = float(resid[relevant].max()) if relevant.any() else 0.0
         offset = max(offset, worst, 0.0)
         held[kind] = {"folds": len(names), "experiments": int(ok.sum()),
