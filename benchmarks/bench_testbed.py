@@ -64,6 +64,9 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
     def execute_only() -> None:
         cell.execute_batch(picks, [shared[i % 20] for i in range(BATCH)], rng)
 
+    def execute_derated() -> None:
+        cell.execute_batch(picks, [shared[i % 20] for i in range(BATCH)], rng, derate=True)
+
     return [
         _row(f"testbed: 2-s transports, batch of {BATCH}", time_call(campaign_shared, repeats),
              BATCH),
@@ -71,6 +74,8 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
              time_call(campaign_distinct, repeats), BATCH),
         _row(f"testbed: execute only (no pickup), batch of {BATCH}",
              time_call(execute_only, repeats), BATCH),
+        _row(f"testbed: execute only, derated (vacuum bisection), batch of {BATCH}",
+             time_call(execute_derated, repeats), BATCH),
         _row(f"testbed: {BATCH} pickups (cloud + mass)", time_call(pickups, repeats), BATCH),
     ]
 

@@ -110,6 +110,32 @@ def test_simulate_training_campaign_writes_a_readable_dataset(tmp_path) -> None:
     assert not ds.experiments["dropped"][fam == "static"].any()
 
 
+def test_simulate_derate_and_generated_reach_the_dataset(tmp_path, monkeypatch) -> None:
+    import fosplan.testbed.campaign as campaign
+    from fosplan.data import read_dataset
+
+    real = campaign.build_campaign
+
+    def small(name, outcomes=None, *, paths=False, generated=False):
+        specs = real(name, outcomes, paths=paths, generated=generated)
+        keep = [s for s in specs if s.package == "P1" and s.slowdown == 1.0]
+        return ([s for s in keep if s.family == "transport"][:2]
+                + [s for s in keep if s.family == "generated"][:2])
+
+    monkeypatch.setattr(campaign, "build_campaign", small)
+    out = tmp_path / "labelled"
+    result = runner.invoke(app, ["simulate", "--campaign", "training", "--out", str(out),
+                                 "--with-generated", "--derate", "--workers", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    ds = read_dataset(out)
+    assert ds.header["metadata"]["derating"] is True
+    assert ds.header["metadata"]["generated_family"] is True
+    fam = ds.experiments["metadata_json"].map(lambda m: json.loads(m)["family"])
+    assert "generated" in set(fam)
+    assert ds.experiments["derating_status"].notna().all()
+    assert all(r.derating is not None for r in ds.recordings())
+
+
 def test_evaluate_and_train_errors(tmp_path) -> None:
     res = runner.invoke(app, ["evaluate", "--model", str(tmp_path / "none"), "--out",
                               str(tmp_path / "e")])

@@ -361,6 +361,12 @@ def simulate(
     ] = None,
     with_paths: Annotated[bool, typer.Option(
         help="Add the paths family: τ1-τ6 timed by TOPP-RA at seven speeds.")] = False,
+    with_generated: Annotated[bool, typer.Option(
+        help="Add the generated family: 12 seeded random transport tasks (not τ1-τ6) timed "
+             "by TOPP-RA at four speeds plus a slow tilted hold.")] = False,
+    derate: Annotated[bool, typer.Option(
+        help="Measure every experiment's margin by vacuum derating (bisection of the "
+             "critical vacuum fraction between 30 % and 100 %; docs/campaigns.md).")] = False,
     prior: Annotated[str, typer.Option(
         help="Cell prior of the virtual cell: paper (the paper-faithful default) or stress "
              "(harsher; docs/testbed.md, 'Cell priors').")] = "paper",
@@ -390,10 +396,12 @@ def simulate(
                 bar.update(task, completed=done, total=max(total, done))
 
             recs = run_campaign(campaign, seed, workers=workers, scheduler=scheduler,
-                                progress=progress, paths=with_paths, prior=prior)
+                                progress=progress, paths=with_paths, prior=prior,
+                                generated=with_generated, derate=derate)
         write_dataset(out, recs, overwrite=overwrite,
                       metadata={"campaign": campaign, "seed": seed, "source": "virtual cell",
-                                "paths_family": with_paths, "prior": prior})
+                                "paths_family": with_paths, "generated_family": with_generated,
+                                "derating": derate, "prior": prior})
     except FosplanError as exc:
         raise _fail(exc) from None
     elapsed = time.perf_counter() - t0

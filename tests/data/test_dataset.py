@@ -10,7 +10,14 @@ import pandas as pd
 import pytest
 
 from fosplan.core import PackageSpec
-from fosplan.data.dataset import read_dataset, write_dataset
+from fosplan.data import VacuumDerating
+from fosplan.data.dataset import (
+    DATASET_VERSION,
+    DERATING_COLUMNS,
+    READABLE_VERSIONS,
+    read_dataset,
+    write_dataset,
+)
 from fosplan.data.recording import PackageObservation, Recording
 from fosplan.errors import FileFormatError, ValidationError
 from fosplan.planning import min_jerk_move
@@ -20,7 +27,7 @@ ROBOT = Robot()
 
 
 def _recording(eid: str, *, dropped: bool = False, seed: int = 0, traj=None,
-               scale: float = 0.5) -> Recording:
+               scale: float = 0.5, derating: VacuumDerating | None = None) -> Recording:
     rng = np.random.default_rng(seed)
     q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
     if traj is None:
@@ -38,7 +45,7 @@ def _recording(eid: str, *, dropped: bool = False, seed: int = 0, traj=None,
                              point_cloud=rng.normal(size=(50, 3)) * 0.1)
     return Recording(t=t, curvature=theta, tcp=tcp, trajectory=traj, dropped=dropped,
                      drop_time_s=drop, observation=obs, wrench=rng.normal(size=(t.size, 6)),
-                     experiment_id=eid, metadata={"seed": seed})
+                     experiment_id=eid, metadata={"seed": seed}, derating=derating)
 
 
 def _same(a: Recording, b: Recording) -> None:
@@ -55,6 +62,7 @@ def _same(a: Recording, b: Recording) -> None:
     assert (a.dropped, a.drop_time_s, a.experiment_id) == (b.dropped, b.drop_time_s,
                                                           b.experiment_id)
     assert dict(a.metadata) == dict(b.metadata)
+    assert a.derating == b.derating
 
 
 def test_round_trip_is_exact_and_trajectories_are_shared(tmp_path: Path) -> None:
@@ -72,6 +80,65 @@ def test_round_trip_is_exact_and_trajectories_are_shared(tmp_path: Path) -> None
     assert sorted(p.name for p in out.iterdir()) == [
         "clouds.parquet", "dataset.json", "experiments.parquet", "frames.parquet",
         "trajectories.parquet"]
+
+
+def test_measured_margins_round_trip_and_version_1_reads_without_them(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    assert DATASET_VERSION == 2 and READABLE_VERSIONS == (1, 2)
+    recs = [_recording("held", derating=VacuumDerating(0.4453125, "bracketed")),
+            _recording("none", seed=1),
+            _recording("drop", dropped=True, seed=2,
+                       derating=VacuumDerating(1.0, "drops_at_full")),
+            _recording("tight", seed=3,
+                       derating=VacuumDerating(0.5, "holds_at_min", 0.5, 0.9, 0.02))]
+    out = write_dataset(tmp_path / "ds", recs)
+    ds = read_dataset(out)
+    assert ds.header["version"] == 2
+    for a, b in zip(recs, ds.recordings(), strict=True):
+        _same(a, b)
+    exp = ds.experiments
+    assert list(exp["derating_status"].fillna("-")) == ["bracketed", "-", "drops_at_full",
+                                                        "holds_at_min"]
+    assert np.isnan(exp["critical_vacuum_fraction"][1])
+    assert exp["derating_upper"][3] == 0.9
+    # no derated experiment at all: the columns are still there
+    ds2 = read_dataset(write_dataset(tmp_path / "plain", [_recording("a")]))
+    assert set(DERATING_COLUMNS) <= set(ds2.experiments.columns)
+    assert ds2.recording(0).derating is None
+    # a version-1 dataset (written before the measured margins) reads with derating None
+    old = tmp_path / "ds"
+    table = pq.read_table(old / "experiments.parquet")
+    table = table.drop_columns(DERATING_COLUMNS)
+    pq.write_table(table.replace_schema_metadata({b"fosplan_format": b"fosplan-dataset",
+                                                  b"fosplan_version": b"1"}),
+                   old / "experiments.parquet")
+    header = json.loads((old / "dataset.json").read_text())
+    (old / "dataset.json").write_text(json.dumps({**header, "version": 1}))
+    v1 = read_dataset(old)
+    assert [r.derating for r in v1.recordings()] == [None] * 4
+    _same(recs[1], v1.recording("none"))
+    # a version-2 table that lost the columns is an error naming them
+    (old / "dataset.json").write_text(json.dumps({**header, "version": 2}))
+    with pytest.raises(FileFormatError, match="experiments.parquet: lacks columns "
+                       r"\['derating_status'"):
+        read_dataset(old)
+
+
+def test_bad_stored_derating_is_a_file_error(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out = write_dataset(tmp_path / "ds", [_recording("a", derating=VacuumDerating(
+        0.5, "bracketed"))])
+    path = out / "experiments.parquet"
+    table = pq.read_table(path)
+    i = table.column_names.index("derating_status")
+    table = table.set_column(i, "derating_status", pa.array(["slipped"]))
+    pq.write_table(table, path)
+    with pytest.raises(FileFormatError, match=r"experiments.parquet: experiment 'a': bad "
+                       r"derating: status = 'slipped'"):
+        read_dataset(out).recording(0)
 
 
 def test_refuses_to_clobber_and_overwrites_on_request(tmp_path: Path) -> None:
@@ -111,7 +178,8 @@ def test_truncated_foreign_and_versioned_files(tmp_path: Path) -> None:
     header = json.loads((out / "dataset.json").read_text())
     header["version"] = 7
     (out / "dataset.json").write_text(json.dumps(header))
-    with pytest.raises(FileFormatError, match="format version 7"):
+    with pytest.raises(FileFormatError, match="format version 7; this fosplan reads versions "
+                       "1, 2"):
         read_dataset(out)
     (out / "dataset.json").unlink()
     with pytest.raises(FileFormatError, match="dataset.json: missing"):

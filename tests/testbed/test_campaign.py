@@ -4,18 +4,34 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
+from fosplan.data import DERATING_STATUSES, VacuumDerating
 from fosplan.errors import ValidationError
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal
 from fosplan.robot import Robot
 from fosplan.testbed.campaign import (
+    GENERATED_BOX_M,
+    GENERATED_HOLD,
+    GENERATED_MAX_TILT_DEG,
+    GENERATED_MAX_TURN_DEG,
+    GENERATED_MIN_DISTANCE_M,
+    GENERATED_SEED,
+    GENERATED_SPEEDS,
+    GENERATED_START_RPY_DEG,
+    N_GENERATED,
     PATH_PREFIX,
     PATH_SPEEDS,
     SPEEDS,
     ExperimentSpec,
+    _cached_trajectory,
+    _chunk_robot,
+    _task_path,
     _trajectory,
     build_campaign,
     campaign_moves,
+    generated_task_names,
+    generated_tasks,
     run_experiments,
 )
 
@@ -93,3 +109,147 @@ def test_path_moves_are_the_planner_timing_scaled() -> None:
         assert tr.duration >= fast.duration * (1 if slowdown == 1 else 1.2) - 1e-9
     recs = run_experiments([ExperimentSpec("p", "P9", "paths", f"{PATH_PREFIX}tau5", 2.0, 1)], 3)
     assert recs[0].metadata["move"] == f"{PATH_PREFIX}tau5"
+
+
+# --------------------------------------------------------------------------- generated
+
+
+def test_generated_family_ids_are_unique_deterministic_and_keyed_like_paths() -> None:
+    base = build_campaign("training")
+    with_gen = build_campaign("training", generated=True)
+    assert with_gen == build_campaign("training", generated=True)
+    assert [s for s in with_gen if s.family != "generated"] == base
+    gen = [s for s in with_gen if s.family == "generated"]
+    ids = [s.experiment_id for s in with_gen]
+    assert len(ids) == len(set(ids))
+    speeds = (*GENERATED_SPEEDS, GENERATED_HOLD)
+    assert len(gen) == 10 * N_GENERATED * len(speeds) == 600
+    names = generated_task_names(N_GENERATED)
+    assert {s.move for s in gen} == {f"{PATH_PREFIX}{n}" for n in names}
+    assert {s.slowdown for s in gen} == set(speeds)
+    assert all(s.experiment_id == f"{s.package}-{s.move}-s{s.slowdown:g}" for s in gen)
+    assert {s.pickup for s in gen} == {1, 2, 3}
+    # with paths too: the families do not collide
+    both = build_campaign("evaluation", paths=True, generated=True)
+    assert len({s.experiment_id for s in both}) == len(both)
+    # the boundary family also brackets the generated moves' flips
+    flips = {s.experiment_id: s.slowdown < 2.0 for s in gen}
+    boundary = [s for s in build_campaign("training", flips, generated=True)
+                if s.family == "boundary"]
+    assert boundary and {s.move for s in boundary} == {s.move for s in gen}
+    assert all(1.6 < s.slowdown < 2.5 for s in boundary)
+
+
+def test_generated_tasks_are_reachable_new_and_inside_the_workspace() -> None:
+    robot = Robot()
+    tasks = generated_tasks(N_GENERATED, GENERATED_SEED, robot=robot)
+    assert [t.name for t in tasks] == generated_task_names(N_GENERATED)
+    shipped = [load_task(n) for n in list_tasks()]
+    level = Rotation.from_euler("xyz", GENERATED_START_RPY_DEG, degrees=True)
+    box = np.array(GENERATED_BOX_M)
+    for t in tasks:
+        assert joint_path(robot, t).success
+        assert t.n_waypoints == 2
+        assert np.all((t.positions >= box[:, 0]) & (t.positions <= box[:, 1]))
+        assert t.straight_distance_m >= GENERATED_MIN_DISTANCE_M
+        np.testing.assert_allclose(t.rotations[0], level.as_matrix(), atol=1e-12)
+        goal = Rotation.from_matrix(t.rotations[1])
+        # tilt: the angle between the package normals; turn: what is left about base z
+        z0, z1 = level.apply([0, 0, 1]), goal.apply([0, 0, 1])
+        tilt = np.degrees(np.arccos(np.clip(z0 @ z1, -1, 1)))
+        assert tilt <= GENERATED_MAX_TILT_DEG + 1e-9
+        assert t.rotation_angle_deg <= GENERATED_MAX_TILT_DEG + GENERATED_MAX_TURN_DEG + 1e-9
+        for s in shipped:
+            same = (s.n_waypoints == t.n_waypoints and np.allclose(s.positions, t.positions,
+                                                                   atol=1e-3))
+            assert not same, f"{t.name} repeats {s.name}"
+    # reproducible, a prefix of a longer draw, and another seed draws other paths
+    again = generated_tasks(3, GENERATED_SEED)
+    for a, b in zip(again, tasks[:3], strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.rotations, b.rotations)
+    other = generated_tasks(3, 7)
+    assert [t.name for t in other] == ["gen7-00", "gen7-01", "gen7-02"]
+    assert not np.allclose(other[0].positions, tasks[0].positions)
+    with pytest.raises(ValidationError, match="n = 0"):
+        generated_tasks(0)
+    with pytest.raises(ValidationError, match="seed = -1"):
+        generated_tasks(2, -1)
+
+
+def test_generated_trajectories_respect_the_joint_limits() -> None:
+    robot = _chunk_robot()  # the campaign's own caches: later tests reuse the timings
+    lim = robot.limits
+    for name in generated_task_names(N_GENERATED):
+        path = _task_path(name, robot)
+        full = None
+        for slowdown in (*GENERATED_SPEEDS, GENERATED_HOLD):
+            tr = _cached_trajectory(f"{PATH_PREFIX}{name}", slowdown, robot)
+            np.testing.assert_allclose(tr.q[0], path(0.0, 0), atol=1e-9)
+            np.testing.assert_allclose(tr.q[-1], path(1.0, 0), atol=1e-9)
+            assert np.all((tr.q >= lim.lower - 1e-9) & (tr.q <= lim.upper + 1e-9))
+            assert np.all(np.abs(tr.qd) <= lim.velocity / slowdown * (1 + 1e-6))
+            assert np.all(np.abs(tr.qdd) <= lim.acceleration / slowdown * (1 + 1e-6))
+            assert np.abs(tr.qd[[0, -1]]).max() <= 1e-9  # rest to rest
+            full = tr.duration if full is None else full
+            assert tr.duration >= full - 1e-9
+        # the hold is slow: at least sqrt(10) times the full-speed duration
+        assert tr.duration >= full * np.sqrt(GENERATED_HOLD) - 1e-6
+
+
+# --------------------------------------------------------------------------- derating
+
+
+def _derate_specs() -> list[ExperimentSpec]:
+    g = f"{PATH_PREFIX}{generated_task_names(N_GENERATED)[4]}"
+    return [ExperimentSpec("t", "P9", "transport", "long-roll45", 1.0, 1),
+            ExperimentSpec("s", "P1", "static", "static-y45", 8.0, 0),
+            ExperimentSpec("g", "P8", "generated", g, 1.0, 2),
+            ExperimentSpec("h", "P8", "generated", g, GENERATED_HOLD, 2)]
+
+
+def test_derate_fills_every_recording_and_changes_nothing_else() -> None:
+    plain = run_experiments(_derate_specs(), 5)
+    derated = run_experiments(_derate_specs(), 5, derate=True, chunk=3)
+    assert all(r.derating is None for r in plain)
+    assert all(isinstance(r.derating, VacuumDerating) for r in derated)
+    _same(plain, derated)
+    for r in derated:
+        assert r.derating.status in DERATING_STATUSES
+        assert r.dropped == (r.derating.status == "drops_at_full")
+        assert r.metadata["family"] in ("transport", "static", "generated")
+    with pytest.raises(ValidationError, match="derate = 1"):
+        run_experiments(_derate_specs(), 5, derate=1)  # type: ignore[arg-type]
+
+
+def test_run_campaign_passes_derate_and_generated_through(monkeypatch) -> None:
+    import fosplan.testbed.campaign as campaign
+
+    seen = []
+    real = campaign.build_campaign
+
+    def small(name, outcomes=None, *, paths=False, generated=False):
+        seen.append(generated)
+        specs = [s for s in real(name, outcomes, paths=paths, generated=generated)
+                 if s.package == "P8" and (s.family == "boundary" or s.slowdown in (1.0, 10.0))]
+        return specs[:3] + [s for s in specs if s.family == "generated"][:2] + [
+            s for s in specs if s.family == "boundary"][:2]
+
+    monkeypatch.setattr(campaign, "build_campaign", small)
+    recs = campaign.run_campaign("training", 2, workers=1, generated=True, derate=True)
+    assert seen and all(seen)
+    assert any(r.metadata["family"] == "generated" for r in recs)
+    assert all(r.derating is not None for r in recs)
+    recs = campaign.run_campaign("training", 2, workers=1)
+    assert all(r.derating is None for r in recs) and not any(seen[-2:])
+
+
+def test_each_thread_runs_chunks_on_its_own_robot() -> None:
+    # a Robot's kinematics scratch data is not thread-safe (Dask workers run threads)
+    import threading
+
+    seen = []
+    t = threading.Thread(target=lambda: seen.append(_chunk_robot()))
+    t.start()
+    t.join()
+    assert seen[0] is not _chunk_robot() and _chunk_robot() is _chunk_robot()

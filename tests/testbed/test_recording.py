@@ -59,3 +59,18 @@ def test_shapes_and_rates_are_checked() -> None:
         PackageObservation(table_one()["P8"], 1.5, np.zeros((4, 3)), "world")
     with pytest.raises(ValidationError, match="mass_estimate_kg"):
         PackageObservation(table_one()["P8"], -1.0)
+
+
+def test_measured_margin_is_optional_and_checked() -> None:
+    import pickle
+
+    from fosplan.data import VacuumDerating
+
+    assert make().derating is None
+    d = VacuumDerating(0.62, "bracketed")
+    r = make(derating=d)
+    assert r.derating is d
+    assert pickle.loads(pickle.dumps(r)).derating == d
+    with pytest.raises(ValidationError, match="derating must be a VacuumDerating or None, got "
+                       "float"):
+        make(derating=0.62)

@@ -3,6 +3,8 @@
 - :mod:`fosplan.data.pointcloud`: read and write PLY / PCD point clouds.
 - :mod:`fosplan.data.mocap`: read recorded MoCap runs (``NAME.npz`` + ``NAME.json``).
 - :mod:`fosplan.data.recording`: one recorded transport experiment (:class:`Recording`).
+- :mod:`fosplan.data.derating`: its measured margin (:class:`VacuumDerating`, the
+  critical vacuum fraction) and the bisection protocol (:func:`bisect_vacuum`).
 - :mod:`fosplan.data.dataset`: recordings as a versioned Parquet dataset folder.
 - :mod:`fosplan.data.artifact`: versioned model artifacts (JSON + NPZ, never pickle).
 
@@ -12,6 +14,7 @@ File formats are described in ``docs/data-format.md``.
 from __future__ import annotations
 
 from fosplan.data.artifact import ARTIFACT_VERSION, read_artifact, write_artifact
+from fosplan.data.derating import DERATING_STATUSES, VacuumDerating, bisect_vacuum
 from fosplan.data.mocap import (
     MOCAP_DIR_ENV,
     MocapRun,
@@ -25,12 +28,15 @@ from fosplan.data.recording import PackageObservation, Recording
 
 __all__ = [
     "ARTIFACT_VERSION",
+    "DERATING_STATUSES",
     "MOCAP_DIR_ENV",
     "POINT_CLOUD_SUFFIXES",
     "Dataset",
     "MocapRun",
     "PackageObservation",
     "Recording",
+    "VacuumDerating",
+    "bisect_vacuum",
     "default_mocap_dir",
     "iter_mocap_runs",
     "list_mocap_runs",

@@ -32,15 +32,21 @@ import pyarrow.parquet as pq
 from scipy.spatial.transform import Rotation
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
+from fosplan.data.derating import VacuumDerating
 from fosplan.data.recording import N_EDGES, PackageObservation, Recording
 from fosplan.errors import FileFormatError, ValidationError
 
-__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "Dataset", "read_dataset", "write_dataset"]
+__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "READABLE_VERSIONS", "Dataset", "read_dataset",
+           "write_dataset"]
 
 logger = logging.getLogger(__name__)
 
 DATASET_FORMAT = "fosplan-dataset"
-DATASET_VERSION = 1
+#: Version written. 2 added the measured margin (the ``derating_*`` and
+#: ``critical_vacuum_fraction`` columns of experiments.parquet).
+DATASET_VERSION = 2
+#: Versions read: a version-1 dataset reads with ``Recording.derating = None``.
+READABLE_VERSIONS = (1, 2)
 TABLES = ("experiments", "frames", "trajectories", "clouds")
 
 _VEC = ("x", "y", "z")
@@ -63,6 +69,12 @@ EXPERIMENT_COLUMNS = [
     "grasp_x_m", "grasp_y_m", "edge_directions_json",
     "trajectory_id", "cloud_id", "cloud_frame",
     "dropped", "drop_time_s", "frame_rate_hz", "n_frames", "metadata_json",
+]
+#: Columns of the measured margin (version 2 on): null status and NaN numbers when the
+#: experiment was not derated.
+DERATING_COLUMNS = [
+    "derating_status", "critical_vacuum_fraction", "derating_lower", "derating_upper",
+    "derating_tolerance",
 ]
 
 
@@ -118,7 +130,25 @@ def _experiment_row(rec: Recording, tid: str, cid: str | None) -> dict[str, Any]
         "frame_rate_hz": rec.frame_rate_hz,
         "n_frames": rec.n_frames,
         "metadata_json": json.dumps(dict(rec.metadata), sort_keys=True),
+        **_derating_row(rec.derating),
     }
+
+
+def _derating_row(d: VacuumDerating | None) -> dict[str, Any]:
+    if d is None:
+        return {"derating_status": None, **{c: np.nan for c in DERATING_COLUMNS[1:]}}
+    return {"derating_status": d.status, "critical_vacuum_fraction": d.critical_fraction,
+            "derating_lower": d.lower, "derating_upper": d.upper,
+            "derating_tolerance": d.tolerance}
+
+
+def _derating(row: pd.Series) -> VacuumDerating | None:
+    status = row.get("derating_status")
+    if not isinstance(status, str):
+        return None
+    return VacuumDerating(float(row["critical_vacuum_fraction"]), status,
+                          float(row["derating_lower"]), float(row["derating_upper"]),
+                          float(row["derating_tolerance"]))
 
 
 def _concat(parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
@@ -189,7 +219,8 @@ def write_dataset(
     if not experiments:
         raise ValidationError("no recordings to write; a dataset needs at least one")
     tables = {
-        "experiments": pd.DataFrame(experiments, columns=EXPERIMENT_COLUMNS),
+        "experiments": pd.DataFrame(experiments, columns=EXPERIMENT_COLUMNS + DERATING_COLUMNS)
+        .astype({"derating_status": "string"}),
         "frames": _concat(frames),
         "trajectories": _concat(trajs),
         "clouds": _concat(clouds) if clouds else pd.DataFrame(
@@ -313,13 +344,18 @@ class Dataset:
                         block[:, 14:17], block[:, 17:20], block[:, 20:23])
         wrench = block[:, 23:29]
         drop = float(row["drop_time_s"])
+        try:
+            derating = _derating(row)
+        except ValidationError as exc:
+            raise FileFormatError(self.path / "experiments.parquet", f"experiment "
+                                  f"{row['experiment_id']!r}: bad derating: {exc}") from None
         return Recording(
             t=f["t_s"].to_numpy(), curvature=th, tcp=tcp,
             trajectory=self.trajectory(row["trajectory_id"]),
             dropped=bool(row["dropped"]), drop_time_s=None if np.isnan(drop) else drop,
             observation=obs, wrench=None if np.isnan(wrench).all() else wrench,
             frame_rate_hz=float(row["frame_rate_hz"]), experiment_id=row["experiment_id"],
-            metadata=json.loads(row["metadata_json"]),
+            metadata=json.loads(row["metadata_json"]), derating=derating,
         )
 
     def recordings(self, rows: Sequence[int] | None = None) -> Iterator[Recording]:
@@ -347,6 +383,9 @@ def _read_table(path: Path, required: Sequence[str]) -> pd.DataFrame:
 def read_dataset(directory: str | os.PathLike[str]) -> Dataset:
     """Open a dataset folder written by :func:`write_dataset`.
 
+    Reads the versions in :data:`READABLE_VERSIONS`: the current one and version 1,
+    whose experiments carry no measured margin (``Recording.derating`` is None).
+
     Raises
     ------
     FileFormatError
@@ -364,11 +403,13 @@ def read_dataset(directory: str | os.PathLike[str]) -> Dataset:
         raise FileFormatError(hpath, f"unreadable: {exc}") from None
     if not isinstance(header, dict) or header.get("format") != DATASET_FORMAT:
         raise FileFormatError(hpath, f"is not a {DATASET_FORMAT} header")
-    if header.get("version") != DATASET_VERSION:
-        raise FileFormatError(hpath, f"format version {header.get('version')!r}; this fosplan "
-                              f"reads version {DATASET_VERSION}")
+    version = header.get("version")
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
+        raise FileFormatError(hpath, f"format version {version!r}; this fosplan reads "
+                              f"versions {', '.join(map(str, READABLE_VERSIONS))}")
+    columns = EXPERIMENT_COLUMNS + (DERATING_COLUMNS if version >= 2 else [])
     tables = {
-        "experiments": _read_table(d / "experiments.parquet", EXPERIMENT_COLUMNS),
+        "experiments": _read_table(d / "experiments.parquet", columns),
         "frames": _read_table(d / "frames.parquet", FRAME_COLUMNS),
         "trajectories": _read_table(d / "trajectories.parquet", ["trajectory_id", "t_s"]),
         "clouds": _read_table(d / "clouds.parquet", ["cloud_id", "x_m", "y_m", "z_m"]),

@@ -4,7 +4,9 @@ A :class:`Recording` holds only what the cell observes: the MoCap edge curvature
 240 Hz, the TCP motion at the same frames, the executed joint trajectory, the external
 wrench estimated at the TCP, whether and when the package dropped, and the observation
 of the package at pickup (:class:`PackageObservation`: its spec, the mass estimate and
-the depth point cloud or a reference to it). Training code reads recordings; nothing
+the depth point cloud or a reference to it), and optionally the measured margin of the
+transport (:class:`~fosplan.data.derating.VacuumDerating`: the critical vacuum fraction
+found by repeating it at reduced supply vacuum). Training code reads recordings; nothing
 here knows where they came from.
 """
 
@@ -21,6 +23,7 @@ import numpy as np
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
 from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.data.derating import VacuumDerating
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["FRAME_RATE_TOL", "N_EDGES", "POINT_CLOUD_FRAMES", "PackageObservation", "Recording"]
@@ -113,6 +116,10 @@ class Recording:
         Identifier of the experiment in its campaign.
     metadata : Mapping, optional
         Free-form JSON-ready facts (seed, cell settings); stored read-only.
+    derating : VacuumDerating, optional
+        The measured margin: the critical fraction of the supply vacuum at which this
+        transport, repeated with the same pickup, still holds (``docs/campaigns.md``,
+        "Measured margins: vacuum derating"). None when not measured.
     """
 
     t: np.ndarray
@@ -126,6 +133,7 @@ class Recording:
     frame_rate_hz: float = 240.0
     experiment_id: str = ""
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    derating: VacuumDerating | None = None
 
     def __post_init__(self) -> None:
         t = as_array("t", self.t, (None,), unit="s")
@@ -186,6 +194,9 @@ class Recording:
         if not isinstance(self.metadata, Mapping):
             raise ValidationError(f"metadata must be a mapping, got {type(self.metadata).__name__}")
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+        if self.derating is not None and not isinstance(self.derating, VacuumDerating):
+            raise ValidationError(f"derating must be a VacuumDerating or None, got "
+                                  f"{type(self.derating).__name__}")
 
     def __getstate__(self) -> dict[str, Any]:
         # A mappingproxy does not pickle; recordings cross process boundaries in campaigns.

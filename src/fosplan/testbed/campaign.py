@@ -19,15 +19,29 @@ Families (Sec. VI of the paper):
   A cell records these with its training packages before it plans for new ones.
   Opt-in (``paths=True``, ``fosplan simulate --with-paths``): measured in
   ``docs/planning.md``, it trades drops for refused plans and is not the default.
+- ``generated`` (Models 2-3): planner-style motions on paths that are *not* the
+  shipped τ1-τ6 (those are the evaluation paths): :data:`N_GENERATED` transport tasks
+  drawn from a fixed seed (:func:`generated_tasks`), each timed by TOPP-RA with the
+  limits scaled by 1, 0.8, 0.625 and 0.4, plus a slow tilted hold (the path at 0.1:
+  the package turns quasi-statically to the tilted goal and hangs there). Opt-in
+  (``generated=True``, ``fosplan simulate --with-generated``).
 - ``boundary`` (Model 3): per package and move, repeats at speeds bracketing the
-  failure boundary found by the ``transport`` and ``paths`` families (where the
-  outcome flips).
+  failure boundary found by the ``transport``, ``paths`` and ``generated`` families
+  (where the outcome flips).
+
+Every experiment's margin can also be measured by vacuum derating
+(``run_campaign(..., derate=True)``, ``fosplan simulate --derate``): the recordings then
+carry ``Recording.derating`` (:class:`fosplan.data.VacuumDerating`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import os
+import re
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -40,7 +54,7 @@ from fosplan.core import PackageSpec, Trajectory
 from fosplan.core.moves import joint_quintic, quintic_duration
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
-from fosplan.planning import joint_path, list_tasks, load_task, uniform
+from fosplan.planning import TransportTask, joint_path, list_tasks, load_task, uniform
 from fosplan.robot import Robot
 from fosplan.testbed.cell import VirtualCell
 from fosplan.testbed.package import table_one
@@ -48,9 +62,13 @@ from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
 __all__ = [
     "CAMPAIGNS",
+    "GENERATED_SEED",
+    "N_GENERATED",
     "ExperimentSpec",
     "build_campaign",
     "campaign_moves",
+    "generated_task_names",
+    "generated_tasks",
     "run_campaign",
     "run_experiments",
 ]
@@ -70,6 +88,26 @@ PATH_SPEEDS = (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 8.0)
 #: Prefix of the paths family's move names (``"path-tau1"`` ...).
 PATH_PREFIX = "path-"
 STATIC_SLOWDOWN = 8.0
+#: Generated transport tasks of the ``generated`` family.
+N_GENERATED = 12
+#: Seed of the ``generated`` family's tasks: fixed, so the family is the same in every
+#: campaign whatever its seed. Draw unseen evaluation paths with another seed.
+GENERATED_SEED = 20_251_217
+#: Slow-down factors of the ``generated`` family (limits scaled by 1, 0.8, 0.625, 0.4)
+#: and its slow tilted hold (limits scaled by 0.1).
+GENERATED_SPEEDS = (1.0, 1.25, 1.6, 2.5)
+GENERATED_HOLD = 10.0
+#: Workspace box of the generated tasks' start and goal TCP positions, m (that of the
+#: shipped tasks τ1-τ6: x 0.5-0.65, y -0.4..0.4, z 0.25-0.4).
+GENERATED_BOX_M = ((0.50, 0.65), (-0.40, 0.40), (0.25, 0.40))
+#: Shortest start-to-goal distance of a generated task, m (a transport, not a nudge).
+GENERATED_MIN_DISTANCE_M = 0.2
+#: Largest tilt of the goal about a horizontal axis and largest turn about base z, deg.
+GENERATED_MAX_TILT_DEG = 45.0
+GENERATED_MAX_TURN_DEG = 90.0
+#: Orientation of the package at the start of a generated task (level), rpy deg.
+GENERATED_START_RPY_DEG = (180.0, 0.0, 180.0)
+_GENERATED_NAME = re.compile(r"^gen(\d+)-(\d+)$")
 #: Speeds tried between two transport speeds whose outcomes differ, and fresh pickups
 #: at each (Sec. VI-B: trajectories "where minor adjustments in speed could alter the
 #: outcome").
@@ -94,11 +132,14 @@ class ExperimentSpec:
         Unique, stable name (it keys the random streams).
     package : str
         Table I package name.
-    family : {"static", "transport", "paths", "boundary"}
+    family : {"static", "transport", "paths", "generated", "boundary"}
     move : str
-        Key of :func:`campaign_moves`.
+        Key of :func:`campaign_moves`, or ``"path-{task}"`` for a shipped or generated
+        task timed by TOPP-RA.
     slowdown : float
-        Duration factor over the full-speed quintic move (>= 1).
+        Duration factor over the full-speed quintic move (>= 1); for the TOPP-RA timed
+        moves (``"path-..."``: the ``paths`` and ``generated`` families) every joint
+        velocity and acceleration limit is scaled by ``1 / slowdown``.
     pickup : int
         Pickup index: experiments with equal (package, pickup) share one physical
         instance, as repeats on a real cell reuse the package.
@@ -158,18 +199,24 @@ def campaign_moves(robot: Robot | None = None) -> dict[str, tuple[np.ndarray, np
 
 
 def build_campaign(name: str, outcomes: dict[str, bool] | None = None, *,
-                   paths: bool = False) -> list[ExperimentSpec]:
+                   paths: bool = False, generated: bool = False) -> list[ExperimentSpec]:
     """The experiments of campaign ``name`` (``"training"`` or ``"evaluation"``).
 
     Parameters
     ----------
     name : {"training", "evaluation"}
     outcomes : dict, optional
-        Drop outcome by experiment id of the ``transport`` and ``paths`` families;
-        when given, the ``boundary`` family is added around each (package, move) speed
-        where the outcome flips.
+        Drop outcome by experiment id of the ``transport``, ``paths`` and ``generated``
+        families; when given, the ``boundary`` family is added around each (package,
+        move) speed where the outcome flips.
     paths : bool, default False
         Add the ``paths`` family (τ1-τ6 timed by TOPP-RA at seven speeds).
+    generated : bool, default False
+        Add the ``generated`` family: the :data:`N_GENERATED` tasks of
+        :func:`generated_tasks` with :data:`GENERATED_SEED`, timed by TOPP-RA at the
+        :data:`GENERATED_SPEEDS` and the slow hold :data:`GENERATED_HOLD` (60
+        experiments per package). Only the task names enter the ids, so building the
+        list solves no inverse kinematics.
     """
     if name not in CAMPAIGNS:
         raise ValidationError(f"campaign = {name!r}; valid: {', '.join(CAMPAIGNS)}")
@@ -192,6 +239,11 @@ def build_campaign(name: str, outcomes: dict[str, bool] | None = None, *,
             for k, s in enumerate(PATH_SPEEDS):
                 specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "paths", move, s,
                                             1 + k % 3))
+        for task in generated_task_names(N_GENERATED) if generated else ():
+            move = f"{PATH_PREFIX}{task}"
+            for k, s in enumerate((*GENERATED_SPEEDS, GENERATED_HOLD)):
+                specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "generated", move,
+                                            s, 1 + k % 3))
     if outcomes is not None:
         specs += _boundary(specs, outcomes)
     return specs
@@ -200,7 +252,7 @@ def build_campaign(name: str, outcomes: dict[str, bool] | None = None, *,
 def _boundary(specs: Sequence[ExperimentSpec], outcomes: dict[str, bool]) -> list[ExperimentSpec]:
     groups: dict[tuple[str, str], list[ExperimentSpec]] = {}
     for s in specs:
-        if s.family in ("transport", "paths"):
+        if s.family in ("transport", "paths", "generated"):
             groups.setdefault((s.package, s.move), []).append(s)
     out = []
     for (pkg, move), items in groups.items():
@@ -232,20 +284,155 @@ def _trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
     return joint_quintic(q0, q1, quintic_duration(q0, q1, robot.limits, slowdown=slowdown))
 
 
-@lru_cache(maxsize=16)
+def generated_task_names(n: int, seed: int = GENERATED_SEED) -> list[str]:
+    """Names of the first ``n`` tasks of :func:`generated_tasks` (no kinematics solved).
+
+    ``"gen{seed}-{k:02d}"`` for k = 0 .. n - 1.
+    """
+    return [f"gen{seed}-{k:02d}" for k in range(n)]
+
+
+def generated_tasks(n: int, seed: int = GENERATED_SEED, *,
+                    robot: Robot | None = None) -> list[TransportTask]:
+    """``n`` random transport tasks in the workspace of the shipped ones, all reachable.
+
+    Candidates are drawn one after the other from ``numpy.random.default_rng(seed)``,
+    each from five draws: start and goal TCP positions uniform in
+    :data:`GENERATED_BOX_M`; the package level at the start (rpy
+    :data:`GENERATED_START_RPY_DEG`); the goal orientation the start's, tilted by
+    U(0, 45) deg about a horizontal base axis of uniform direction, then turned by
+    U(-90, 90) deg about base z. A candidate is kept when its start and goal lie at
+    least :data:`GENERATED_MIN_DISTANCE_M` apart and its joint path
+    (:func:`fosplan.planning.joint_path`) succeeds; otherwise it is redrawn, at most
+    ``20 n + 20`` candidates in all. Every candidate consumes the same draws, so
+    ``generated_tasks(m, seed)`` is the first m tasks of ``generated_tasks(n, seed)``
+    for m <= n.
+
+    Parameters
+    ----------
+    n : int
+        Number of tasks (>= 1).
+    seed : int, default :data:`GENERATED_SEED`
+        The campaign's ``generated`` family uses :data:`GENERATED_SEED`; another seed
+        draws other paths, unseen in training.
+    robot : Robot, optional
+        Kinematics for the reachability check (default ``Robot()``).
+
+    Returns
+    -------
+    list of TransportTask
+        Named ``"gen{seed}-{k:02d}"`` (:func:`generated_task_names`), two waypoints each.
+
+    Raises
+    ------
+    ValidationError
+        ``n`` or ``seed`` not a non-negative integer (``n >= 1``).
+    FosplanError
+        Fewer than ``n`` reachable candidates within the tries.
+    """
+    for what, value, low in (("n", n, 1), ("seed", seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+            raise ValidationError(f"{what} = {value!r} must be an integer >= {low}")
+    return list(_generated_tasks(int(n), int(seed), Robot() if robot is None else robot))
+
+
+@lru_cache(maxsize=8)
+def _generated_tasks(n: int, seed: int, robot: Robot) -> tuple[TransportTask, ...]:
+    rng = np.random.default_rng(seed)
+    box = np.array(GENERATED_BOX_M)
+    start_rot = Rotation.from_euler("xyz", GENERATED_START_RPY_DEG, degrees=True)
+    names = generated_task_names(n, seed)
+    tasks: list[TransportTask] = []
+    max_tries, tries = 20 * n + 20, 0
+    while len(tasks) < n:
+        if tries == max_tries:
+            raise FosplanError(f"generated_tasks: only {len(tasks)} of {n} reachable tasks "
+                               f"in {max_tries} candidates (seed {seed})")
+        tries += 1
+        p0 = rng.uniform(box[:, 0], box[:, 1])
+        p1 = rng.uniform(box[:, 0], box[:, 1])
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        tilt = math.radians(rng.uniform(0.0, GENERATED_MAX_TILT_DEG))
+        turn = math.radians(rng.uniform(-GENERATED_MAX_TURN_DEG, GENERATED_MAX_TURN_DEG))
+        if np.linalg.norm(p1 - p0) < GENERATED_MIN_DISTANCE_M:
+            continue
+        axis = np.array([math.cos(phi), math.sin(phi), 0.0])
+        goal = Rotation.from_euler("z", turn) * Rotation.from_rotvec(tilt * axis) * start_rot
+        task = TransportTask(names[len(tasks)], np.stack([p0, p1]),
+                             np.stack([start_rot.as_matrix(), goal.as_matrix()]),
+                             f"generated (seed {seed}): tilt {math.degrees(tilt):.1f} deg "
+                             f"about base ({axis[0]:.3f}, {axis[1]:.3f}, 0), turn "
+                             f"{math.degrees(turn):.1f} deg about base z")
+        jp = joint_path(robot, task)
+        if jp.success:
+            tasks.append(task)
+        else:
+            logger.debug("generated candidate %d redrawn: %s", tries, jp.reason)
+    logger.info("generated %d task(s) with seed %d from %d candidates", n, seed, tries)
+    return tuple(tasks)
+
+
+def _campaign_task(name: str, robot: Robot) -> TransportTask:
+    """A shipped task or a generated one (``"gen{seed}-{k:02d}"``) by name."""
+    m = _GENERATED_NAME.match(name)
+    if m is None:
+        return load_task(name)
+    seed, k = int(m.group(1)), int(m.group(2))
+    # one cached draw serves the whole family (the first tasks of a longer draw)
+    return generated_tasks(max(k + 1, N_GENERATED), seed, robot=robot)[k]
+
+
+@lru_cache(maxsize=64)
 def _task_path(task: str, robot: Robot):
-    jp = joint_path(robot, load_task(task))
+    jp = joint_path(robot, _campaign_task(task, robot))
     if jp.path is None:
         raise FosplanError(f"campaign path {task!r}: {jp.reason}")
     return jp.path
 
 
+def _duration_estimate(spec: ExperimentSpec, robot: Robot) -> float:
+    """Rough trajectory duration of an experiment, s: only to chunk similar lengths.
+
+    Exact for the quintic moves; for the TOPP-RA timed ``path-`` moves, whose
+    duration lies between ``T sqrt(slowdown)`` and ``T slowdown`` (T: the full-speed
+    duration, about 0.5-1 s here), ``0.8 slowdown^0.75`` without timing the path.
+    """
+    if spec.move.startswith(PATH_PREFIX):
+        return 0.8 * float(spec.slowdown) ** 0.75
+    q0, q1 = campaign_moves(robot)[spec.move]
+    return quintic_duration(q0, q1, robot.limits, slowdown=spec.slowdown)
+
+
+_THREAD = threading.local()
+
+
+def _chunk_robot() -> Robot:
+    """The robot of every chunk a thread runs, so that its path and timing caches hold.
+
+    One per thread: a Robot's kinematics scratch data (pinocchio's ``Data``) must not be
+    shared by threads running chunks at once (a Dask worker with several threads).
+    """
+    robot = getattr(_THREAD, "robot", None)
+    if robot is None:
+        robot = _THREAD.robot = Robot()
+    return robot
+
+
+@lru_cache(maxsize=512)
+def _cached_trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
+    return _trajectory(move, slowdown, robot)
+
+
 def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
-               prior: str = DEFAULT_CELL_PRIOR) -> list[Recording]:
-    """Run experiments in one batch (a worker's unit of work) on the cell prior ``prior``."""
-    cell = VirtualCell(prior=prior)
+               prior: str = DEFAULT_CELL_PRIOR, derate: bool = False) -> list[Recording]:
+    """Run experiments in one batch (a worker's unit of work) on the cell prior ``prior``.
+
+    ``derate`` measures every experiment's margin by vacuum derating
+    (:meth:`VirtualCell.run_batch`). The joint paths and timed trajectories are cached
+    per process: TOPP-RA runs once per (move, speed) and worker, not once per chunk.
+    """
+    cell = VirtualCell(_chunk_robot(), prior=prior)
     packages = table_one()
-    trajs: dict[tuple[str, float], Trajectory] = {}
     pickups, trajectories, rngs = [], [], []
     for s in specs:
         spec: PackageSpec = packages[s.package]
@@ -253,19 +440,16 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
         p_rng = np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"pickup:{s.package}:{s.pickup}"),)))
         pickups.append(cell.pickup(spec, p_rng))
-        key = (s.move, s.slowdown)
-        if key not in trajs:
-            trajs[key] = _trajectory(s.move, s.slowdown, cell.robot)
-        trajectories.append(trajs[key])
+        trajectories.append(_cached_trajectory(s.move, float(s.slowdown), cell.robot))
         rngs.append(np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"run:{s.experiment_id}"),))))
-    recs = cell.execute_batch(pickups, trajectories, rngs, ids=[s.experiment_id for s in specs])
+    recs = cell.execute_batch(pickups, trajectories, rngs, ids=[s.experiment_id for s in specs],
+                              derate=derate)
     out = []
     for s, r in zip(specs, recs, strict=True):
         meta = {**dict(r.metadata), "family": s.family, "move": s.move, "slowdown": s.slowdown,
                 "pickup": s.pickup, "seed": seed}
-        out.append(Recording(r.t, r.curvature, r.tcp, r.trajectory, r.dropped, r.drop_time_s,
-                             r.observation, r.wrench, r.frame_rate_hz, r.experiment_id, meta))
+        out.append(dataclasses.replace(r, metadata=meta))
     return out
 
 
@@ -278,15 +462,27 @@ def run_experiments(
     progress: Callable[[int, int], None] = lambda done, total: None,
     chunk: int = CHUNK,
     prior: str = DEFAULT_CELL_PRIOR,
+    derate: bool = False,
 ) -> list[Recording]:
     """Run experiments in chunks of ``chunk``, locally or on a Dask cluster.
 
     The result does not depend on ``workers``, ``scheduler`` or ``chunk``: every
-    experiment's random streams are keyed by its id and the seed. ``prior`` names the
-    cell prior (:mod:`fosplan.testbed.priors`).
+    experiment's random streams are keyed by its id and the seed. The recordings come
+    back in the order of ``specs``; the chunks group experiments of similar duration
+    (a chunk integrates for its longest trajectory), the longest first. ``prior`` names the
+    cell prior (:mod:`fosplan.testbed.priors`); ``derate`` measures every experiment's
+    margin by vacuum derating (``Recording.derating``; it draws no random number, so
+    the recordings are otherwise the same).
     """
+    if not isinstance(derate, bool):
+        raise ValidationError(f"derate = {derate!r} must be a bool")
     cell_prior(prior)
-    specs = list(specs)
+    given = list(specs)
+    # A chunk integrates for its longest trajectory: chunk experiments of similar
+    # length together, longest first (the last chunks to finish are then short).
+    robot = _chunk_robot()
+    order = sorted(range(len(given)), key=lambda i: -_duration_estimate(given[i], robot))
+    specs = [given[i] for i in order]
     chunks = [specs[i:i + chunk] for i in range(0, len(specs), chunk)]
     done = 0
     results: list[list[Recording]] = [[] for _ in chunks]
@@ -294,7 +490,7 @@ def run_experiments(
         from dask.distributed import Client, as_completed
 
         with Client(scheduler) as client:
-            futures = {client.submit(_run_chunk, c, seed, prior, pure=False): i
+            futures = {client.submit(_run_chunk, c, seed, prior, derate, pure=False): i
                        for i, c in enumerate(chunks)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
@@ -302,17 +498,19 @@ def run_experiments(
                 progress(done, len(specs))
     elif workers <= 1:
         for i, c in enumerate(chunks):
-            results[i] = _run_chunk(c, seed, prior)
+            results[i] = _run_chunk(c, seed, prior, derate)
             done += len(c)
             progress(done, len(specs))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = [pool.submit(_run_chunk, c, seed, prior) for c in chunks]
+            futs = [pool.submit(_run_chunk, c, seed, prior, derate) for c in chunks]
             for i, f in enumerate(futs):
                 results[i] = f.result()
                 done += len(chunks[i])
                 progress(done, len(specs))
-    return [r for chunk in results for r in chunk]
+    flat = [r for c in results for r in c]
+    where = {i: k for k, i in enumerate(order)}   # position in ``specs`` of given[i]
+    return [flat[where[i]] for i in range(len(given))]
 
 
 def run_campaign(
@@ -324,6 +522,8 @@ def run_campaign(
     progress: Callable[[int, int], None] = lambda done, total: None,
     paths: bool = False,
     prior: str = DEFAULT_CELL_PRIOR,
+    generated: bool = False,
+    derate: bool = False,
 ) -> list[Recording]:
     """Run campaign ``name`` on the virtual cell.
 
@@ -343,27 +543,32 @@ def run_campaign(
         Include the ``paths`` family (:func:`build_campaign`).
     prior : str, default "paper"
         Cell prior of the virtual cell (:mod:`fosplan.testbed.priors`).
+    generated : bool, default False
+        Include the ``generated`` family (:func:`build_campaign`).
+    derate : bool, default False
+        Measure every experiment's margin by vacuum derating: each recording's
+        ``derating`` is then a :class:`~fosplan.data.VacuumDerating` (None otherwise).
 
     Returns
     -------
     list of Recording
-        In campaign order: the ``static``, ``transport`` and ``paths`` families
-        first, then the ``boundary`` family built from their outcomes.
+        In campaign order: the ``static``, ``transport``, ``paths`` and ``generated``
+        families first, then the ``boundary`` family built from their outcomes.
     """
     if int(seed) != seed or seed < 0:
         raise ValidationError(f"seed = {seed!r} must be a non-negative integer")
     workers = os.cpu_count() or 1 if workers is None else int(workers)
     if workers < 1:
         raise ValidationError(f"workers = {workers} must be >= 1")
-    first = build_campaign(name, paths=paths)
+    first = build_campaign(name, paths=paths, generated=generated)
     recs = run_experiments(first, int(seed), workers=workers, scheduler=scheduler,
-                           progress=progress, prior=prior)
+                           progress=progress, prior=prior, derate=derate)
     outcomes = {r.experiment_id: r.dropped for r in recs}
-    boundary = [s for s in build_campaign(name, outcomes, paths=paths)
+    boundary = [s for s in build_campaign(name, outcomes, paths=paths, generated=generated)
                 if s.family == "boundary"]
     if boundary:
         recs += run_experiments(boundary, int(seed), workers=workers, scheduler=scheduler,
-                                progress=progress, prior=prior)
+                                progress=progress, prior=prior, derate=derate)
     logger.info("campaign %s: %d experiments, %d dropped", name, len(recs),
                 sum(r.dropped for r in recs))
     return recs

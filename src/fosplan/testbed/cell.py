@@ -9,6 +9,14 @@ would record; :meth:`VirtualCell.run` also returns the testbed's ground truth
 (:class:`RunTruth`). The ``*_batch`` methods integrate many experiments in one
 vectorised pass.
 
+Vacuum derating (``derate=True``): every run's margin is also *measured* as a real cell
+measures it, by repeating the transport at reduced supply vacuum and bisecting for the
+critical fraction v* at which it still holds (:mod:`fosplan.data.derating`). The swing
+does not depend on the vacuum, so the repeats are re-evaluations of the interface with
+the run's capacity factors scaled by v (``V = nominal x seal x factors x erosion``, so
+this is exactly running at v x the supply vacuum); the result is
+``Recording.derating``.
+
 Randomness: the pickup's generator draws the packing state and the pickup sensors;
 the execution's generator draws only the run-to-run capacity factors and the MoCap and
 wrench noise. Repeating a pickup and a trajectory with another generator therefore
@@ -29,10 +37,17 @@ import numpy as np
 
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
 from fosplan.core._checks import check_positive, readonly
+from fosplan.data.derating import (
+    DEFAULT_DERATE_BOUNDS,
+    DEFAULT_DERATE_TOL,
+    VacuumDerating,
+    bisect_steps,
+    check_derate_settings,
+)
 from fosplan.data.recording import PackageObservation, Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.robot import Robot
-from fosplan.testbed.interface import EdgeModel, SuctionModel, edge_curvature
+from fosplan.testbed.interface import CupLoads, EdgeModel, SuctionModel, edge_curvature
 from fosplan.testbed.package import (
     GRAVITY_M_S2,
     HiddenParameters,
@@ -379,17 +394,23 @@ class VirtualCell:
     def execute_batch(self, pickups: Sequence[Pickup],
                       trajectories: Sequence[Trajectory] | Trajectory,
                       rng: np.random.Generator | int | Sequence[np.random.Generator | int],
-                      *, ids: Sequence[str] | None = None) -> list[Recording]:
+                      *, ids: Sequence[str] | None = None, derate: bool = False,
+                      derate_bounds: tuple[float, float] = DEFAULT_DERATE_BOUNDS,
+                      derate_tol: float = DEFAULT_DERATE_TOL) -> list[Recording]:
         """Execute B experiments in one vectorised integration; return their recordings.
 
         See :meth:`run_batch` for the parameters.
         """
-        return [e.recording for e in self.run_batch(pickups, trajectories, rng, ids=ids)]
+        return [e.recording for e in self.run_batch(
+            pickups, trajectories, rng, ids=ids, derate=derate, derate_bounds=derate_bounds,
+            derate_tol=derate_tol)]
 
     def run_batch(self, pickups: Sequence[Pickup],
                   trajectories: Sequence[Trajectory] | Trajectory,
                   rng: np.random.Generator | int | Sequence[np.random.Generator | int],
-                  *, ids: Sequence[str] | None = None) -> list[Execution]:
+                  *, ids: Sequence[str] | None = None, derate: bool = False,
+                  derate_bounds: tuple[float, float] = DEFAULT_DERATE_BOUNDS,
+                  derate_tol: float = DEFAULT_DERATE_TOL) -> list[Execution]:
         """Execute B experiments in one vectorised integration.
 
         Parameters
@@ -403,12 +424,34 @@ class VirtualCell:
             (``Generator.spawn``); a sequence gives each experiment its own.
         ids : sequence of str, optional
             Experiment identifiers for the recordings (default: package names).
+        derate : bool, default False
+            Also measure every run's margin by vacuum derating and record it as
+            ``Recording.derating`` (:class:`~fosplan.data.VacuumDerating`): the
+            transport is repeated, with the same pickup and the run's own capacity
+            factors, at fractions v of the supply vacuum chosen by bisection
+            (:func:`~fosplan.data.bisect_vacuum`); v*, the centre of the final bracket,
+            estimates the lowest fraction at which it holds. The swing does not depend
+            on the vacuum, so a repeat costs one evaluation of the interface, not an
+            integration: ``1 + bisect_steps`` extra evaluations per post-processing
+            chunk (8 for the defaults; 9 when the upper bound is below 1). A real
+            cell's repeats would also redraw the run-to-run and cup-to-cup vacuum
+            variation and could let the packing settle; here the pickup and the factors
+            are reused, which a cell approximates by not re-gripping between repeats
+            (``docs/campaigns.md``).
+        derate_bounds : (float, float), default (0.3, 1.0)
+            Bisection bounds ``(lower, upper)``, fractions of the supply vacuum,
+            ``0 < lower < upper <= 1``.
+        derate_tol : float, default 0.01
+            Largest width of the final bracket, fraction of the supply vacuum.
 
         Returns
         -------
         list of Execution
         """
         started = time.perf_counter()
+        if not isinstance(derate, bool | np.bool_):
+            raise ValidationError(f"derate = {derate!r} must be a bool")
+        derating = check_derate_settings(derate_bounds, derate_tol) if derate else None
         pickups = list(pickups)
         B = len(pickups)
         if B == 0:
@@ -459,10 +502,11 @@ class VirtualCell:
         for lo in range(0, B, _POST_CHUNK):
             idx = np.arange(lo, min(lo + _POST_CHUNK, B))
             out.extend(self._post(idx, instances, pickups, trajs, per, frames, params, drive,
-                                  swing, factors, rngs, names))
+                                  swing, factors, rngs, names, derating))
         n_drop = sum(e.recording.dropped for e in out)
-        logger.info("executed %d experiment(s) (%d trajectories): %d dropped, %.3f s", B,
-                    len(motions), n_drop, time.perf_counter() - started)
+        logger.info("executed %d experiment(s) (%d trajectories): %d dropped%s, %.3f s", B,
+                    len(motions), n_drop, ", derated" if derating else "",
+                    time.perf_counter() - started)
         return out
 
     # ------------------------------------------------------------------ internals
@@ -516,7 +560,8 @@ class VirtualCell:
               trajs: list[Trajectory], per: list[_Motion], frames: np.ndarray,
               params: SwingParameters, drive: ToolDrive, swing: SwingTrajectory,
               factors: np.ndarray, rngs: list[np.random.Generator],
-              names: list[str]) -> list[Execution]:
+              names: list[str],
+              derating: tuple[float, float, float] | None = None) -> list[Execution]:
         """Loads, curvature, capacity, drop and recordings of experiments ``idx``."""
         p = SwingParameters(params.mass_kg[idx], params.pivot_m[idx], params.length_m[idx],
                             params.inertia_kgm2[idx], params.stiffness_nm_rad[idx],
@@ -531,10 +576,11 @@ class VirtualCell:
         theta = edge.curvature
         seal = np.array([1.0 if q.rigid else q.hidden.seal_quality for q in insts])
         dirs = np.array([q.spec.edge_directions for q in insts])
-        state = self._suction.evaluate(loads, edge, dirs, seal, factors[idx])
+        # evaluate(...) at the run's factors and at 1, sharing the vacuum-free cup loads
+        cup = self._suction.cup_loads(loads, edge, dirs)
+        state = self._suction.ratios(cup, seal, factors[idx])
         demand = np.array(state.demand)
-        nominal = np.array(self._suction.evaluate(loads, edge, dirs, seal,
-                                                  np.ones_like(factors[idx])).demand)
+        nominal = np.array(self._suction.ratios(cup, seal, np.ones_like(factors[idx])).demand)
         n_frames = frames[idx]
         beyond = np.arange(demand.shape[1])[None, :] >= n_frames[:, None]
         demand[beyond] = 0.0
@@ -543,6 +589,9 @@ class VirtualCell:
         first = self._suction.first_drop(demand, dt)
         n_dwell = max(round(self._suction.dwell_s / dt), 0)
         held = self._suction.held_demand(nominal, dt)
+        derated: list[VacuumDerating | None] = [None] * len(idx)
+        if derating is not None:
+            derated = self._derate(cup, seal, factors[idx], beyond, dt, first, *derating)
         out = []
         for c, i in enumerate(idx):
             m = per[i]
@@ -577,8 +626,63 @@ class VirtualCell:
                 t=m.t, curvature=meas, tcp=m.tcp, trajectory=trajs[i], dropped=dropped,
                 drop_time_s=drop_t, observation=pickups[i].observation, wrench=wr_meas,
                 frame_rate_hz=self._mocap.rate_hz, experiment_id=names[i],
-                metadata=self._metadata())
+                metadata=self._metadata(), derating=derated[c])
             out.append(Execution(rec, truth, pickups[i]))
+        return out
+
+    def _derate(self, cup: CupLoads, seal: np.ndarray, factors: np.ndarray,
+                beyond: np.ndarray, dt: float, first_full: np.ndarray,
+                lower: float, upper: float, tol: float) -> list[VacuumDerating]:
+        """Vacuum derating of C runs, bisected together (the protocol of ``bisect_vacuum``).
+
+        Each trial at fractions v is ``SuctionModel.evaluate`` with the factors times v
+        (computed as ``ratios(cup, seal, factors * v)``, the same numbers) followed by
+        the drop rule ``first_drop``.
+
+        Parameters
+        ----------
+        cup : CupLoads
+            The runs' vacuum-independent cup loads, shape (C, N, n_cups).
+        seal : ndarray, shape (C,)
+        factors : ndarray, shape (C, n_cups)
+            The runs' capacity factors at the full supply vacuum.
+        beyond : ndarray of bool, shape (C, N)
+            Steps past each run's last frame (demand set to 0 there).
+        dt : float
+            Step of the demand series, s.
+        first_full : ndarray of int, shape (C,)
+            :meth:`SuctionModel.first_drop` at the full supply vacuum (-1: held).
+        lower, upper, tol : float
+            Validated bisection settings (fractions of the supply vacuum).
+
+        Returns
+        -------
+        list of VacuumDerating, length C
+        """
+        C = factors.shape[0]
+
+        def holds(v: np.ndarray) -> np.ndarray:
+            d = np.array(self._suction.ratios(cup, seal, factors * v[:, None]).demand)
+            d[beyond] = 0.0
+            return self._suction.first_drop(d, dt) < 0
+
+        holds_hi = first_full < 0 if upper == 1.0 else holds(np.full(C, upper))
+        holds_lo = holds(np.full(C, lower))
+        a, b = np.full(C, lower), np.full(C, upper)
+        if (holds_hi & ~holds_lo).any():
+            for _ in range(bisect_steps(lower, upper, tol)):
+                m = 0.5 * (a + b)
+                ok = holds(m)
+                a, b = np.where(ok, a, m), np.where(ok, m, b)
+        out = []
+        for c in range(C):
+            if not holds_hi[c]:
+                out.append(VacuumDerating(upper, "drops_at_full", lower, upper, tol))
+            elif holds_lo[c]:
+                out.append(VacuumDerating(lower, "holds_at_min", lower, upper, tol))
+            else:
+                out.append(VacuumDerating(float(0.5 * (a[c] + b[c])), "bracketed", lower,
+                                          upper, tol))
         return out
 
     def _metadata(self) -> dict[str, Any]:

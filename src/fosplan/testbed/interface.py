@@ -44,6 +44,7 @@ __all__ = [
     "DEFAULT_FRICTION",
     "DEFAULT_RUN_SD",
     "SHEET_SPANS",
+    "CupLoads",
     "EdgeModel",
     "EdgeState",
     "InterfaceState",
@@ -225,6 +226,31 @@ class InterfaceState:
 
 
 @dataclass(frozen=True, eq=False)
+class CupLoads:
+    """The vacuum-independent loads of the cups along a batch of runs (read-only).
+
+    Parameters
+    ----------
+    cup_force_n : ndarray, shape (B, N, n_cups)
+        Axial pull f_n on every cup, N (> 0 pulls the cup off; Eq. W2-W4).
+    lip_opening_n : ndarray, shape (B, N, n_cups)
+        ``max(f_n + 2 |m| / r, 0)``: the numerator of the lip-opening ratio (Eq. V3), N.
+    erosion : ndarray, shape (B, N, n_cups)
+        η_i, the seal erosion by the curved edges (Eq. V2).
+    tangential_force_n : ndarray, shape (B, N)
+        |F_t| of the package on the gripper, N (Eq. V4).
+    torsion_nm : ndarray, shape (B, N)
+        |M_z| about the cup centroid, N·m (Eq. V4).
+    """
+
+    cup_force_n: np.ndarray
+    lip_opening_n: np.ndarray
+    erosion: np.ndarray
+    tangential_force_n: np.ndarray
+    torsion_nm: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class SuctionModel:
     """Suction capacity and drop rule of a multi-cup gripper on one vacuum manifold.
 
@@ -361,6 +387,10 @@ class SuctionModel:
                  seal_quality: np.ndarray, factors: np.ndarray) -> InterfaceState:
         """Cup loads, capacities and ratios along a batch of runs.
 
+        ``evaluate(...) == ratios(cup_loads(loads, edges, edge_directions), seal_quality,
+        factors)``: the loads do not depend on the vacuum, so a caller that evaluates
+        one batch at several vacuum levels (vacuum derating) computes them once.
+
         Parameters
         ----------
         loads : ContentLoads
@@ -372,7 +402,27 @@ class SuctionModel:
         seal_quality : ndarray, shape (B,)
             s of each package (1 for rigid boxes).
         factors : ndarray, shape (B, n_cups)
-            Run capacity factors (:meth:`draw_factors`).
+            Run capacity factors (:meth:`draw_factors`); scaling them by v is running
+            at v times the supply vacuum.
+        """
+        return self.ratios(self.cup_loads(loads, edges, edge_directions), seal_quality,
+                           factors)
+
+    def cup_loads(self, loads: ContentLoads, edges: EdgeState,
+                  edge_directions: np.ndarray) -> CupLoads:
+        """The vacuum-independent part of :meth:`evaluate` (Eq. W1-W5, V2).
+
+        Parameters
+        ----------
+        loads : ContentLoads
+            Shape (B, N, 3).
+        edges : EdgeState
+            Shape (B, N, 4).
+        edge_directions : ndarray, shape (B, 4, 3)
+
+        Returns
+        -------
+        CupLoads
         """
         F = loads.force_n
         M = loads.moment_nm - np.cross(self._centroid, F)   # about the cup centroid
@@ -405,14 +455,35 @@ class SuctionModel:
         # Eq. V2: erosion of each cup by the edges whose outer row it belongs to
         log_cos = np.log(np.maximum(np.cos(np.clip(theta, 0.0, math.pi / 2)), 1e-12))
         eta = np.exp(np.einsum("bnj,bjc->bnc", log_cos, rows))
-        V = self.nominal_cup_force_n * (seal_quality[:, None] * factors)[:, None, :] * eta
-        ratio = np.maximum(f_n + 2.0 * m_lip / r, 0.0) / np.maximum(V, 1e-9)   # Eq. V3
+        opening = np.maximum(f_n + 2.0 * m_lip / r, 0.0)                         # Eq. V3
+        return CupLoads(readonly(f_n), readonly(opening), readonly(eta),
+                        readonly(np.hypot(F[..., 0], F[..., 1])), readonly(np.abs(M[..., 2])))
+
+    def ratios(self, cup: CupLoads, seal_quality: np.ndarray,
+               factors: np.ndarray) -> InterfaceState:
+        """Capacities and ratios from the cup loads at one vacuum level (Eq. V1, V3, V4).
+
+        Parameters
+        ----------
+        cup : CupLoads
+            From :meth:`cup_loads`, shape (B, N, n_cups).
+        seal_quality : ndarray, shape (B,)
+        factors : ndarray, shape (B, n_cups)
+            Run capacity factors times the fraction of the supply vacuum.
+
+        Returns
+        -------
+        InterfaceState
+        """
+        f_n = cup.cup_force_n
+        V = self.nominal_cup_force_n * (np.asarray(seal_quality)[:, None]
+                                        * factors)[:, None, :] * cup.erosion
+        ratio = cup.lip_opening_n / np.maximum(V, 1e-9)                         # Eq. V3
         normal = np.maximum(V - f_n, 0.0)                                        # Eq. V4
         mu = self.friction_coefficient
-        ft = np.hypot(F[..., 0], F[..., 1])
-        fric = ft / np.maximum(mu * normal.sum(-1), 1e-9) + np.abs(M[..., 2]) / np.maximum(
-            mu * (normal * self._friction_arm).sum(-1), 1e-12)
-        return InterfaceState(readonly(ratio), readonly(fric), readonly(V), readonly(f_n))
+        fric = cup.tangential_force_n / np.maximum(mu * normal.sum(-1), 1e-9) + (
+            cup.torsion_nm / np.maximum(mu * (normal * self._friction_arm).sum(-1), 1e-12))
+        return InterfaceState(readonly(ratio), readonly(fric), readonly(V), f_n)
 
     def held_demand(self, demand: np.ndarray, dt_s: float) -> np.ndarray:
         """Largest demand level held for a whole dwell window, per run (Eq. D1's view).
