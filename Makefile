@@ -31,16 +31,19 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.md
 
 # The model shipped in src/fosplan/models/default (used when --model is omitted):
-# the training campaign with seed 0, trained with seed 0. One BLAS thread keeps the
-# floating-point sums in a fixed order, so a rebuild reproduces the predictions.
+# the training campaign with seed 0 (with the generated paths and measured margins, so
+# that both the paper's Model 3 and the margin model are fitted), trained with seed 0.
+# One BLAS thread keeps the floating-point sums in a fixed order, so a rebuild
+# reproduces the predictions. DEFAULT_FOS_MODEL is the model that decides by default.
 DEFAULT_MODEL_OUT ?= src/fosplan/models/default
+DEFAULT_FOS_MODEL ?= paper
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 default-model: $(STAMP)
 	rm -rf build/default-model-data
 	$(ONE_THREAD) $(BIN)/fosplan simulate --campaign training --seed 0 --workers 1 \
-		--out build/default-model-data
+		--with-generated --derate --out build/default-model-data
 	$(ONE_THREAD) $(BIN)/fosplan train --data build/default-model-data --seed 0 --overwrite \
-		--out $(DEFAULT_MODEL_OUT)
+		--fos-model $(DEFAULT_FOS_MODEL) --out $(DEFAULT_MODEL_OUT)
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache
