@@ -230,7 +230,7 @@ def test_real_model_refinements_meet_the_threshold(fast_s: float) -> None:
     res = compare_refinements(predictor, tasks=(TASK,), packages=("P19",), repeats=1)
     for e in res["rows"][0]["strategies"].values():
         if e["status"] == "ok":
-            assert e["min_fos"] >= predictor.threshold
+            assert e["min_fos"] >= predictor.active_threshold
             assert e["duration_s"] >= fast_s - 1e-9
 
 

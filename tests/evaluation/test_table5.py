@@ -33,14 +33,15 @@ def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredicto
         durations = []
         for pk in picks:
             r = plan(robot, path, predictor.for_planning(
-                PackageState.from_observation(pk.observation)), threshold=predictor.threshold)
+                PackageState.from_observation(pk.observation)),
+                threshold=predictor.active_threshold)
             if r.trajectory is not None:
                 durations.append(r.trajectory.duration)
         assert row["optimized_executions"] == len(durations)
         assert row["infeasible_plans"] == repeats - len(durations)
         if durations:
             assert row["optimized_s"] == pytest.approx(np.mean(durations), rel=1e-12)
-            assert row["min_fos"] >= predictor.threshold
+            assert row["min_fos"] >= predictor.active_threshold
             assert 0 <= row["optimized_drops"] <= len(durations)
         # the oracle is a factor of the search at which this package never dropped, and
         # the path's conservative factor (if any) is no faster than any package's oracle

@@ -19,7 +19,10 @@ from fosplan.testbed import VirtualCell, table_one
 @pytest.fixture(scope="module")
 def setup():
     robot = Robot()
-    base = FOSPredictor.default()
+    shipped = FOSPredictor.default()
+    # the shipped Models 1-3 without the shipped margin model
+    base = FOSPredictor(shipped.static, shipped.amplitude, shipped.fos,
+                        threshold=shipped.threshold)
     cell = VirtualCell(robot)
     q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
     q1 = np.deg2rad([40, 60, 0, -50, 0, 100, 90])

@@ -128,7 +128,7 @@ def table_four(
     robot = Robot()
     cell = VirtualCell(robot)
     specs = table_one()
-    thr = predictor.threshold
+    thr = predictor.active_threshold
     cells: list[dict[str, Any]] = []
     total = len(packages) * len(tasks)
     for k, (name, task) in enumerate((p, t) for p in packages for t in tasks):
@@ -194,7 +194,7 @@ def conservative_study(
     robot = Robot()
     cell = VirtualCell(robot)
     packages = packages or out_of_range_packages()
-    thr = predictor.threshold
+    thr = predictor.active_threshold
     rows = []
     total = len(packages) * len(tasks)
     k = 0

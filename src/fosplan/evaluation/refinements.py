@@ -185,7 +185,7 @@ def compare_refinements(
         raise ValidationError(
             f"predictor = {predictor!r} has no for_planning(state) method (an FOSPredictor "
             "or an object with for_planning(state) -> FOSFunction and threshold)")
-    threshold = getattr(predictor, "threshold", None)
+    threshold = getattr(predictor, "active_threshold", getattr(predictor, "threshold", None))
     if (isinstance(threshold, bool) or not isinstance(threshold, int | float)
             or not math.isfinite(threshold) or threshold <= 0):
         raise ValidationError(

@@ -81,14 +81,14 @@ def _figures(predictor: FOSPredictor, t5: dict[str, Any], out: Path, seed: int
     obs = cell.pickup(spec, np.random.default_rng([seed, 11])).observation
     state = PackageState.from_observation(obs)
     jp = joint_path(robot, load_task(pick["task"]))
-    res = plan(robot, jp.path, predictor.for_planning(state), threshold=predictor.threshold)
+    res = plan(robot, jp.path, predictor.for_planning(state), threshold=predictor.active_threshold)
     if res.trajectory is None:
         return files
     traj = res.trajectory
     p = predictor.predict(state, traj, return_std=True)
     name = f"{pick['task']}-{pick['package']}"
     files["fos_profile"] = str(plot_fos_profile(
-        p.t, p.fos, predictor.threshold, out / f"fos-{name}.png",
+        p.t, p.fos, predictor.active_threshold, out / f"fos-{name}.png",
         title=f"Predicted FOS along the optimized {pick['task']}, {pick['package']}",
         std=p.std if predictor.conservative_z is None else None,
         lower=None))
@@ -153,7 +153,7 @@ def build_report(
     res: dict[str, Any] = {
         "model": model_name, "seed": seed, "repeats": repeats, "quick": quick,
         "decision": "mean" if predictor.conservative_z is None else "lower_bound",
-        "conservative_z": predictor.conservative_z, "threshold": predictor.threshold,
+        "conservative_z": predictor.conservative_z, "threshold": predictor.active_threshold,
         "training": {k: predictor.report.get(k) for k in ("model1", "model2", "model3",
                                                            "thresholds", "seconds")}}
     with contextlib.ExitStack() as stack:
