@@ -16,7 +16,8 @@ from fosplan.testbed import VirtualCell, table_one
 @pytest.fixture(scope="module")
 def predictor() -> FOSPredictor:
     # the GPR mean: the cheaper rule, same protocol
-    return FOSPredictor.default().with_options(conservative_z=None)
+    # the paper's Model 3 (its lower bound is exercised below)
+    return FOSPredictor.default().with_options(conservative_z=None, fos_model="paper")
 
 
 def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredictor) -> None:

@@ -95,13 +95,19 @@ def test_plan_command_with_the_embedded_model(tmp_path: Path) -> None:
                               str(tmp_path / "none.csv"), "--threshold", "50", "--json"])
     assert res.exit_code == 1 and json.loads(res.stdout)["status"] == "infeasible"
     assert not (tmp_path / "none.csv").exists()
-    # the lower bound mean - 1.645 std is below the mean: a lower minimum on the same
-    # time-optimal trajectory
+    # Model 3's lower bound mean - 1.645 std is below its mean: a lower minimum on the
+    # same time-optimal trajectory
+    res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
+                              str(tmp_path / "mean.csv"), "--strategy", "fast",
+                              "--fos-model", "paper", "--json"])
+    assert res.exit_code == 0, res.output
+    paper = json.loads(res.stdout)
+    assert paper["fos_model"] == "paper" and info["fos_model"] == "margin"
     res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
                               str(tmp_path / "lb.csv"), "--strategy", "fast", "--decision",
-                              "lower-bound", "--json"])
+                              "lower-bound", "--fos-model", "paper", "--json"])
     assert res.exit_code == 0, res.output
-    assert json.loads(res.stdout)["min_fos"] < info["min_fos"]
+    assert json.loads(res.stdout)["min_fos"] < paper["min_fos"]
     for bad, msg in ((["--strategy", "warp"], "choose one of"), (["--strategy", "uniform"],
                                                                  "--scale"),
                      (["--decision", "max"], "--decision 'max'")):
