@@ -35,6 +35,7 @@ import numpy as np
 from fosplan.core._checks import as_array, check_finite, check_positive, readonly
 from fosplan.errors import ArtifactError, NotFittedError, ShapeError, ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
+from fosplan.models.estimator import EstimatorParams
 
 __all__ = [
     "FOS_ARTIFACT_KIND",
@@ -102,7 +103,7 @@ def _features(name: str, x: object) -> np.ndarray:
     return a
 
 
-class FOSModel:
+class FOSModel(EstimatorParams):
     """Model 3: Gaussian process regression of the FOS on x = [θ, A, L_l, L_a] (Eq. 10-11).
 
     The kernel is ``C · RQ + White`` on inputs standardized with the training mean
@@ -167,6 +168,8 @@ class FOSModel:
     n_train_ : int
     """
 
+    _param_names = _INIT_PARAMS
+
     def __init__(
         self,
         *,
@@ -190,24 +193,7 @@ class FOSModel:
         self.max_optimize = max_optimize
         self.random_state = random_state
 
-    # ------------------------------------------------------------------ sklearn API
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """Constructor parameters (scikit-learn convention)."""
-        return {k: getattr(self, k) for k in _INIT_PARAMS}
-
-    def set_params(self, **params: Any) -> FOSModel:
-        """Set constructor parameters; unknown names raise ValidationError."""
-        for k, v in params.items():
-            if k not in _INIT_PARAMS:
-                raise ValidationError(f"unknown FOSModel parameter {k!r}; valid: "
-                                      f"{list(_INIT_PARAMS)}")
-            setattr(self, k, v)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={getattr(self, k)!r}" for k in _INIT_PARAMS)
-        return f"FOSModel({args})"
+    # ------------------------------------------------------------------ validation
 
     def _validate_params(self) -> None:
         for name, (lo, hi) in (("constant_value", _CONSTANT_BOUNDS),

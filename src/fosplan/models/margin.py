@@ -74,6 +74,7 @@ from fosplan.core._checks import check_finite, check_positive, readonly
 from fosplan.data.recording import N_EDGES
 from fosplan.errors import ArtifactError, NotFittedError, ShapeError, ValidationError
 from fosplan.models.critical import N_FEATURES
+from fosplan.models.estimator import EstimatorParams
 from fosplan.models.loads import STANDARD_GRAVITY
 
 __all__ = [
@@ -373,7 +374,7 @@ def _bounds(lower: object, upper: object, n: int) -> tuple[np.ndarray, np.ndarra
 # ---------------------------------------------------------------- model
 
 
-class MarginModel:
+class MarginModel(EstimatorParams):
     """Monotone log-linear FOS model fitted on interval-censored experiment margins.
 
     ``log FOS_{t,j} = b − Σ_k w_k φ_k,{t,j}`` with w >= 0 and φ the harm features of
@@ -420,6 +421,8 @@ class MarginModel:
         L-BFGS-B iterations over all stages.
     """
 
+    _param_names = _INIT_PARAMS
+
     def __init__(
         self,
         *,
@@ -435,24 +438,7 @@ class MarginModel:
         self.max_iter = max_iter
         self.anneal = anneal
 
-    # ------------------------------------------------------------------ sklearn API
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """Constructor parameters (scikit-learn convention)."""
-        return {k: getattr(self, k) for k in _INIT_PARAMS}
-
-    def set_params(self, **params: Any) -> MarginModel:
-        """Set constructor parameters; unknown names raise ValidationError."""
-        for k, v in params.items():
-            if k not in _INIT_PARAMS:
-                raise ValidationError(f"unknown MarginModel parameter {k!r}; valid: "
-                                      f"{list(_INIT_PARAMS)}")
-            setattr(self, k, v)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={getattr(self, k)!r}" for k in _INIT_PARAMS)
-        return f"MarginModel({args})"
+    # ------------------------------------------------------------------ validation
 
     def _validate_params(self) -> tuple[float, float, float]:
         c = check_positive("reference_force_n", self.reference_force_n, unit="N")
