@@ -61,3 +61,20 @@ def test_shapes_are_checked() -> None:
     t = np.linspace(0.0, 1.0, 11)
     with pytest.raises(ShapeError):
         swing_overshoot(t[:5], motion(t, np.zeros((11, 3))), DEFAULT_EDGE_DIRECTIONS)
+
+
+@pytest.mark.parametrize("times", [
+    np.arange(300) * 0.004,                                   # the planner's 4 ms grid
+    np.arange(300) / 1200.0,                                  # the testbed's 1.2 kHz
+    np.r_[0.0, 0.0, np.arange(1, 50) * 0.004, 0.2, 0.2, 0.2 + np.arange(1, 30)],  # repeats, 1 s
+    np.cumsum(np.random.default_rng(3).uniform(0.001, 0.01, 300)),  # irregular
+    np.array([0.0]),
+])
+def test_the_filter_reproduces_the_euler_loop(times: np.ndarray) -> None:
+    from fosplan.models.swing_response import _integrate, _integrate_reference
+
+    rng = np.random.default_rng(times.shape[0])
+    eq = np.cumsum(rng.normal(0.0, 0.02, (times.shape[0], 2)), axis=0)
+    fast = _integrate(times, eq, 2 * math.pi * 2.0, 0.1)
+    np.testing.assert_allclose(fast, _integrate_reference(times, eq, 2 * math.pi * 2.0, 0.1),
+                               rtol=0, atol=1e-9)

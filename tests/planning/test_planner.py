@@ -368,6 +368,12 @@ def test_time_optimal_timing_is_reused_per_path_and_limits(robot: Robot,
     assert cached.trajectory.duration == time_optimal(path, slow, dt=0.004).trajectory.duration
     full = planner._time_optimal_cached(path, robot.limits, 0.004)
     assert cached is not full and cached.trajectory.duration > full.trajectory.duration
+    # the scaling search's uniform timings are entries too, equal to uniform()'s
+    half = planner._time_optimal_cached(path, robot.limits, 0.004, 0.5)
+    assert half is planner._time_optimal_cached(path, robot.limits, 0.004, 0.5)
+    direct = uniform(path, robot.limits, 0.5, dt=0.004)
+    np.testing.assert_array_equal(half.trajectory.qd, direct.trajectory.qd)
+    assert half.limit_scale == 0.5
 
 
 def test_optimized_returns_the_faster_of_retime_and_scaling(robot: Robot,

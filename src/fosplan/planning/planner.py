@@ -411,27 +411,41 @@ _FAST_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _FAST_LOCK = threading.Lock()
 
 
-def _time_optimal_cached(path: GeometricPath, limits: JointLimits, dt: float) -> TimingResult:
-    """:func:`time_optimal` of ``path``, reused while the same path object lives.
+def _time_optimal_cached(path: GeometricPath, limits: JointLimits, dt: float,
+                         factor: float = 1.0) -> TimingResult:
+    """:func:`time_optimal` (``factor`` 1) or :func:`uniform` of ``path``, reused while
+    the same path object lives.
 
     A cell plans the same few paths for every package; their time-optimal timing (two
-    thirds of an unrefined plan's time) depends on the path, the limits and ``dt`` only.
-    The result is immutable (read-only arrays), so sharing it is safe. Paths that cannot
-    be weakly referenced are timed every time.
+    thirds of an unrefined plan's time) and the uniform scalings the scaling search
+    tries (a fixed ladder and its bisections) depend on the path, the limits, ``dt``
+    and the factor only. The results are immutable (read-only arrays), so sharing them
+    is safe. Paths that cannot be weakly referenced are timed every time.
     """
+    def timed_now() -> TimingResult:
+        return (time_optimal(path, limits, dt=dt) if factor == 1.0
+                else uniform(path, limits, factor, dt=dt))
+
     key = (limits.lower.tobytes(), limits.upper.tobytes(), limits.velocity.tobytes(),
-           limits.acceleration.tobytes(), float(dt))
+           limits.acceleration.tobytes(), float(dt), float(factor))
     try:
         with _FAST_LOCK:
             hit = _FAST_CACHE.get(path, {}).get(key)
     except TypeError:  # not weakly referenceable
-        return time_optimal(path, limits, dt=dt)
+        return timed_now()
     if hit is not None:
         return hit
-    timed = time_optimal(path, limits, dt=dt)
+    timed = timed_now()
     with _FAST_LOCK:
-        _FAST_CACHE.setdefault(path, {})[key] = timed
+        entries = _FAST_CACHE.setdefault(path, {})
+        if len(entries) >= _CACHE_PER_PATH:  # bounded: drop the oldest entry
+            entries.pop(next(iter(entries)))
+        entries[key] = timed
     return timed
+
+
+#: Timings kept per path (the ladder of 10 scalings and its bisections fit many times).
+_CACHE_PER_PATH = 256
 
 
 def _scaling_search(path: GeometricPath, limits: JointLimits, fos: FOSFunction,
@@ -449,7 +463,7 @@ def _scaling_search(path: GeometricPath, limits: JointLimits, fos: FOSFunction,
     best_f = None
     faster = 1.0
     for f in np.linspace(1.0, 1.0 / coarse, coarse):
-        timed = uniform(path, limits, float(f), dt=dt)
+        timed = _time_optimal_cached(path, limits, dt, float(f))
         evals += 1
         if not timed.success:
             continue
@@ -464,7 +478,7 @@ def _scaling_search(path: GeometricPath, limits: JointLimits, fos: FOSFunction,
     lo, hi = best_f, faster
     for _ in range(refine if hi > lo else 0):
         mid = 0.5 * (lo + hi)
-        timed = uniform(path, limits, mid, dt=dt)
+        timed = _time_optimal_cached(path, limits, dt, mid)
         evals += 1
         if not timed.success:
             hi = mid
