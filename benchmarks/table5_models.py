@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/table5_models.py --model MODEL --fos-model margin --seeds 1 2 3 \
-        [--prior paper] [--workers 2] [--out table5.json]
+        [--prior paper|stress] [--threshold F] [--workers 2] [--out table5.json]
 
 Prints, per seed, the optimized drops and executions, the mean gain over the
 path-specific conservative scaling, the gap to the oracle, infeasible plans and the
@@ -30,22 +30,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fos-model", choices=FOS_MODELS, default=None)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--prior", default="paper", help="cell prior (paper or stress)")
+    ap.add_argument("--threshold", type=float, default=None,
+                    help="planning threshold (default: the model's own)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     predictor = FOSPredictor.load(args.model) if args.model else FOSPredictor.default()
-    if args.fos_model:
-        predictor = predictor.with_options(fos_model=args.fos_model)
+    if args.fos_model or args.threshold is not None:
+        predictor = predictor.with_options(fos_model=args.fos_model, threshold=args.threshold)
     rows = []
     for seed in args.seeds:
         t0 = time.perf_counter()
-        r = table_five(predictor, seed=seed, workers=args.workers)
-        row = {"seed": seed, "fos_model": predictor.fos_model,
+        r = table_five(predictor, seed=seed, workers=args.workers, prior=args.prior)
+        row = {"seed": seed, "prior": args.prior, "fos_model": predictor.fos_model,
                "threshold": predictor.active_threshold,
                "optimized_drops": r["optimized_drops"],
                "optimized_executions": r["optimized_executions"],
                "improvement_percent": r["improvement_percent"],
                "oracle_gap_percent": r["oracle_gap_percent"], "infeasible": r["infeasible"],
+               "improvement_ceiling_percent": r["improvement_ceiling_percent"],
                "plans": r["plans"], "planning_latency_s": r["planning_latency_s"],
                "tasks": r["tasks"], "seconds": round(time.perf_counter() - t0, 1),
                "drops_by_row": {f"{x['task']} {x['package']}": x["optimized_drops"]
@@ -59,7 +63,9 @@ def main(argv: list[str] | None = None) -> int:
             f"seed {seed} ({predictor.fos_model}, threshold {predictor.active_threshold:g}): "
             f"drops {r['optimized_drops']}/{r['optimized_executions']}, gain "
             f"{imp['mean'] if imp['mean'] is None else round(imp['mean'], 1)} % "
-            f"(n {imp['n']}), oracle gap {r['oracle_gap_percent']['mean']}, infeasible "
+            f"(n {imp['n']}; ceiling {r['improvement_ceiling_percent']['fast']:.1f} % "
+            f"time-optimal, {r['improvement_ceiling_percent']['oracle']:.1f} % oracle), "
+            f"oracle gap {r['oracle_gap_percent']['mean']}, infeasible "
             f"{r['infeasible']}/{r['plans']}, planning median {1e3 * lat['median']:.1f} ms, "
             f"p95 {1e3 * lat['p95']:.1f} ms, {row['seconds']} s\n")
         sys.stdout.flush()

@@ -57,6 +57,20 @@ def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredicto
     assert imp["n"] == len(expect)
     if expect:
         assert imp["mean"] == pytest.approx(np.mean(expect))
+    # the ceilings: every plan time-optimal, every plan at its oracle's scaling; no plan
+    # beats the time-optimal one, so no improvement exceeds the first
+    ceil = res["improvement_ceiling_percent"]
+    rows = [r for r in res["rows"] if r["conservative_s"]]
+    assert ceil["fast"] == pytest.approx(np.mean(
+        [100 * (r["conservative_s"] - r["fast_s"]) / r["conservative_s"] for r in rows]))
+    with_oracle = [r for r in rows if r["oracle_s"]]
+    assert with_oracle, "tau3 has a safe scaling for P11 and P19"
+    assert ceil["oracle"] == pytest.approx(np.mean(
+        [100 * (r["conservative_s"] - r["oracle_s"]) / r["conservative_s"]
+         for r in with_oracle]))
+    for r in rows:
+        assert r["oracle_s"] is None or r["oracle_s"] >= r["fast_s"] - 1e-9
+        assert r["optimized_s"] is None or r["optimized_s"] >= r["fast_s"] - 1e-9
 
 
 def test_one_plan_per_package_executed_with_every_pickup(predictor: FOSPredictor) -> None:

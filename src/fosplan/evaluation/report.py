@@ -184,8 +184,8 @@ def build_report(
     res["fos_model"] = predictor.fos_model
     res["table5"] = {k: t5[k] for k in ("optimized_drops", "optimized_executions",
                                          "improvement_percent", "oracle_gap_percent",
-                                         "infeasible", "plans", "planning_latency_s",
-                                         "tasks", "fos_model", "threshold")}
+                                         "improvement_ceiling_percent", "infeasible", "plans",
+                                         "planning_latency_s", "tasks", "fos_model", "threshold")}
     res["table3"] = {rule: ev["confusion"] for rule, ev in res["table_iii"].items()}
     with atomic_write(out / "evaluation.json") as fh:
         fh.write(json.dumps(res, indent=2, default=float) + "\n")
@@ -350,7 +350,10 @@ def render_markdown(res: dict[str, Any]) -> str:
     L += ["", f"- Optimized vs conservative: **{_fmt(imp['mean'], '.2f')} % ± "
           f"{_fmt(imp['std'], '.2f')} %** faster over {imp['n']} plans (paper: "
           f"{PAPER_TABLE_V['improvement_percent_mean']} % ± "
-          f"{PAPER_TABLE_V['improvement_percent_std']} %).",
+          f"{PAPER_TABLE_V['improvement_percent_std']} %). Reachable at all on this cell: "
+          f"{_fmt(t5['improvement_ceiling_percent']['fast'], '.1f')} % (every plan "
+          f"time-optimal), {_fmt(t5['improvement_ceiling_percent']['oracle'], '.1f')} % "
+          "(every plan the oracle's scaling).",
           f"- Optimized drops: **{t5['optimized_drops']} of {t5['optimized_executions']}** "
           f"executions (paper: none); infeasible plans: {t5['infeasible']} of "
           f"{t5['plans']}"

@@ -131,7 +131,7 @@ class BackgroundPlanning:
 
     Parameters
     ----------
-    predictor, tasks, packages, repeats, seed, strategy, plan_per_pickup
+    predictor, tasks, packages, repeats, seed, strategy, plan_per_pickup, prior
         As for :func:`table_five` (they must match the call it is handed to).
     workers : int
         Worker processes (>= 1).
@@ -140,13 +140,13 @@ class BackgroundPlanning:
     def __init__(self, predictor: FOSPredictor, *, tasks: Sequence[str] | None = None,
                  packages: Sequence[str] = EVALUATION_PACKAGES, repeats: int = 10,
                  seed: int = 2, strategy: str = "optimized", plan_per_pickup: bool = True,
-                 workers: int = 2) -> None:
+                 workers: int = 2, prior: str = "paper") -> None:
         if workers < 1:
             raise ValidationError(f"workers = {workers} must be >= 1")
         tasks = list(tasks or list_tasks())
         self.key = _planning_key(predictor, tasks, packages, repeats, seed, strategy,
-                                 plan_per_pickup)
-        cell = VirtualCell(Robot())
+                                 plan_per_pickup, prior)
+        cell = VirtualCell(Robot(), prior=prior)
         specs = table_one()
         n_plans = repeats if plan_per_pickup else 1
         jobs = []
@@ -180,10 +180,11 @@ class BackgroundPlanning:
 
 
 def _planning_key(predictor: FOSPredictor, tasks: Sequence[str], packages: Sequence[str],
-                  repeats: int, seed: int, strategy: str, plan_per_pickup: bool) -> tuple:
+                  repeats: int, seed: int, strategy: str, plan_per_pickup: bool,
+                  prior: str = "paper") -> tuple:
     return (tuple(tasks), tuple(packages), int(repeats), int(seed), strategy,
             bool(plan_per_pickup), float(predictor.active_threshold), predictor.conservative_z,
-            predictor.fos_model)
+            predictor.fos_model, str(prior))
 
 
 def table_five(
@@ -197,6 +198,7 @@ def table_five(
     plan_per_pickup: bool = True,
     workers: int = 1,
     background: BackgroundPlanning | None = None,
+    prior: str = "paper",
     progress: Callable[[str], None] = lambda msg: None,
 ) -> dict[str, Any]:
     """Measure Table V on the virtual cell (see the module docstring).
@@ -222,6 +224,9 @@ def table_five(
         on it; only the planning latencies, measured inside each process, do.
     background : BackgroundPlanning, optional
         Plans already started for the same arguments (``workers`` is then unused).
+    prior : str
+        Cell prior of the virtual cell (:data:`fosplan.testbed.CELL_PRIORS`): "paper"
+        (default) or "stress".
     progress : callable
         Called with a short message at each stage.
 
@@ -229,7 +234,9 @@ def table_five(
     -------
     dict
         ``rows`` (one per path and package), ``tasks`` (fast and conservative per
-        path), the improvement, the oracle gap, drops, infeasible plans and the
+        path), the improvement, the improvement ceilings (``fast``: every plan
+        time-optimal, ``oracle``: every plan at the oracle's scaling; percent over
+        the conservative scaling), the oracle gap, drops, infeasible plans and the
         planning latency over all plans (JSON-ready).
     """
     if repeats < 1:
@@ -237,7 +244,7 @@ def table_five(
     if workers < 1:
         raise ValidationError(f"workers = {workers} must be >= 1")
     robot = Robot()
-    cell = VirtualCell(robot)
+    cell = VirtualCell(robot, prior=prior)
     specs = table_one()
     unknown = sorted(set(packages) - set(specs))
     if unknown:
@@ -294,7 +301,7 @@ def table_five(
 
     if background is not None:
         if background.key != _planning_key(predictor, tasks, packages, repeats, seed,
-                                           strategy, plan_per_pickup):
+                                           strategy, plan_per_pickup, prior):
             raise ValidationError("background planning was started for other arguments "
                                   "than this table_five call")
         for group in background.results():
@@ -305,7 +312,8 @@ def table_five(
     else:
         with BackgroundPlanning(predictor, tasks=tasks, packages=packages, repeats=repeats,
                                 seed=seed, strategy=strategy,
-                                plan_per_pickup=plan_per_pickup, workers=workers) as bg:
+                                plan_per_pickup=plan_per_pickup, workers=workers,
+                                prior=prior) as bg:
             for group in bg.results():
                 done(group)
 
@@ -364,14 +372,23 @@ def table_five(
            for r in rows if r["optimized_s"] is not None and r["conservative_s"]]
     gap = [100.0 * (r["optimized_s"] - r["oracle_s"]) / r["oracle_s"]
            for r in rows if r["optimized_s"] is not None and r["oracle_s"]]
+    # what is reachable at all: no plan is faster than the time-optimal one, and the
+    # oracle is the fastest safe uniform scaling
+    ceiling = [100.0 * (r["conservative_s"] - r["fast_s"]) / r["conservative_s"]
+               for r in rows if r["conservative_s"]]
+    oracle_gain = [100.0 * (r["conservative_s"] - r["oracle_s"]) / r["conservative_s"]
+                   for r in rows if r["conservative_s"] and r["oracle_s"]]
     lat = np.asarray(latencies)
     return {
         "strategy": strategy, "threshold": predictor.active_threshold,
         "fos_model": predictor.fos_model, "repeats": repeats,
-        "seed": seed, "rows": rows, "tasks": per_task,
+        "seed": seed, "prior": prior, "rows": rows, "tasks": per_task,
         "improvement_percent": {"mean": float(np.mean(imp)) if imp else None,
                                 "std": float(np.std(imp, ddof=1)) if len(imp) > 1 else None,
                                 "n": len(imp)},
+        "improvement_ceiling_percent": {
+            "fast": float(np.mean(ceiling)) if ceiling else None,
+            "oracle": float(np.mean(oracle_gain)) if oracle_gain else None},
         "oracle_gap_percent": {"mean": float(np.mean(gap)) if gap else None,
                                "max": float(np.max(gap)) if gap else None},
         "plan_per_pickup": plan_per_pickup,

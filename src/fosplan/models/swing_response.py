@@ -51,8 +51,7 @@ _MAX_STEP_S: Final = 0.002
 
 def swing_overshoot(t: np.ndarray, tcp: TcpMotion, edge_directions: np.ndarray, *,
                     frequency_hz: float = DEFAULT_SWING_HZ,
-                    damping_ratio: float = DEFAULT_SWING_DAMPING,
-                    rotation_drive: float = 0.0) -> np.ndarray:
+                    damping_ratio: float = DEFAULT_SWING_DAMPING) -> np.ndarray:
     """Swing beyond the quasi-static angle toward every edge, along a TCP motion.
 
     Parameters
@@ -82,13 +81,7 @@ def swing_overshoot(t: np.ndarray, tcp: TcpMotion, edge_directions: np.ndarray, 
     f = tcp.linear_acceleration - np.asarray(STANDARD_GRAVITY)            # (T, 3) base
     h = -np.einsum("tji,tj->ti", tcp.rotation, f)                          # R^T (−f)
     eq = np.stack([np.arctan2(h[:, 0], h[:, 2]), np.arctan2(h[:, 1], h[:, 2])], axis=1)
-    target = eq
-    if rotation_drive:
-        # the tool's angular acceleration drives the hanging content the other way
-        # (Euler force on a point mass below the pivot): ψ̈_x -= α_y, ψ̈_y += α_x
-        alpha = np.einsum("tji,tj->ti", tcp.rotation, tcp.angular_acceleration)
-        target = eq + (rotation_drive / (w * w)) * np.column_stack([-alpha[:, 1], alpha[:, 0]])
-    psi = _integrate(t, target, w, z)
+    psi = _integrate(t, eq, w, z)
     over = psi - eq
     return over @ v[:, :2].T
 
