@@ -9,6 +9,7 @@ from fosplan.core import PackageSpec, Trajectory
 from fosplan.data import Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.testbed import DEFAULT_SETTLE_S, HiddenParameters, VirtualCell
+from fosplan.testbed.interface import SuctionModel
 
 
 def test_pickup_observes_a_cloud_and_a_mass(cell: VirtualCell,
@@ -55,8 +56,12 @@ def test_a_drop_ends_the_curvature_series(cell: VirtualCell, specs: dict[str, Pa
     assert np.isnan(rec.curvature[k:]).all() and np.isfinite(rec.curvature[:k]).all()
     assert np.abs(rec.wrench[k:, :3]).mean() < 2.0       # only sensor noise is left
     assert run.truth.peak_demand > 1.0
-    # the dwell: the demand was above 1 for 20 ms before the drop
-    assert (run.truth.demand[k - 5 : k + 1] > 1.0).all()
+    # the dwell, exactly: the drop comes round(20 ms x 240 Hz) = 5 frames after the first
+    # exceedance of the run that ends in it (6 frames above 1), not earlier, not later
+    assert SuctionModel().dwell_s == 0.020
+    n = round(0.020 * 240)
+    assert (run.truth.demand[k - n : k + 1] > 1.0).all()
+    assert run.truth.demand[k - n - 1] <= 1.0
 
 
 def test_repeats_differ_only_by_run_to_run_noise(cell: VirtualCell, specs: dict[str, PackageSpec],

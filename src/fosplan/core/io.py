@@ -4,6 +4,11 @@ The bytes go to a temporary file in the target's directory, which is flushed,
 synced and then renamed over the target with :func:`os.replace` (atomic on POSIX and
 Windows when both are on one file system). If anything fails before the rename,
 the temporary file is removed and the target keeps its previous content.
+
+A folder (a dataset, a model artifact) is written complete into a temporary folder
+beside its target and moved into place by :func:`replace_dir`: the old folder is moved
+aside, the new one renamed in, and the old one removed; if the second rename fails the
+old folder is put back, so the target is always either the old folder or the new one.
 """
 
 from __future__ import annotations
@@ -12,11 +17,13 @@ import contextlib
 import logging
 import os
 import secrets
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "replace_dir"]
 
 logger = logging.getLogger(__name__)
 
@@ -83,3 +90,27 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: object
         raise
     logger.debug("wrote %s atomically", target)
     _fsync_directory(target.parent)
+
+
+def replace_dir(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) -> None:
+    """Move the complete folder ``tmp`` to ``target``, replacing what was there.
+
+    ``tmp`` must be on the same file system (create it beside ``target``). On failure
+    ``target`` keeps its previous folder (or stays absent) and the exception propagates;
+    ``tmp`` is left for the caller to remove.
+    """
+    src, out = Path(tmp), Path(target)
+    if not out.exists():
+        src.rename(out)
+        _fsync_directory(out.parent)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
+    old.rmdir()
+    out.rename(old)
+    try:
+        src.rename(out)
+    except BaseException:
+        old.rename(out)  # put the previous folder back
+        raise
+    _fsync_directory(out.parent)
+    shutil.rmtree(old, ignore_errors=True)

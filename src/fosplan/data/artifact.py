@@ -32,6 +32,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.io import replace_dir
 from fosplan.errors import ArtifactError, ValidationError
 
 __all__ = [
@@ -160,14 +161,7 @@ def write_artifact(
                 stream.write(data)
                 stream.flush()
                 os.fsync(stream.fileno())
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
-            old.rmdir()
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -32,6 +32,7 @@ import pyarrow.parquet as pq
 from scipy.spatial.transform import Rotation
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
+from fosplan.core.io import replace_dir
 from fosplan.data.derating import VacuumDerating
 from fosplan.data.recording import N_EDGES, PackageObservation, Recording
 from fosplan.errors import FileFormatError, ValidationError
@@ -247,15 +248,7 @@ def write_dataset(
                                                    .encode()})
             pq.write_table(table, tmp / f"{name}.parquet")
         (tmp / "dataset.json").write_text(json.dumps(header, indent=2, sort_keys=True))
-        if out.exists():
-            old = out.with_name(f".{out.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old)
-        else:
-            tmp.rename(out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
