@@ -160,6 +160,13 @@ def test_failed_write_leaves_nothing(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError, match="simulation crashed"):
         write_dataset(tmp_path / "ds", gen())
     assert list(tmp_path.iterdir()) == []
+    # over an existing dataset the old one stays whole (failures in the middle of the
+    # Parquet writing and of the folder swap: tests/test_failure_injection.py)
+    write_dataset(tmp_path / "ds", [_recording("old")])
+    with pytest.raises(RuntimeError, match="simulation crashed"):
+        write_dataset(tmp_path / "ds", gen(), overwrite=True)
+    assert [r.experiment_id for r in read_dataset(tmp_path / "ds").recordings()] == ["old"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
 
 
 def test_truncated_foreign_and_versioned_files(tmp_path: Path) -> None:

@@ -45,7 +45,11 @@ def test_quick_demo_without_real_data(tmp_path: Path, monkeypatch: pytest.Monkey
     t5 = figs["table_v"]
     assert {r["task"] for r in t5["rows"]} == {"tau1", "tau6"}
     for r in t5["rows"]:  # every optimized plan meets the threshold, or says why not
-        assert (r["min_fos"] is not None and r["min_fos"] >= figs["threshold"]) or r["reason"]
+        if r["optimized_s"] is not None:
+            assert r["min_fos"] >= figs["threshold"], r
+        else:
+            assert r["min_fos"] is None and "infeasible" in r["status"].lower(), r
+            assert r["infeasible_plans"] == r["plans"] and r["reason"], r
     assert (out / "transport-times.png").stat().st_size > 10_000
     assert stages[0].startswith("embedded default model")
 

@@ -40,23 +40,21 @@ def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredicto
                 durations.append(r.trajectory.duration)
         assert row["optimized_executions"] == len(durations)
         assert row["infeasible_plans"] == repeats - len(durations)
-        if durations:
-            assert row["optimized_s"] == pytest.approx(np.mean(durations), rel=1e-12)
-            assert row["min_fos"] >= predictor.active_threshold
-            assert 0 <= row["optimized_drops"] <= len(durations)
+        # both packages can be carried along tau3 (its conservative scaling holds them)
+        assert durations, row
+        assert row["optimized_s"] == pytest.approx(np.mean(durations), rel=1e-12)
+        assert row["min_fos"] >= predictor.active_threshold
+        assert 0 <= row["optimized_drops"] <= len(durations)
         # the oracle is a factor of the search at which this package never dropped, and
-        # the path's conservative factor (if any) is no faster than any package's oracle
+        # the path's conservative factor is no faster than any package's oracle
         cons = res["tasks"]["tau3"]["conservative_factor"]
-        if row["oracle_factor"] is not None:
-            assert row["oracle_factor"] in FACTORS
-            if cons is not None:
-                assert cons <= row["oracle_factor"]
+        assert row["oracle_factor"] in FACTORS and cons in FACTORS
+        assert cons <= row["oracle_factor"]
     imp = res["improvement_percent"]
     expect = [100 * (r["conservative_s"] - r["optimized_s"]) / r["conservative_s"]
               for r in res["rows"] if r["optimized_s"] and r["conservative_s"]]
-    assert imp["n"] == len(expect)
-    if expect:
-        assert imp["mean"] == pytest.approx(np.mean(expect))
+    assert imp["n"] == len(expect) == len(packages)
+    assert imp["mean"] == pytest.approx(np.mean(expect))
     # the ceilings: every plan time-optimal, every plan at its oracle's scaling; no plan
     # beats the time-optimal one, so no improvement exceeds the first
     ceil = res["improvement_ceiling_percent"]

@@ -25,7 +25,8 @@ ROBOT = Robot()
 SPEC = PackageSpec("P8", 1.5, [0.30, 0.25], [0.16, 0.14, 0.05], [0.09, 0.065, 0.09, 0.065])
 Q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
 KAPPA = 0.6
-A_CONST = 0.04  # rad: the Model 2 used here predicts this envelope everywhere
+# rad: the Model 2 used here predicts the envelope A0 + A_SLOPE θ0 (it follows the packing)
+A0, A_SLOPE = 0.03, 0.1
 
 
 @pytest.fixture(scope="module")
@@ -33,12 +34,12 @@ def predictor() -> FOSPredictor:
     rng = np.random.default_rng(0)
     static = StaticCurvatureModel().fit(np.zeros(3), np.array([0.1, 0.2, 0.3]),
                                         KAPPA * np.array([0.1, 0.2, 0.3]))
-    # Model 2 fitted on a constant envelope: only the constant term survives
+    # Model 2 fitted on an envelope linear in θ0: the constant and θ0 terms survive
     n = 400
     x = np.column_stack([rng.uniform(1, 2, n), rng.uniform(0, 0.3, n), rng.uniform(0.05, 0.1, n)])
     u = rng.normal(size=(n, 95))
     amp = AmplitudeModel(threshold=1e-3, alpha=1e-8, degree=1, fourier_frequencies=0).fit(
-        x, u, np.full(n, A_CONST))
+        x, u, A0 + A_SLOPE * x[:, 1])
     # Model 3 fitted on FOS = 2 - (L_l / 20 N)^2 (a lateral-load limit), 4 inputs
     z = np.column_stack([rng.uniform(0, 0.5, 300), rng.uniform(0, 0.2, 300),
                          rng.uniform(-20, 20, 300), rng.uniform(5, 25, 300)])
@@ -58,7 +59,9 @@ def test_features_follow_models_one_and_two_and_eq9(predictor: FOSPredictor) -> 
     feats, ths = predictor.features(state, traj.t, tcp)
     alpha = edge_tilt(tcp.rotation, SPEC.edge_directions)
     np.testing.assert_allclose(ths, state.theta0 + KAPPA * (alpha - alpha[0]), atol=1e-12)
-    np.testing.assert_allclose(feats[..., 1], A_CONST, atol=1e-9)            # A
+    np.testing.assert_allclose(feats[..., 1], np.broadcast_to(A0 + A_SLOPE * state.theta0,
+                                                              ths.shape), atol=1e-4)  # A(θ0)
+    # (1e-4 rad: the sparse fit keeps tiny terms on the 95 random control columns)
     np.testing.assert_allclose(feats[..., 0], ths + feats[..., 1], atol=1e-12)  # θ̂ = θ^s + A
     loads = package_loads(tcp, 1.4, SPEC.edge_directions)
     np.testing.assert_allclose(feats[..., 2], loads.lateral)
@@ -86,11 +89,11 @@ def test_at_rest_level_package_has_no_lateral_load(predictor: FOSPredictor) -> N
     state = PackageState.from_spec(SPEC, [0.3, 0.1, 0.25, 0.12])
     pf = predictor.for_planning(state)
     _, rot = ROBOT.tcp_pose(Q0)
-    level = abs(rot[2, 2]) > 0.999  # suction face horizontal at Q0
+    assert abs(rot[2, 2]) > 0.999  # the suction face is horizontal at Q0
     at_rest = pf.at_rest(Q0)
     assert at_rest.shape == (4,)
-    if level:
-        assert at_rest == pytest.approx(2.0, abs=0.05)
+    # no lateral load: Model 3 (FOS = 2 - (L_l / 20 N)^2) gives 2 on every edge
+    assert at_rest == pytest.approx(2.0, abs=0.05)
 
 
 def test_state_from_observation_needs_a_cloud() -> None:

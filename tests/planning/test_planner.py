@@ -21,6 +21,7 @@ from fosplan.planning import (
     RestFOSFunction,
     TimingResult,
     TransportTask,
+    evaluate_fos,
     joint_path,
     plan,
     rest_fos,
@@ -335,11 +336,16 @@ def test_optimized_falls_back_to_the_largest_safe_scaling(robot: Robot) -> None:
     res = plan(robot, paths["tau6"], fos, retime_options={"max_iterations": 1})
     assert res.status is PlanStatus.OK and res.refined_with == "scaling"
     traj = res.trajectory
-    assert np.asarray(traj.fos).min() >= 1.06 and res.meets_threshold
+    # the FOS recomputed on the returned samples, not only the one attached to them
+    F = evaluate_fos(fos, traj.t, traj.q, traj.qd, traj.qdd)
+    assert F.min() >= 1.06 and res.meets_threshold
+    np.testing.assert_allclose(np.asarray(traj.fos), F, rtol=1e-12)
     robot.limits.check(traj.q, traj.qd, traj.qdd, rtol=1e-6)
     # a uniform scaling is never faster than the FOS-optimal retiming of the same path
     best = plan(robot, paths["tau6"], fos, strategy="retime")
     assert best.status is PlanStatus.OK and res.duration_s >= best.duration_s - 0.004
+    b = best.trajectory
+    assert evaluate_fos(fos, b.t, b.q, b.qd, b.qdd).min() >= 1.06
     # and the next faster scaling checked by the search violates the threshold
     assert "largest uniform scaling" in res.reason
 
