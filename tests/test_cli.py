@@ -5,12 +5,18 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from fosplan import __version__
 from fosplan.cli import app
+from fosplan.robot import Robot
+from fosplan.robot.robot import ACCELERATION_RAMP_TIME_S, DEFAULT_TCP_OFFSET_M
 
 runner = CliRunner()
+#: KUKA LBR iiwa 7 R800 datasheet: joint range +-deg and maximum speed deg/s.
+DATASHEET_RANGE_DEG = (170, 120, 170, 120, 170, 120, 175)
+DATASHEET_SPEED_DEG_S = (98, 98, 100, 130, 140, 180, 180)
 
 
 def test_help_lists_commands() -> None:
@@ -31,15 +37,45 @@ def test_robot_json_matches_datasheet() -> None:
     info = json.loads(result.output)
     lims = [(j["upper_deg"], j["velocity_deg_s"]) for j in info["joints"]]
     np.testing.assert_allclose(
-        lims, list(zip([170, 120, 170, 120, 170, 120, 175],
-                       [98, 98, 100, 130, 140, 180, 180], strict=True)), atol=1e-9)
-    assert info["tcp_offset_m"] > 0
+        lims, list(zip(DATASHEET_RANGE_DEG, DATASHEET_SPEED_DEG_S, strict=True)), atol=1e-9)
+    assert info["n_joints"] == len(info["joints"]) == 7
+    assert [j["name"] for j in info["joints"]] == [f"iiwa_joint_{i}" for i in range(1, 8)]
+    for j in info["joints"]:
+        # symmetric ranges; the radian fields are the degree fields converted; the
+        # acceleration limit reaches the datasheet velocity in the ramp time (docs/robot.md)
+        assert j["lower_deg"] == pytest.approx(-j["upper_deg"])
+        for key in ("lower", "upper"):
+            assert j[f"{key}_rad"] == pytest.approx(np.deg2rad(j[f"{key}_deg"]), rel=1e-12)
+        assert j["velocity_rad_s"] == pytest.approx(np.deg2rad(j["velocity_deg_s"]), rel=1e-12)
+        assert j["acceleration_rad_s2"] == pytest.approx(np.deg2rad(j["acceleration_deg_s2"]),
+                                                         rel=1e-12)
+        assert j["acceleration_deg_s2"] == pytest.approx(
+            j["velocity_deg_s"] / ACCELERATION_RAMP_TIME_S, rel=1e-12)
+    # At q = 0 the arm stands straight up: base to flange is 0.340 + 0.400 + 0.400 + 0.126
+    # = 1.266 m (datasheet), so the TCP height gives its offset beyond the flange, and
+    # the shoulder (joint 2, 0.340 m up) reaches the TCP over the rest of the chain.
+    tcp, _ = Robot().tcp_pose(np.zeros(7))
+    np.testing.assert_allclose(tcp[:2], 0.0, atol=1e-12)
+    assert info["tcp_offset_m"] == pytest.approx(tcp[2] - 1.266, abs=1e-9)
+    assert info["tcp_offset_m"] == pytest.approx(DEFAULT_TCP_OFFSET_M, abs=1e-12)
+    assert info["reach_m"] == pytest.approx(tcp[2] - 0.340, abs=1e-9)
+    assert info["tcp_frame"] == f"tcp: {info['tcp_offset_m']:g} m along iiwa_flange z"
+    assert info["model"] == "KUKA LBR iiwa 7 R800"
 
 
 def test_robot_table() -> None:
     result = runner.invoke(app, ["robot"])
     assert result.exit_code == 0, result.output
-    assert "iiwa_joint_7" in result.output
+    # the title names the model and the TCP offset, 0.100 m (see the --json test)
+    assert "KUKA LBR iiwa 7 R800 (TCP 0.100 m beyond the flange)" in result.output
+    # one row per joint, in order: datasheet range and speed, and the acceleration that
+    # reaches that speed in the ramp time, to one decimal
+    rows = [[c.strip() for c in line.strip().strip("│").split("│")]
+            for line in result.output.splitlines() if line.startswith("│")]
+    assert [r[0] for r in rows] == [f"iiwa_joint_{i}" for i in range(1, 8)]
+    for r, q, v in zip(rows, DATASHEET_RANGE_DEG, DATASHEET_SPEED_DEG_S, strict=True):
+        want = (-q, q, v, v / ACCELERATION_RAMP_TIME_S)
+        assert r[1:] == [f"{x:.1f}" for x in want]
 
 
 def _plane_cloud(tmp_path, angles):

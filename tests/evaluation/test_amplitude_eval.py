@@ -19,6 +19,7 @@ from fosplan.evaluation.amplitude import (
     prepare_mocap_run,
     split_experiments,
 )
+from fosplan.models.training import static_samples
 from fosplan.testbed.campaign import build_campaign, run_experiments
 
 runner = CliRunner()
@@ -61,8 +62,22 @@ def test_table_two_on_the_testbed(campaign_subset) -> None:
     rows_train = ev.n_rows["train"]
     assert rows_train > 1000 and t["mean"]["train"].n == rows_train
     d = ev.to_dict()
-    assert set(d["test"]) == set(MODELS) and d["kappa"] > 0
+    assert set(d["test"]) == set(MODELS)
     json.dumps(d)
+    # κ is Model 1's least-squares slope through the origin, Δθ = κ Δα (Eq. 2), over the
+    # quasi-static samples of the training experiments only: recomputed here by lstsq.
+    by_id = {r.experiment_id: r for r in campaign_subset}
+    train = static_samples(by_id[i] for i in split["train"])
+    kappa, *_ = np.linalg.lstsq(train.tilt[:, None], train.theta - train.theta0, rcond=None)
+    assert d["kappa"] == d["model1"]["kappa"] == ev.model1.kappa_
+    assert d["kappa"] == pytest.approx(float(kappa[0]), rel=1e-9)
+    assert d["model1"]["n_samples"] == len(train)
+    # an edge that goes down sags more (the testbed's swing follows the tilt): κ > 0,
+    # and the held-out experiments would give another κ (the fit does not see them)
+    assert d["kappa"] > 0
+    test = static_samples(by_id[i] for i in split["test"])
+    k_test = float(test.tilt @ (test.theta - test.theta0) / (test.tilt @ test.tilt))
+    assert abs(k_test - d["kappa"]) > 1e-6
 
 
 def test_model1_needs_a_tilted_quasi_static_run(mocap_dir: Path) -> None:
@@ -119,5 +134,21 @@ def test_amplitude_command_on_real_runs(mocap_dir: Path, tmp_path: Path,
     assert set(d["test"]) == {"sindy", "mean", "ridge"}
     assert [r["run"] for r in d["runs"]] == ["HHMMH"]
     assert d["runs"][0]["sindy"]["mse"] == pytest.approx(d["test"]["sindy"]["mse"])
-    assert isinstance(d["kappa"], float)
+    # κ is the least-squares slope Δθ = κ Δα over the quasi-static, valid frames of the
+    # three training runs (Model 1, Eq. 2), recomputed here from the runs themselves
+    dth, tilt = [], []
+    for name in ("HHLLL", "HHLHL", "HHMML"):
+        run = prepare_mocap_run(mocap_dir / f"{name}.npz")
+        for j in range(4):
+            m = run.quasi_static & np.isfinite(run.theta[:, j])
+            if np.isfinite(run.theta0[j]):
+                dth.append(run.theta[m, j] - run.theta0[j])
+                tilt.append(run.tilt[m, j])
+    dth, tilt = np.concatenate(dth), np.concatenate(tilt)
+    kappa, *_ = np.linalg.lstsq(tilt[:, None], dth, rcond=None)
+    assert d["kappa"] == d["model1"]["kappa"]
+    assert d["kappa"] == pytest.approx(float(kappa[0]), rel=1e-9)
+    assert d["model1"]["n_samples"] == tilt.size
+    assert d["model1"]["rmse_rad"] == pytest.approx(
+        np.sqrt(np.mean((dth - kappa[0] * tilt) ** 2)), rel=1e-9)
     assert png.stat().st_size > 10_000 and d["plot"]["run"] == "HHMMH"

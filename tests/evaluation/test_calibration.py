@@ -18,6 +18,7 @@ from fosplan.evaluation.calibration import (
     FIXED_PIVOT_LENGTH_M,
     FIXED_STATIC_GAIN,
     _Prepared,
+    _run_table,
     calibrate_on_runs,
     prepare_run,
 )
@@ -33,6 +34,7 @@ from fosplan.testbed import (
     replay_curvature,
     table_one,
 )
+from fosplan.testbed.calibration import _replay_batch
 
 MOCAP = find_mocap_dir(Path(__file__)) or Path(__file__).parent / "no-recordings"
 needs_data = pytest.mark.skipif(not (MOCAP / "HHMHM.npz").exists(),
@@ -115,23 +117,54 @@ def test_defaults_file_and_prior() -> None:
 
 @needs_data
 def test_shipped_fit_on_a_test_run() -> None:
-    """The shipped parameters beat holding θ0 on a held-out run, and reproduce the file."""
-    d = calibrated_defaults("mailer-envelope")
-    params = ReplayParameters.from_dict(d["parameters"])
+    """On a held-out run the shipped parameters beat holding θ0, by a gain that transfers.
+
+    Everything is recomputed from the recording and the model's definition (Eq. C3,
+    ``θ_j = Θ(β λ ω_j) + g arcsin(u · v_j)``); no figure is read from the defaults file.
+    """
+    assert "HHMHM" in DEFAULT_TEST_RUNS and "HHMHM" not in DEFAULT_TRAIN_RUNS
+    params = ReplayParameters.from_dict(calibrated_defaults("mailer-envelope")["parameters"])
     p = prepare_run(MOCAP / "HHMHM.npz")
     theta = replay_curvature(p.data, params)
     pred = p.theta0 + theta - theta[:1]
     rms = float(np.sqrt(np.mean((p.theta - pred)[p.mask] ** 2)))
-    base = float(np.sqrt(np.mean((p.theta - p.theta0)[p.mask] ** 2)))
-    row = next(r for r in d["runs"] if r["run"] == "HHMHM")
-    assert row["role"] == "test"
-    assert rms == pytest.approx(row["rms_model_rad"], rel=1e-6)
-    assert base == pytest.approx(row["rms_baseline_rad"], rel=1e-6)
+    b = (p.theta - p.theta0)[p.mask]                  # measured change from θ0
+    base = float(np.sqrt(np.mean(b**2)))
+    # The run table the defaults file is written from follows the definitions above:
+    # pooled and per-edge RMS over the used samples.
+    row = _run_table(p, "test", theta)
+    assert row.n_samples == int(p.mask.sum()) > 1000
+    assert row.rms_model_rad == pytest.approx(rms, rel=1e-12)
+    assert row.rms_baseline_rad == pytest.approx(base, rel=1e-12)
+    for j in range(4):
+        m = p.mask[:, j]
+        assert row.rms_model_edge_rad[j] == pytest.approx(
+            np.sqrt(np.mean((p.theta[m, j] - pred[m, j]) ** 2)), rel=1e-12)
+        assert row.rms_baseline_edge_rad[j] == pytest.approx(
+            np.sqrt(np.mean((p.theta[m, j] - p.theta0[j]) ** 2)), rel=1e-12)
+    # Same swing (f, ζ, L, ρ), no sag term (c = 0): with g = 0 the model predicts no
+    # change, with g = 1 the change is the swing projection Δs_j = Δ arcsin(u · v_j).
+    v = params.to_vector()
+    rows = np.array([[*v[:3], 0.0, 0.0], [*v[:3], 0.0, 1.0]])
+    flat, unit = _replay_batch(p.data, rows, params.pivot_length_m)
+    np.testing.assert_array_equal(flat - flat[:1], 0.0)
+    ds = (unit - unit[:1])[p.mask]
+    # The shipped c (~1e-11 rad/N) adds ~1e-10 rad: the shipped prediction is g Δs.
+    np.testing.assert_allclose((theta - theta[:1])[p.mask], params.swing_gain * ds, atol=1e-8)
     assert rms < base
-    # pooled over the held-out runs the model beats the baseline, but by little (docs)
-    e = d["rms_rad"]
-    assert e["test_model"] < e["test_baseline"]
-    assert e["test_model"] > 0.8 * e["test_baseline"]
+    # Least squares over g alone on this held-out run: g* = <Δθ, Δs> / <Δs, Δs>. The
+    # gain fitted on the training runs has its sign (negative: the envelope flattens on
+    # the side the disc moves to) and reaches most of the best possible improvement;
+    # the residual is quadratic in g, so the share reached is 1 - ((g - g*) / g*)^2.
+    g_star = float(b @ ds / (ds @ ds))
+    best = float(np.sqrt(np.mean((b - g_star * ds) ** 2)))
+    assert g_star < 0 and params.swing_gain < 0
+    share = (base**2 - rms**2) / (base**2 - best**2)
+    assert share == pytest.approx(1 - ((params.swing_gain - g_star) / g_star) ** 2, rel=1e-6)
+    assert share > 0.9
+    # ...but the physics explains little (docs/testbed.md): no swing gain removes even
+    # half of the mean-square change on this run.
+    assert best**2 > 0.5 * base**2
 
 
 @pytest.mark.slow

@@ -123,10 +123,24 @@ def test_base_class_is_abstract() -> None:
         Incomplete()  # type: ignore[abstract]
 
 
-def test_generator_random_state(clouds: dict) -> None:
+def test_generator_random_state(surf: types.ModuleType, clouds: dict) -> None:
     est = RobustStripEstimator(method="ransac", random_state=np.random.default_rng(1))
     res = est.estimate(clouds["noisy"], GRASP, STRIPS)
     assert res.all_ok
+    # θ_j of the tilted planes is ANGLES[j]. The cloud carries σ = 1 mm of Gaussian depth
+    # noise, so a least-squares slope over a strip's points w has standard error
+    # σ / sqrt(Σ (w - w̄)²), scaled by dθ/dk = cos²θ for θ = arctan(-k): about 1.1 mrad
+    # over the ~300 points of a strip (computed here from the strip, not taken from the
+    # estimator). |θ̂ - θ| < 5 of them fails by chance with probability < 1e-6 per edge.
+    # RANSAC must keep (nearly) all of the strip as inliers for that bound to apply.
+    for j, angle in enumerate(ANGLES):
+        strip = clouds["noisy"][surf.strip_mask(clouds["noisy"], j, D_C, D_F)]
+        assert res.edges[j].n_points >= 0.9 * len(strip)
+        se = surf.slope_stderr(surf.along(strip, j), 1e-3) * math.cos(angle) ** 2
+        assert abs(res.theta[j] - angle) < 5 * se, (j, res.theta[j], angle, se)
+    # a Generator seeded alike draws the same RANSAC samples: the same angles
+    twin = RobustStripEstimator(method="ransac", random_state=np.random.default_rng(1))
+    np.testing.assert_array_equal(twin.estimate(clouds["noisy"], GRASP, STRIPS).theta, res.theta)
 
 
 def test_docstring_examples_run() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dask.distributed import LocalCluster
 from scipy.spatial.transform import Rotation
 
 from fosplan.data import DERATING_STATUSES, VacuumDerating
@@ -65,9 +66,8 @@ def test_same_seed_same_result_in_any_chunking_and_process_count() -> None:
 
 
 def test_dask_local_cluster_gives_the_same_result() -> None:
-    distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
         got = run_experiments(_specs(), 7, scheduler=cluster.scheduler_address, chunk=2)
     _same(run_experiments(_specs(), 7), got)
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fosplan.core import PackageSpec
+from fosplan.perception import estimate_curvature
 from fosplan.testbed import (
     DepthCamera,
     HiddenParameters,
@@ -70,15 +71,13 @@ def test_eq1_on_the_cloud_recovers_the_hidden_sag(specs: dict[str, PackageSpec])
 
 
 def test_cloud_feeds_the_perception_estimator(specs: dict[str, PackageSpec]) -> None:
-    perception = pytest.importorskip("fosplan.perception")
     inst = instance(specs["P8"])
     pts = DepthCamera().capture(inst, np.random.default_rng(2))
     # grasp frame: x along TCP x, z up = -TCP z, hence y = -TCP y: edges 1..4 of the
     # grasp frame are TCP edges 1, 4, 3, 2
     order = [0, 3, 2, 1]
-    est = perception.estimate_curvature(pts, np.zeros(3), np.diag([1.0, -1.0, -1.0]),
-                                        d_c=inst.cup_reach_m[order],
-                                        d_f=inst.spec.edge_extent_m[order])
+    est = estimate_curvature(pts, np.zeros(3), np.diag([1.0, -1.0, -1.0]),
+                             d_c=inst.cup_reach_m[order], d_f=inst.spec.edge_extent_m[order])
     assert est.all_ok
     np.testing.assert_allclose(est.theta[order], inst.sag0_rad, atol=0.05)
 
