@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench lint clean default-model
+.PHONY: demo test test-all bench lint clean default-model mutate
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,13 @@ test: lint
 test-all: lint
 	$(BIN)/python -m pytest -m ''
 
+# Mutation testing of the safety-critical modules ([tool.mutmut] in pyproject.toml);
+# long (an hour or more on 2 cores). MUTANTS narrows it, e.g.
+# make mutate MUTANTS='fosplan.planning.planner.x__final_check*'
+mutate: $(STAMP)
+	$(BIN)/mutmut run $(MUTANTS)
+	$(BIN)/mutmut results
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.md
 
@@ -46,4 +53,4 @@ default-model: $(STAMP)
 		--fos-model $(DEFAULT_FOS_MODEL) --out $(DEFAULT_MODEL_OUT)
 
 clean:
-	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .ruff_cache mutants
