@@ -244,6 +244,25 @@ def test_coarse_grid_exceeds_between_grid_points_and_is_repaired(
     assert "after 0 slow-downs" in bad.reason
 
 
+def test_scaled_and_retimed_laws_hold_the_limits_between_grid_points(
+        robot: Robot, paths: dict[str, JointPath]) -> None:
+    # the same coarse grid through the other two ways the planner times a path: a
+    # uniform scaling and the FOS retiming; each law checked at 20 kHz independently
+    from fosplan.planning import AccelerationFOS, retime
+
+    path, lim = paths["tau6"], robot.limits
+    scaled = uniform(path, lim, 0.6, grid_points=11, dt=1e-3)
+    fast = time_optimal(path, lim, grid_points=11, dt=1e-3)
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=1.06)
+    refined = retime(path, lim, fos, threshold=1.06, initial=fast)
+    assert scaled.success and refined.profile is not None
+    for law, limits in ((scaled.profile, scaled.limits), (refined.profile, lim)):
+        t = np.linspace(0, law.duration, int(law.duration * 20_000))
+        dense = sample_profile(path, law, t)
+        v_ratio, a_ratio = _ratios(dense.qd, dense.qdd, limits)
+        assert max(v_ratio, a_ratio) <= 1 + 1e-5, (v_ratio, a_ratio)
+
+
 # ------------------------------------------------------------------ typed failures, errors
 
 
