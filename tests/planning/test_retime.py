@@ -259,3 +259,22 @@ def test_ray_root_edge_cases() -> None:
     assert lam[0] == pytest.approx(0.02)
     assert lam[1] == pytest.approx(0.7)
     assert np.isnan(lam[2])
+
+
+def test_a_law_longer_than_the_bound_is_not_sampled(robot: Robot,
+                                                   paths: dict[str, JointPath]) -> None:
+    # a FOS that needs a slow-down: the refined law is longer than the time-optimal one,
+    # so a bound just above the time-optimal duration stops the refinement with a reason
+    path = paths["tau1"]
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=1.06)
+    fast = time_optimal(path, robot.limits)
+    free = retime(path, robot.limits, fos, threshold=1.06, initial=fast)
+    assert free.status is RefineStatus.SUCCESS
+    assert free.trajectory.duration > 1.05 * fast.trajectory.duration
+    bound = 1.01 * fast.trajectory.duration
+    res = retime(path, robot.limits, fos, threshold=1.06, initial=fast, max_duration_s=bound)
+    assert res.status is RefineStatus.NOT_CONVERGED
+    assert f"more than max_duration_s = {bound:g} s" in res.reason
+    assert "path position s =" in res.reason
+    with pytest.raises(ValidationError, match="max_duration_s"):
+        retime(path, robot.limits, fos, initial=fast, max_duration_s=0.0)

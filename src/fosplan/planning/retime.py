@@ -78,6 +78,7 @@ from fosplan.planning.timing import (
 )
 
 __all__ = [
+    "DEFAULT_MAX_DURATION_S",
     "RefineStatus",
     "RefinementOutcome",
     "RetimeIteration",
@@ -86,6 +87,10 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: Longest refined time law, s (the slowest shipped conservative scaling, ×0.1 of τ4,
+#: takes 5.5 s; a law 10 times longer is a crawl, not a transport).
+DEFAULT_MAX_DURATION_S = 60.0
 
 #: Relative finite-difference step on x = sd^2 and u = sdd (of their largest |value|).
 _FD_REL_STEP = 1e-4
@@ -332,8 +337,10 @@ class _Retimer:
     def __init__(self, path: GeometricPath, limits: JointLimits, fos: FOSFunction,
                  grid: np.ndarray, *, dt: float, threshold: float, margin: float,
                  band: float, history_s: float, check_rate_hz: float, rtol: float,
-                 max_repairs: int, sectors: int, xs: float, us: float) -> None:
+                 max_repairs: int, sectors: int, xs: float, us: float,
+                 max_duration_s: float = math.inf) -> None:
         self.path, self.limits, self.fos = path, limits, fos
+        self.max_duration_s = max_duration_s
         self.grid = grid
         self.dt, self.threshold, self.margin, self.band = dt, threshold, margin, band
         self.history_s = history_s
@@ -390,6 +397,14 @@ class _Retimer:
     def timed(self, raw: PathProfile) -> _Iterate | str:
         """Round ``raw`` to dt, check the limits densely (slowing down), sample, predict."""
         t_raw = raw.duration
+        if t_raw > self.max_duration_s:
+            # a crawl where the FOS at rest is barely above the target; sampling it would
+            # cost memory in proportion (800 000 samples for 3200 s)
+            k = int(np.argmin(raw.sd[1:-1])) + 1 if raw.sd.shape[0] > 2 else 0
+            return (f"the refined time law lasts {t_raw:.4g} s, more than max_duration_s = "
+                    f"{self.max_duration_s:g} s (slowest at path position s = "
+                    f"{raw.gridpoints[k]:.3g}, path velocity {raw.sd[k]:.3g} 1/s): the "
+                    "package is held there with almost no margin above the threshold")
         c = 1.0
         for _ in range(self.max_repairs + 1):
             n_steps = max(1, math.ceil(c * t_raw / self.dt - 1e-9))
@@ -587,6 +602,7 @@ def retime(
     check_rate_hz: float = DEFAULT_CHECK_RATE_HZ,
     rtol: float = 1e-6,
     max_repairs: int = 5,
+    max_duration_s: float = DEFAULT_MAX_DURATION_S,
 ) -> RetimeResult:
     """Slow the time-optimal traversal of ``path`` down where the predicted FOS is too low.
 
@@ -626,6 +642,10 @@ def retime(
         parallel cuts merge).
     check_rate_hz, rtol, max_repairs
         The dense limit check, as in :func:`time_optimal`.
+    max_duration_s : float, default ``DEFAULT_MAX_DURATION_S``
+        Longest time law accepted, s: a longer one (the FOS cuts crawl where the
+        package is held with almost no margin) ends the refinement NOT_CONVERGED with
+        the slowest path position, instead of being sampled (its samples grow with it).
 
     Returns
     -------
@@ -644,6 +664,7 @@ def retime(
     margin = check_positive("margin", margin, unit="(FOS)", strict=False)
     band = check_positive("band", band, unit="(FOS)", strict=False)
     relax_slack = check_positive("relax_slack", relax_slack, unit="(fraction)", strict=False)
+    max_duration_s = check_positive("max_duration_s", max_duration_s, unit="s")
     if relax_slack > 1.0:
         raise ValidationError.out_of_range("relax_slack", relax_slack, lower=0.0, upper=1.0)
     for name, value, low in (("max_iterations", max_iterations, 1),
@@ -673,7 +694,8 @@ def retime(
                  band=band, history_s=history_of(fos), check_rate_hz=check_rate_hz,
                  rtol=rtol, max_repairs=max_repairs, sectors=cut_sectors,
                  xs=max(float(np.max(initial.sample.sd**2)), 1e-9),
-                 us=max(float(np.max(np.abs(initial.sample.sdd))), 1e-9))
+                 us=max(float(np.max(np.abs(initial.sample.sdd))), 1e-9),
+                 max_duration_s=max_duration_s)
     history: list[RetimeIteration] = []
 
     def done(status: RefineStatus, reason: str, best: _Iterate | None) -> RetimeResult:
