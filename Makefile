@@ -21,8 +21,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
 
+# Two pytest-xdist workers: 3 min 46 s / 4 min 11 s against 6 min 5 s serial on an idle
+# 2-core machine (same 928 tests). PYTEST_WORKERS=0 runs them in one process.
+PYTEST_WORKERS ?= 2
+
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 
 test-all: lint
 	$(BIN)/python -m pytest -m ''
