@@ -1,5 +1,6 @@
 """Value types shared by every layer: joint limits, gripper, package, trajectory."""
 
+from fosplan.core.constants import N_EDGES, PAPER_FOS_THRESHOLD
 from fosplan.core.gripper import ATMOSPHERE_KPA, PSI_TO_KPA, GripperSpec
 from fosplan.core.io import atomic_write
 from fosplan.core.limits import JointLimits
@@ -10,6 +11,8 @@ from fosplan.core.trajectory import KinematicModel, Trajectory
 __all__ = [
     "ATMOSPHERE_KPA",
     "DEFAULT_EDGE_DIRECTIONS",
+    "N_EDGES",
+    "PAPER_FOS_THRESHOLD",
     "PSI_TO_KPA",
     "GripperSpec",
     "JointLimits",

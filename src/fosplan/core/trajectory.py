@@ -11,6 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fosplan.core._checks import as_array
+from fosplan.core.constants import N_EDGES
 from fosplan.core.io import atomic_write
 from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
@@ -20,7 +21,6 @@ __all__ = ["TRAJECTORY_FORMAT", "TRAJECTORY_VERSION", "KinematicModel", "Traject
 
 TRAJECTORY_FORMAT = "fosplan-trajectory"
 TRAJECTORY_VERSION = 1
-N_EDGES = 4
 
 # Quintic Hermite basis: p(s) = sum_k C[k] @ [p0, h v0, h^2 a0, p1, h v1, h^2 a1] s^k,
 # s = (t - t0) / h in [0, 1]. Rows are powers s^0..s^5 (standard closed form obtained by

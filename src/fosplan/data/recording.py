@@ -23,6 +23,7 @@ import numpy as np
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
 from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.constants import N_EDGES
 from fosplan.data.derating import VacuumDerating
 from fosplan.errors import ShapeError, ValidationError
 
@@ -30,8 +31,6 @@ __all__ = ["FRAME_RATE_TOL", "N_EDGES", "POINT_CLOUD_FRAMES", "PackageObservatio
 
 logger = logging.getLogger(__name__)
 
-#: Number of package edges (curvature columns).
-N_EDGES: Final = 4
 #: Relative tolerance between ``frame_rate_hz`` and the median step of ``t``.
 FRAME_RATE_TOL: Final = 0.01
 #: Names of the frames a point cloud may be given in.

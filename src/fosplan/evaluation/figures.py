@@ -18,6 +18,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.constants import N_EDGES
 from fosplan.core.io import atomic_write
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.evaluation.plots import _pyplot
@@ -32,7 +33,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-N_EDGES: Final = 4
 N_JOINTS: Final = 7
 DPI: Final = 120
 GRID_ALPHA: Final = 0.3

@@ -27,6 +27,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.io import atomic_write
 from fosplan.data.recording import Recording
 from fosplan.evaluation.amplitude import PAPER_TABLE_II, evaluate_on_recordings
@@ -169,7 +170,7 @@ def build_report(
                             repeats=repeats, workers=workers, background=background,
                             stage=stage)
     mean_pred = predictor.with_options(conservative_z=None,
-                                       threshold=float(thresholds.get("mean", 1.06)))
+                                       threshold=float(thresholds.get("mean", PAPER_FOS_THRESHOLD)))
     if not quick:
         stage("Table VI: curvature ablation at critical speed")
         res["table_vi"] = table_six(seed=seed)
@@ -232,7 +233,7 @@ def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
                                       "experiments": len(recs), "confusion": conf}
     del recs
     mean_pred = predictor.with_options(conservative_z=None,
-                                       threshold=float(thresholds.get("mean", 1.06)))
+                                       threshold=float(thresholds.get("mean", PAPER_FOS_THRESHOLD)))
     if not quick:
         stage("Table IV: trajectories per predicted-FOS band")
         res["table_iv"] = table_four(mean_pred, repeats=repeats, seed=seed)

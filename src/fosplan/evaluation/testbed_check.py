@@ -32,6 +32,7 @@ import numpy as np
 from scipy import stats
 
 from fosplan.core import GripperSpec, Trajectory
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.errors import ValidationError
 from fosplan.perception import pickup_curvature
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, uniform
@@ -218,7 +219,7 @@ def testbed_check(
         paths[task] = {
             "fast_s": fast["duration_s"], "fast_drops": fast["drops"],
             "fast_min_margin": fast["min_margin"],
-            "fast_unsafe": bool(fast["drops"] > 0 or fast["min_margin"] < 1.06),
+            "fast_unsafe": bool(fast["drops"] > 0 or fast["min_margin"] < PAPER_FOS_THRESHOLD),
             "conservative_factor": conservative["factor"] if conservative else None,
             "first_holding_factor": first_hold["factor"] if first_hold else None,
             "conservative_s": conservative["duration_s"] if conservative else None,

@@ -37,6 +37,7 @@ import numpy as np
 from fosplan import __version__
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
 from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel, control_features, package_features
@@ -66,7 +67,7 @@ logger = logging.getLogger(__name__)
 #: ``kind`` of a saved predictor artifact.
 PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
 #: FOS threshold of the paper (Sec. VI-B): a waypoint is safe when FOS >= 1.06.
-DEFAULT_THRESHOLD: Final = 1.06
+DEFAULT_THRESHOLD: Final = PAPER_FOS_THRESHOLD
 #: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
 #: and the margin model fitted to measured margins.
 FOS_MODELS: Final = ("paper", "margin")

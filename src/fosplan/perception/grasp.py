@@ -23,14 +23,12 @@ from typing import ClassVar
 import numpy as np
 
 from fosplan.core._checks import as_array, readonly
+from fosplan.core.constants import N_EDGES
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["DEFAULT_HALF_WIDTH", "N_EDGES", "GraspFrame", "StripGeometry"]
 
 logger = logging.getLogger(__name__)
-
-#: Number of package edges, hence of curvatures θ_j (j = 1..4) in the paper.
-N_EDGES = 4
 
 #: Default half-width of an edge strip across its direction v_j, m. 15 mm keeps a
 #: 30 mm wide band: wide enough for a few hundred depth pixels at 1 m range, narrow

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike
 
 from fosplan.core import DEFAULT_EDGE_DIRECTIONS, TcpMotion
 from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.constants import N_EDGES, PAPER_FOS_THRESHOLD
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [
@@ -59,9 +60,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-#: Package edges the FOS is predicted for.
-N_EDGES = 4
 
 #: Assumed dependence window of a model that does not declare ``history_s``, s: the
 #: 0.08 s of TCP motion that Model 2 (oscillation amplitude) looks back over.
@@ -301,8 +299,9 @@ class AccelerationFOS:
         self.history_s = check_positive("history_s", history_s, unit="s", strict=False)
 
     @classmethod
-    def with_safe_limit(cls, robot: TcpModel, a_safe: float, *, threshold: float = 1.06,
-                        fos_rest: float = 1.5, history_s: float = 0.0) -> AccelerationFOS:
+    def with_safe_limit(cls, robot: TcpModel, a_safe: float, *,
+                        threshold: float = PAPER_FOS_THRESHOLD, fos_rest: float = 1.5,
+                        history_s: float = 0.0) -> AccelerationFOS:
         """The model whose FOS equals ``threshold`` exactly at ``|a_TCP| = a_safe``.
 
         Parameters

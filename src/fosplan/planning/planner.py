@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from fosplan.core._checks import check_positive, readonly
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
@@ -90,7 +91,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Default FOS threshold (the paper's safe threshold).
-DEFAULT_THRESHOLD = 1.06
+DEFAULT_THRESHOLD = PAPER_FOS_THRESHOLD
 
 #: Valid values of ``strategy``.
 STRATEGIES = ("optimized", "retime", "sqp", "fast", "uniform")

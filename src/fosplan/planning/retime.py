@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from fosplan.core._checks import check_positive, readonly
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ShapeError, ValidationError
@@ -589,7 +590,7 @@ def retime(
     limits: JointLimits,
     fos: FOSFunction,
     *,
-    threshold: float = 1.06,
+    threshold: float = PAPER_FOS_THRESHOLD,
     initial: TimingResult | None = None,
     initial_fos: np.ndarray | None = None,
     margin: float = 0.002,

@@ -73,6 +73,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fosplan.core._checks import check_positive, readonly
+from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
@@ -566,7 +567,7 @@ def sqp(
     limits: JointLimits,
     fos: FOSFunction,
     *,
-    threshold: float = 1.06,
+    threshold: float = PAPER_FOS_THRESHOLD,
     initial: TimingResult | None = None,
     knot_steps: int = 5,
     margin: float = 0.003,
