@@ -118,3 +118,18 @@ def test_artifact_round_trip_and_tampering(predictor: FOSPredictor, tmp_path: Pa
         FOSPredictor.load(tmp_path / "m")
     with pytest.raises(ArtifactError):
         FOSPredictor.load(tmp_path / "nothing")
+
+
+def test_static_curvature_is_relative_to_the_pickup_tilt(predictor: FOSPredictor) -> None:
+    # Eq. 3 from a start that is already tilted: θ^s = θ^s(0) + κ (α - α(0)), so the
+    # first sample keeps the observed θ^s(0) whatever the start orientation
+    q0 = Q0 + np.deg2rad([0, 0, 0, 0, 0, 25, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([20, 0, 0, 10, 0, -30, 0]), ROBOT.limits,
+                         scale=0.8).resample(0.01)
+    state = PackageState.from_spec(SPEC, [0.3, 0.1, 0.25, 0.12], mass_kg=1.4)
+    tcp = traj.tcp_motion(ROBOT)
+    _, ths = predictor.features(state, traj.t, tcp)
+    alpha = edge_tilt(tcp.rotation, SPEC.edge_directions)
+    assert np.abs(alpha[0]).max() > 0.2   # the start is tilted toward some edge
+    np.testing.assert_allclose(ths, state.theta0 + KAPPA * (alpha - alpha[0]), atol=1e-12)
+    np.testing.assert_allclose(ths[0], state.theta0, atol=1e-12)

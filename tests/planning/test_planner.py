@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fosplan.core import TcpMotion
+from fosplan.core import TcpMotion, Trajectory
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning import (
     STRATEGIES,
@@ -398,3 +398,46 @@ def test_optimized_returns_the_faster_of_retime_and_scaling(robot: Robot,
         # with a smooth FOS the cutting planes beat a uniform slow-down
         assert res.refined_with == "retime" and alone.duration_s < scaled.duration
         assert f"scaling {scaled.duration:.4f} s" in res.reason
+
+
+def test_the_final_check_refuses_what_a_refinement_got_wrong(robot: Robot,
+                                                            paths: dict[str, JointPath]) -> None:
+    # the planner's last line of defence, on a real retime result with one thing broken
+    import dataclasses
+
+    from fosplan.planning import planner, retime
+
+    path, lim = paths["tau1"], robot.limits
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=THRESHOLD)
+    res = retime(path, lim, fos, threshold=THRESHOLD)
+    assert res.success
+    traj = res.trajectory
+    ok = planner._final_check(path, res, lim, fos, THRESHOLD)
+    assert isinstance(ok, Trajectory)
+    np.testing.assert_array_equal(ok.q, traj.q)
+
+    class Dip:  # the same FOS, 0.01 below the threshold at one sample of edge 3
+        def __call__(self, t, q, qd, qdd):
+            out = np.array(fos(t, q, qd, qdd))
+            out[7, 2] = THRESHOLD - 0.01
+            return out
+
+    why = planner._final_check(path, res, lim, Dip(), THRESHOLD)
+    assert why == (f"re-evaluated FOS {THRESHOLD - 0.01:.4g} < {THRESHOLD:g} at t = "
+                   f"{traj.t[7]:.3f} s on edge 3")
+    def safe(t, q, qd, qdd):  # FOS 2 everywhere: only the limits can fail below
+        return np.full((np.shape(t)[0], 4), 2.0)
+
+    # samples faster than the joint limits allow (velocity 1.5 times, same positions)
+    fast_samples = dataclasses.replace(res, trajectory=Trajectory(
+        traj.t, traj.q, 1.5 * traj.qd, traj.qdd))
+    assert planner._final_check(path, fast_samples, lim, safe, THRESHOLD).startswith(
+        "output samples exceed the joint limits")
+    fast_accel = dataclasses.replace(res, trajectory=Trajectory(
+        traj.t, traj.q, traj.qd, 1.5 * traj.qdd))
+    assert planner._final_check(path, fast_accel, lim, safe, THRESHOLD).startswith(
+        "output samples exceed the joint limits")
+    # a time law faster than its samples: the samples pass, the dense check does not
+    rushed = dataclasses.replace(res, profile=res.profile.time_scaled(0.8))
+    assert planner._final_check(path, rushed, lim, safe, THRESHOLD).startswith(
+        "the dense 1 kHz limit check exceeds a limit by a ratio")
