@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Final, NamedTuple
@@ -35,7 +34,7 @@ import numpy as np
 from fosplan.core._checks import as_array, check_finite, check_positive, readonly
 from fosplan.errors import ArtifactError, NotFittedError, ShapeError, ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
-from fosplan.models.estimator import EstimatorParams
+from fosplan.models.estimator import ArtifactFiles, EstimatorParams
 
 __all__ = [
     "FOS_ARTIFACT_KIND",
@@ -103,7 +102,7 @@ def _features(name: str, x: object) -> np.ndarray:
     return a
 
 
-class FOSModel(EstimatorParams):
+class FOSModel(EstimatorParams, ArtifactFiles):
     """Model 3: Gaussian process regression of the FOS on x = [θ, A, L_l, L_a] (Eq. 10-11).
 
     The kernel is ``C · RQ + White`` on inputs standardized with the training mean
@@ -169,6 +168,7 @@ class FOSModel(EstimatorParams):
     """
 
     _param_names = _INIT_PARAMS
+    _artifact_kind = FOS_ARTIFACT_KIND
 
     def __init__(
         self,
@@ -512,27 +512,6 @@ class FOSModel(EstimatorParams):
             rq_alpha=hyper["rq_alpha"], noise=hyper["noise_level"], lml=lml,
         )
         return model
-
-    def save(self, directory: str | os.PathLike[str], *, overwrite: bool = False) -> None:
-        """Write the fitted model as a versioned JSON + NPZ artifact folder.
-
-        See :func:`fosplan.data.artifact.write_artifact`.
-        """
-        from fosplan.data.artifact import write_artifact
-
-        params, arrays = self.to_artifact()
-        write_artifact(directory, FOS_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
-
-    @classmethod
-    def load(cls, directory: str | os.PathLike[str]) -> FOSModel:
-        """Read a model written by :meth:`save`; raises ArtifactError if it was altered."""
-        from fosplan.data.artifact import read_artifact
-
-        params, arrays = read_artifact(directory, FOS_ARTIFACT_KIND)
-        try:
-            return cls.from_artifact(params, arrays)
-        except ArtifactError as exc:
-            raise ArtifactError(directory, exc.problem) from None
 
 
 # ---------------------------------------------------------------- synthetic data

@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from collections.abc import Mapping, Sequence
 from typing import Any, Final, NamedTuple
 
@@ -74,7 +73,7 @@ from fosplan.core._checks import check_finite, check_positive, readonly
 from fosplan.data.recording import N_EDGES
 from fosplan.errors import ArtifactError, NotFittedError, ShapeError, ValidationError
 from fosplan.models.critical import N_FEATURES
-from fosplan.models.estimator import EstimatorParams
+from fosplan.models.estimator import ArtifactFiles, EstimatorParams
 from fosplan.models.loads import STANDARD_GRAVITY
 
 __all__ = [
@@ -374,7 +373,7 @@ def _bounds(lower: object, upper: object, n: int) -> tuple[np.ndarray, np.ndarra
 # ---------------------------------------------------------------- model
 
 
-class MarginModel(EstimatorParams):
+class MarginModel(EstimatorParams, ArtifactFiles):
     """Monotone log-linear FOS model fitted on interval-censored experiment margins.
 
     ``log FOS_{t,j} = b − Σ_k w_k φ_k,{t,j}`` with w >= 0 and φ the harm features of
@@ -422,6 +421,7 @@ class MarginModel(EstimatorParams):
     """
 
     _param_names = _INIT_PARAMS
+    _artifact_kind = MARGIN_ARTIFACT_KIND
 
     def __init__(
         self,
@@ -735,27 +735,6 @@ class MarginModel(EstimatorParams):
                           residual=got["train_residual"], objective=objective,
                           softness=softness, n_iter=n_iter)
         return model
-
-    def save(self, directory: str | os.PathLike[str], *, overwrite: bool = False) -> None:
-        """Write the fitted model as a versioned JSON + NPZ artifact folder.
-
-        See :func:`fosplan.data.artifact.write_artifact`.
-        """
-        from fosplan.data.artifact import write_artifact
-
-        params, arrays = self.to_artifact()
-        write_artifact(directory, MARGIN_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
-
-    @classmethod
-    def load(cls, directory: str | os.PathLike[str]) -> MarginModel:
-        """Read a model written by :meth:`save`; raises ArtifactError if it was altered."""
-        from fosplan.data.artifact import read_artifact
-
-        params, arrays = read_artifact(directory, MARGIN_ARTIFACT_KIND)
-        try:
-            return cls.from_artifact(params, arrays)
-        except ArtifactError as exc:
-            raise ArtifactError(directory, exc.problem) from None
 
 
 def _masses(mass_kg: object, n: int) -> np.ndarray:
