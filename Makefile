@@ -22,7 +22,7 @@ lint: $(STAMP)
 	$(BIN)/lint-imports
 
 # Two pytest-xdist workers: 3 min 46 s / 4 min 11 s against 6 min 5 s serial on an idle
-# 2-core machine (same 928 tests). PYTEST_WORKERS=0 runs them in one process.
+# 2-core machine (same tests). PYTEST_WORKERS=0 runs them in one process.
 PYTEST_WORKERS ?= 2
 
 test: lint
