@@ -19,7 +19,9 @@ n × v_j perpendicular to v_j (n: the suction-face normal pointing away from the
 package), with the right-hand sign: a rotation about n × v_j by +φ turns v_j
 towards -n, i.e. down. A rotation about v_j itself leaves α_j unchanged, and
 opposite edges get opposite tilts. The model uses the tilt *change* since the
-pickup orientation at which θ^s(0) was measured.
+pickup orientation at which θ^s(0) was measured. The tilt itself is tool geometry,
+shared by perception and the models: :func:`fosplan.core.geometry.edge_tilt` (re-exported
+here).
 """
 
 from __future__ import annotations
@@ -30,51 +32,12 @@ import numpy as np
 from scipy import stats
 
 from fosplan.core._checks import as_array
+from fosplan.core.geometry import edge_tilt
 from fosplan.errors import NotFittedError, ShapeError, ValidationError
 
 __all__ = ["StaticCurvatureModel", "edge_tilt"]
 
 logger = logging.getLogger(__name__)
-
-
-def edge_tilt(
-    rotation: np.ndarray,
-    edge_directions: np.ndarray,
-    up_world: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 1.0),
-) -> np.ndarray:
-    """Tilt α_j of every edge: the angle by which v_j dips below the horizontal.
-
-    Parameters
-    ----------
-    rotation : ndarray, shape (T, 3, 3) or (3, 3)
-        Tool orientation; columns are the tool axes in the world frame.
-    edge_directions : ndarray, shape (J, 3)
-        Unit edge directions v_j in the tool frame.
-    up_world : ndarray, shape (3,)
-        World direction opposite to gravity (z for a robot base, y for a
-        y-up motion-capture frame).
-
-    Returns
-    -------
-    ndarray, shape (T, J) or (J,)
-        α_j, rad, in [-π/2, π/2]; > 0 when edge j points below the horizontal.
-    """
-    rot = np.asarray(rotation, dtype=np.float64)
-    single = rot.ndim == 2
-    rot = rot[None] if single else rot
-    if rot.shape[1:] != (3, 3):
-        raise ShapeError.expected("rotation", rot.shape, "(T, 3, 3)")
-    v = np.asarray(edge_directions, dtype=np.float64)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise ShapeError.expected("edge_directions", v.shape, "(J, 3)")
-    up = np.asarray(up_world, dtype=np.float64)
-    n = np.linalg.norm(up)
-    if up.shape != (3,) or not np.isfinite(n) or n == 0:
-        raise ValidationError(f"up_world = {up} is not a finite non-zero 3-vector")
-    g_tool = np.einsum("tij,i->tj", rot, -up / n)  # R^T ĝ_world, (T, 3)
-    v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    alpha = np.arcsin(np.clip(g_tool @ v.T, -1.0, 1.0))
-    return alpha[0] if single else alpha
 
 
 class StaticCurvatureModel:

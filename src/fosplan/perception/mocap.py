@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fosplan.core._checks import as_array, readonly
+from fosplan.core.geometry import edge_tilt
 from fosplan.data.mocap import MocapRun
 from fosplan.errors import ValidationError
-from fosplan.models.static import edge_tilt
 from fosplan.perception.curvature import RobustStripEstimator
 from fosplan.perception.grasp import N_EDGES, GraspFrame, StripGeometry
 from fosplan.perception.surface import SurfaceFitEstimator
