@@ -128,6 +128,12 @@ def test_simulate_errors(tmp_path) -> None:
                                  str(tmp_path / "full")])
     assert result.exit_code == 2 and "not empty" in result.output
     assert (tmp_path / "full" / "x").read_text() == "keep me"
+    # a file where the folder should go: a message, not a traceback, and the file kept
+    (tmp_path / "afile").write_text("keep me too")
+    for cmd in (["simulate", "--campaign", "training"], ["pickup", "--package", "P12"]):
+        result = runner.invoke(app, [*cmd, "--out", str(tmp_path / "afile")])
+        assert result.exit_code == 2 and "is not a folder" in result.output, result.output
+    assert (tmp_path / "afile").read_text() == "keep me too"
 
 
 def test_simulate_training_campaign_writes_a_readable_dataset(tmp_path) -> None:

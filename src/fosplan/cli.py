@@ -384,8 +384,7 @@ def simulate(
     if campaign not in CAMPAIGNS:
         raise _fail(ValueError(f"--campaign {campaign!r}: choose one of {', '.join(CAMPAIGNS)}"))
     _check_prior(prior)
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    _check_output_folder(out, overwrite)
     t0 = time.perf_counter()
     try:
         with Progress("[progress.description]{task.description}", BarColumn(),
@@ -450,8 +449,7 @@ def train(
     from fosplan.models.fos import LOWER_BOUND_Z
     from fosplan.models.pipeline import evaluate_rules, fit_predictor
 
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    _check_output_folder(out, overwrite)
     _check_fos_model(fos_model)
     z = _decision_z(decision)
     t0 = time.perf_counter()
@@ -576,8 +574,7 @@ def pickup(
     from fosplan.testbed import VirtualCell
     from fosplan.testbed.files import OBSERVATION_FILE, read_package_file, write_pickup
 
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise _fail(ValueError(f"{out} exists and is not empty; pass --overwrite to replace it"))
+    _check_output_folder(out, overwrite)
     _check_prior(prior)
     try:
         spec, hidden = read_package_file(package)
@@ -596,7 +593,6 @@ def pickup(
                    f"{info['points']} points; wrote {info['observation']}")
 
 
-STRATEGIES = ("optimized", "fast", "uniform", "retime", "sqp")
 
 
 @app.command()
@@ -632,8 +628,8 @@ def plan(
     """
     from fosplan.data.observation import read_observation
     from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.planning import STRATEGIES, resolve_task
     from fosplan.planning import plan as plan_transport
-    from fosplan.planning import resolve_task
     from fosplan.robot import Robot
 
     if strategy not in STRATEGIES:
@@ -782,6 +778,13 @@ def _check_fos_model(name: str) -> None:
 
     if name not in FOS_MODELS:
         raise _fail(ValueError(f"--fos-model {name!r}: choose one of {', '.join(FOS_MODELS)}"))
+
+
+def _check_output_folder(out: Path, overwrite: bool) -> None:
+    """Refuse to write into a non-empty folder unless ``--overwrite`` was given."""
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
+        what = "is not a folder" if not out.is_dir() else "exists and is not empty"
+        raise _fail(ValueError(f"{out} {what}; pass --overwrite to replace it"))
 
 
 def _check_prior(prior: str) -> None:
