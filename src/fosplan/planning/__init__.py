@@ -2,9 +2,7 @@
 
 from fosplan.planning.fos import (
     DEFAULT_HISTORY_S,
-    AccelerationFOS,
     FOSFunction,
-    LateralLoadFOS,
     RestFOSFunction,
     evaluate_fos,
     rest_fos,
@@ -22,6 +20,7 @@ from fosplan.planning.paths import (
 )
 from fosplan.planning.planner import DEFAULT_THRESHOLD, STRATEGIES, PlanResult, PlanStatus, plan
 from fosplan.planning.primitives import min_jerk_duration, min_jerk_move
+from fosplan.planning.reference_fos import AccelerationFOS, LateralLoadFOS
 from fosplan.planning.retime import RefineStatus, RetimeIteration, RetimeResult, retime
 from fosplan.planning.sqp import SQPHorizon, SQPResult, sqp
 from fosplan.planning.timing import (

@@ -28,7 +28,6 @@ from fosplan.testbed.calibration import (
     SwingFit,
     fit_swing,
     mocap_drive,
-    mocap_swing,
     replay_curvature,
     replay_data,
 )
@@ -129,7 +128,6 @@ __all__ = [
     "edge_curvature",
     "fit_swing",
     "mocap_drive",
-    "mocap_swing",
     "package_kind",
     "replay_curvature",
     "replay_data",

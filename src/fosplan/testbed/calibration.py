@@ -44,7 +44,6 @@ __all__ = [
     "SwingFit",
     "fit_swing",
     "mocap_drive",
-    "mocap_swing",
     "replay_curvature",
     "replay_data",
 ]
@@ -177,35 +176,6 @@ def _batch(data: MocapSwingData, X: np.ndarray) -> np.ndarray:
     a, b = tr.angle[..., 0], tr.angle[..., 1]
     u = np.stack([np.sin(a) * np.cos(b), np.sin(b), np.cos(a) * np.cos(b)], axis=-1)
     return L[:, None, None] * (u - u0[:, None, :])
-
-
-def mocap_swing(data: MocapSwingData, length_m: float, static_gain: float,
-                natural_frequency_hz: float, damping_ratio: float) -> np.ndarray:
-    """Simulated content displacement for one parameter set, shape (N, 3), m (hang frame).
-
-    Parameters
-    ----------
-    data : MocapSwingData
-    length_m : float
-        Pivot length L, m.
-    static_gain : float
-        ρ in (0, 1).
-    natural_frequency_hz : float
-        Small-swing natural frequency, Hz (at most that of a point mass, f_max).
-    damping_ratio : float
-        ζ > 0.
-    """
-    L, rho = float(length_m), float(static_gain)
-    if not (L > 0 and 0 < rho < 1 and damping_ratio > 0 and natural_frequency_hz > 0):
-        raise ValidationError("need length_m > 0, 0 < static_gain < 1, natural_frequency_hz > 0 "
-                              "and damping_ratio > 0")
-    f_max = np.sqrt(GRAVITY_M_S2 / (rho * L)) / (2 * np.pi)   # (k + mgL)/(m L^2) = g/(ρ L)
-    xf = natural_frequency_hz / f_max
-    if xf >= 1:
-        raise ValidationError(
-            f"natural_frequency_hz = {natural_frequency_hz:g} Hz exceeds {f_max:.4g} Hz, the "
-            "frequency of a point mass on this pendulum")
-    return _batch(data, [[L, rho, xf, damping_ratio]])[0]
 
 
 @dataclass(frozen=True)
