@@ -22,7 +22,8 @@ import numpy as np
 from fosplan.data import read_dataset
 from fosplan.models import pipeline
 from fosplan.models.critical import critical_point, near_failure
-from fosplan.models.fos import LOWER_BOUND_Z, calibrate_proportional, min_fos
+from fosplan.models.fos import LOWER_BOUND_Z
+from fosplan.models.fos_calibration import calibrate_proportional, min_fos
 from fosplan.models.predictor import FOSPredictor
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fosplan.models.fos import confusion
+from fosplan.models.fos_calibration import confusion
 from fosplan.models.pipeline import evaluate_predictor
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.testbed.campaign import run_campaign

@@ -9,19 +9,16 @@ import numpy as np
 import pytest
 
 from fosplan.errors import NotFittedError, ShapeError, ValidationError
-from fosplan.models.fos import (
-    FOS_MAX,
+from fosplan.models.fos import FOS_MAX, FOSModel
+from fosplan.models.fos_calibration import (
     CalibrationResult,
-    FOSModel,
     calibrate_proportional,
     calibration_loss,
     confusion,
-    feature_scale,
     min_fos,
-    proportional,
-    pseudo_fos,
     threshold_sweep,
 )
+from fosplan.models.pseudo_labels import feature_scale, proportional, pseudo_fos
 
 # A known FOS function: yield over a linear working stress, FOS = 2 / (w · x).
 W = np.array([0.8, 4.0, 0.06, 0.05])  # 1/rad, 1/rad, 1/N, 1/N
@@ -270,7 +267,7 @@ def _world(seed: int) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, bo
 def test_bayesian_calibration_recovers_the_coefficients(caplog: pytest.LogCaptureFixture
                                                         ) -> None:
     crit, pool, val = _world(0)
-    with caplog.at_level(logging.INFO, logger="fosplan.models.fos"):
+    with caplog.at_level(logging.INFO, logger="fosplan.models.fos_calibration"):
         res = calibrate_proportional(crit, pool, val, n_iter=30, init_points=5,
                                      n_synthetic=150, random_state=1)
     assert isinstance(res, CalibrationResult)

@@ -38,7 +38,8 @@ from fosplan.evaluation.table5 import (
     BackgroundPlanning,
     table_five,
 )
-from fosplan.models.fos import LOWER_BOUND_Z, confusion
+from fosplan.models.fos import LOWER_BOUND_Z
+from fosplan.models.fos_calibration import confusion
 from fosplan.models.pipeline import evaluate_rules
 from fosplan.models.predictor import FOSPredictor, PackageState
 

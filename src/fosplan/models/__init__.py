@@ -14,20 +14,18 @@ from fosplan.models.critical import (
     near_failure,
     waypoint_features,
 )
-from fosplan.models.fos import (
+from fosplan.models.fos import FOSModel
+from fosplan.models.fos_calibration import (
     CalibrationResult,
     CalibrationStep,
-    FOSModel,
     calibrate_proportional,
     calibration_loss,
     confusion,
-    feature_scale,
     min_fos,
-    proportional,
-    pseudo_fos,
     threshold_sweep,
 )
 from fosplan.models.loads import Loads, package_loads
+from fosplan.models.pseudo_labels import feature_scale, proportional, pseudo_fos
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
 
 __all__ = [

@@ -35,8 +35,8 @@ from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel
 from fosplan.models.critical import critical_point, near_failure
-from fosplan.models.fos import (
-    LOWER_BOUND_Z,
+from fosplan.models.fos import LOWER_BOUND_Z
+from fosplan.models.fos_calibration import (
     calibrate_proportional,
     confusion,
     min_fos,
