@@ -23,6 +23,16 @@ from fosplan.planning.fos import TcpModel, _causal_window_max
 __all__ = ["AccelerationFOS", "LateralLoadFOS"]
 
 
+def _timed_motion(robot: TcpModel, t: ArrayLike, q: np.ndarray, qd: np.ndarray,
+                  qdd: np.ndarray) -> tuple[np.ndarray, TcpMotion]:
+    """Sample times (T,) and the TCP motion at them; their lengths must agree."""
+    times = as_array("t", t, (None,), unit="s")
+    motion = robot.tcp_motion(q, qd, qdd)
+    if len(motion) != times.shape[0]:
+        raise ShapeError(f"t has {times.shape[0]} samples but q has {len(motion)}")
+    return times, motion
+
+
 class AccelerationFOS:
     """Analytic FOS from the magnitude of the TCP acceleration, the same on every edge.
 
@@ -101,10 +111,7 @@ class AccelerationFOS:
     def __call__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                  qdd: np.ndarray) -> np.ndarray:
         """FOS (T, 4) at samples ``t`` (s) of ``q, qd, qdd`` (T, 7); see the class doc."""
-        t = as_array("t", t, (None,), unit="s")
-        motion = self.robot.tcp_motion(q, qd, qdd)
-        if len(motion) != t.shape[0]:
-            raise ShapeError(f"t has {t.shape[0]} samples but q has {len(motion)}")
+        t, motion = _timed_motion(self.robot, t, q, qd, qdd)
         r = np.linalg.norm(motion.linear_acceleration, axis=1)
         r = _causal_window_max(t, r, self.history_s)
         return np.repeat(self._fos(r)[:, None], N_EDGES, axis=1)
@@ -177,10 +184,7 @@ class LateralLoadFOS:
     def __call__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                  qdd: np.ndarray) -> np.ndarray:
         """FOS (T, 4) at samples ``t`` (s) of ``q, qd, qdd`` (T, 7); see the class doc."""
-        t = as_array("t", t, (None,), unit="s")
-        motion = self.robot.tcp_motion(q, qd, qdd)
-        if len(motion) != t.shape[0]:
-            raise ShapeError(f"t has {t.shape[0]} samples but q has {len(motion)}")
+        t, motion = _timed_motion(self.robot, t, q, qd, qdd)
         return self._fos(self.lateral_load(motion))
 
     def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
