@@ -39,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import multiprocessing
 import os
 import re
 import threading
@@ -502,7 +503,11 @@ def run_experiments(
             done += len(c)
             progress(done, len(specs))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # Spawned, not forked: the calling process may run threads (a Dask client, a
+        # service, a test runner), and a fork taken while one of them holds a lock
+        # deadlocks the child.
+        with ProcessPoolExecutor(max_workers=workers,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
             futs = [pool.submit(_run_chunk, c, seed, prior, derate) for c in chunks]
             for i, f in enumerate(futs):
                 results[i] = f.result()
