@@ -44,6 +44,11 @@ def test_clean_copy_keeps_every_contract(tmp_path: Path) -> None:
         ("perception", "fosplan.evaluation", "Method layer"),
         ("core", "fosplan.models", "Foundation"),
         ("robot", "fosplan.testbed", "Foundation"),
+        ("models", "fosplan.planning", "Perception, models and planning"),
+        ("planning", "fosplan.perception", "Perception, models and planning"),
+        ("testbed", "fosplan.models", "Layers"),
+        ("testbed", "fosplan.evaluation", "Layers"),
+        ("evaluation", "fosplan.cli", "Layers"),
     ],
 )
 def test_planted_violation_is_reported(
@@ -54,6 +59,6 @@ def test_planted_violation_is_reported(
     target.write_text(f"import {imported}  # deliberate layer violation\n")
     result = _lint(project)
     assert result.returncode != 0
-    broken = [ln for ln in result.stdout.splitlines() if ln.endswith("BROKEN")]
+    broken = [ln for ln in result.stdout.splitlines() if " BROKEN" in ln]
     assert any(ln.startswith(contract) for ln in broken), result.stdout
     assert f"fosplan.{importer}._planted_violation -> {imported}" in result.stdout
