@@ -127,14 +127,14 @@ def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
     The package is the first Table V pickup (seed 2) of each of ``TRAINED_PACKAGES``;
     the last row is the median over all of these plans.
     """
-    from fosplan.evaluation.table5 import _pickups
+    from fosplan.evaluation.table5 import package_pickups
     from fosplan.models.predictor import FOSPredictor, PackageState
     from fosplan.testbed import VirtualCell, table_one
 
     predictor = FOSPredictor.default()
     cell = VirtualCell(robot)
     states = {p: PackageState.from_observation(
-        _pickups(cell, table_one()[p], 1, 2, p)[0].observation) for p in TRAINED_PACKAGES}
+        package_pickups(cell, table_one()[p], 1, 2, p)[0].observation) for p in TRAINED_PACKAGES}
     rows, medians = [], []
     for name in list_tasks():
         path = joint_path(robot, name).path
@@ -159,7 +159,7 @@ def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
         path = joint_path(robot, name).path
         for p in EVALUATION_PACKAGES:
             state = PackageState.from_observation(
-                _pickups(cell, table_one()[p], 1, 2, p)[0].observation)
+                package_pickups(cell, table_one()[p], 1, 2, p)[0].observation)
             t0 = time.perf_counter()
             res = plan(robot, path, predictor.for_planning(state), threshold=predictor.threshold)
             once.append(time.perf_counter() - t0)

@@ -191,3 +191,45 @@ def test_evaluate_and_train_errors(tmp_path) -> None:
     res = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--workers", "-1"])
     assert res.exit_code == 2 and "--workers -1" in res.output
     assert not (tmp_path / "d").exists()
+
+
+def test_every_command_goes_through_the_one_error_mapping() -> None:
+    from fosplan.errors import FosplanError
+
+    commands = {info.name: info.callback for info in app.registered_commands}
+    assert list(commands) == ["robot", "curvature", "model1", "amplitude", "calibrate",
+                              "simulate", "train", "evaluate", "pickup", "plan", "execute",
+                              "demo", "testbed-check"]
+    for name, callback in commands.items():
+        caught = getattr(callback, "reports_errors", ())
+        assert FosplanError in caught and OSError in caught, name
+
+
+def test_error_mapping_prints_the_message_and_exits_2(capsys) -> None:
+    import typer
+
+    from fosplan.cli.common import ERROR_EXIT_CODE, reports_errors
+    from fosplan.errors import FileFormatError, ValidationError
+
+    @reports_errors()
+    def command(exc: Exception) -> None:
+        raise exc
+
+    for exc, message in ((ValidationError("--scale 2 is outside (0, 1]"),
+                          "--scale 2 is outside (0, 1]"),
+                         (FileFormatError("x.npz", "no such file"), "x.npz: no such file"),
+                         (FileNotFoundError(2, "No such file", "y.ply"), "y.ply")):
+        with pytest.raises(typer.Exit) as info:
+            command(exc)
+        assert info.value.exit_code == ERROR_EXIT_CODE == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err
+    # a programming error is not a user error: it keeps its traceback
+    with pytest.raises(KeyError):
+        command(KeyError("x"))
+    # ValueError only where a command asks for it
+    with pytest.raises(ValueError, match="singular"):
+        command(ValueError("singular matrix"))
+    with pytest.raises(typer.Exit):
+        reports_errors(ValueError)(command)(ValueError("singular matrix"))
+    assert "error: singular matrix" in capsys.readouterr().err

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.evaluation import figures
+from fosplan.evaluation.figures import planning as fig_planning
 from fosplan.evaluation.figures import (
     plot_curvature_amplitude,
     plot_fos_profile,
@@ -264,9 +264,9 @@ def test_transport_plot_annotates_the_summary(tmp_path: Path,
     # tau3: conservative 3, optimized 2.1, 2.25 (third missing) -> 2.175 -> 27.5 %
     assert texts == ["25.0 % faster", "25.0 % faster", "27.5 % faster"]
     summary = transport_time_summary(rows)
-    assert [figures._improvement_label(v["improvement_percent"]) for v in summary.values()] \
+    assert [fig_planning.improvement_label(v["improvement_percent"]) for v in summary.values()] \
         == texts
-    assert figures._improvement_label(-3.04) == "3.0 % slower"
+    assert fig_planning.improvement_label(-3.04) == "3.0 % slower"
 
 
 def test_fos_profile_annotates_the_minimum(tmp_path: Path,

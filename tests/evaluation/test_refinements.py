@@ -17,7 +17,7 @@ from fosplan.evaluation.refinements import (
     compare_refinements,
     render_markdown,
 )
-from fosplan.evaluation.table5 import _pickups
+from fosplan.evaluation.table5 import package_pickups
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import AccelerationFOS, FOSFunction, joint_path, time_optimal
 from fosplan.robot import Robot
@@ -86,7 +86,7 @@ def test_each_package_is_planned_from_its_first_pickup(
     seen = {s.name: s for s in predictor.states}
     assert set(seen) == set(PACKAGES)
     for name in PACKAGES:
-        first = _pickups(cell, table_one()[name], REPEATS, SEED, name)[0]
+        first = package_pickups(cell, table_one()[name], REPEATS, SEED, name)[0]
         want = PackageState.from_observation(first.observation)
         np.testing.assert_array_equal(seen[name].theta0, want.theta0)
         assert seen[name].mass_kg == want.mass_kg

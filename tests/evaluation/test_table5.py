@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fosplan.errors import ValidationError
-from fosplan.evaluation.table5 import FACTORS, BackgroundPlanning, _pickups, table_five
+from fosplan.evaluation.table5 import FACTORS, BackgroundPlanning, package_pickups, table_five
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, load_task, plan
 from fosplan.robot import Robot
@@ -30,7 +30,7 @@ def test_every_pickup_is_planned_from_its_own_observation(predictor: FOSPredicto
     cell = VirtualCell(robot)
     path = joint_path(robot, load_task("tau3")).path
     for row in res["rows"]:
-        picks = _pickups(cell, table_one()[row["package"]], repeats, seed, row["package"])
+        picks = package_pickups(cell, table_one()[row["package"]], repeats, seed, row["package"])
         durations = []
         for pk in picks:
             r = plan(robot, path, predictor.for_planning(

@@ -21,7 +21,7 @@ from fosplan.planning import (
     sample_profile,
     time_optimal,
 )
-from fosplan.planning.retime import _ray_root
+from fosplan.planning.cuts import ray_root as _ray_root
 from fosplan.robot import Robot
 
 THRESHOLD = 1.06

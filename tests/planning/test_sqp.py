@@ -184,7 +184,9 @@ def test_fos_jacobian_colouring_matches_plain_finite_differences(robot: Robot,
                                                                  fast: dict) -> None:
     # With a model that looks back 0.05 s (3 knots of 20 ms), the coloured differences
     # (21 x 4 model calls) must equal perturbing one knot variable at a time.
-    from fosplan.planning.sqp import _SQP, _Grid, _initial_knots
+    from fosplan.planning.sqp import _initial_knots
+    from fosplan.planning.sqp_problem import KnotGrid as _Grid
+    from fosplan.planning.sqp_problem import SQPProblem as _SQP
 
     fos = AccelerationFOS.with_safe_limit(robot, A_SAFE, history_s=0.05)
     grid = _Grid(12, 5, 0.004, 7)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from cases import behaviour  # noqa: E402
+from cases import behaviour
 
 
 def main() -> None:

@@ -107,6 +107,12 @@ def test_drop_needs_the_dwell() -> None:
     d[2, 30:] = 1.01
     first = model.first_drop(d, dt)
     assert first.tolist() == [-1, 15, 35]
+    # the dwell is 0.02 s / (1/240 s) = 4.8 -> 5 steps; a run drops exactly when the
+    # level it holds for a whole window of 5 + 1 steps exceeds 1
+    assert model.dwell_steps(dt) == 5
+    assert SuctionModel(dwell_s=0.0).dwell_steps(dt) == 0
+    np.testing.assert_allclose(model.held_demand(d, dt), [0.0, 1.2, 1.01])
+    np.testing.assert_array_equal(model.held_demand(d, dt) > 1, first >= 0)
 
 
 def test_capacity_factors_vary_a_few_percent() -> None:

@@ -16,6 +16,7 @@ from fosplan.testbed import (
     sag_angle,
     table_one,
 )
+from fosplan.testbed.catalogue import table_spec
 from fosplan.testbed.package import PRB_GAMMA, PRB_K_THETA
 
 
@@ -45,6 +46,14 @@ def test_table_one_geometry_is_consistent_with_the_gripper(specs: dict[str, Pack
             assert s.edge_extent_m[j] - nearest == pytest.approx(s.edge_distances_m[j])
         assert (s.content_m[:2] < s.envelope_m).all()
         assert 0.02 < s.content_m[2] < 0.1
+
+
+def test_table_spec_builds_the_rows_of_table_one(specs: dict[str, PackageSpec]) -> None:
+    row = table_spec("P5", 1.277, 0.090, GripperSpec.paper_cell())
+    assert row.to_dict() == specs["P5"].to_dict()
+    # content height from the density: m = rho x footprint x height
+    foot = row.envelope_m - 2 * 0.010
+    assert row.content_m[2] * foot[0] * foot[1] * 750.0 == pytest.approx(1.277)
 
 
 def test_hidden_parameters_validate_and_round_trip() -> None:

@@ -15,7 +15,8 @@ from fosplan.testbed import (
     static_equilibrium,
     swing_energy,
 )
-from fosplan.testbed.swing import _P, _accel, _dynamics, _hot_samples
+from fosplan.testbed.pendulum import SwingConstants, swing_accelerations, swing_dynamics
+from fosplan.testbed.swing import _hot_samples
 
 G_WORLD = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
@@ -140,7 +141,8 @@ def test_equations_of_motion_match_an_independent_lagrangian() -> None:
         _, R, _, _, pdd, w, alpha = tool_derivatives(t)
         drive = [*(R.T @ G_WORLD), *(R.T @ pdd), *(R.T @ w), *(R.T @ alpha)]
         d = [np.array([v]) for v in drive]
-        got = np.array(_dynamics(*(np.array([v]) for v in (*q, *qd)), d, _P(P))).ravel()
+        state = (np.array([v]) for v in (*q, *qd))
+        got = np.array(swing_dynamics(*state, d, SwingConstants(P))).ravel()
         want = lagrange_qdd(q, qd, t, P)
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5 * np.abs(want).max())
 
@@ -151,10 +153,10 @@ def test_fast_path_equals_the_reference_dynamics() -> None:
     P = params(B, rng=rng)
     state = [rng.normal(0, 0.6, B) for _ in range(4)]
     d12 = rng.normal(0, 4.0, (12, B))
-    ref = _dynamics(*state, list(d12), _P(P))
+    ref = swing_dynamics(*state, list(d12), SwingConstants(P))
     comp = [d12[3 * c : 3 * c + 3].T[:, None, :] for c in range(4)]
-    hot = _hot_samples(ToolDrive(240.0, *comp), _P(P).p0)[0]
-    fast = _accel(*state, hot, _P(P))
+    hot = _hot_samples(ToolDrive(240.0, *comp), SwingConstants(P).p0)[0]
+    fast = swing_accelerations(*state, hot, SwingConstants(P))
     np.testing.assert_allclose(fast[0], ref[0], rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(fast[1], ref[1], rtol=1e-12, atol=1e-9)
 

@@ -25,6 +25,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.numerics import ForwardDifferences
 from fosplan.data.mocap import read_mocap_run
 from fosplan.errors import ValidationError
 from fosplan.perception.grasp import N_EDGES
@@ -286,33 +287,21 @@ def calibrate_on_runs(run_paths: Sequence[str | os.PathLike[str]], *,
     full0 = start.to_vector()
     lo, hi = (b[_FREE_INDEX] for b in REPLAY_BOUNDS)
     weights = {n: 1.0 / np.sqrt(max(int(runs[n].mask.sum()), 1)) for n in train}
-    n_eval = 0
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def full(x: np.ndarray) -> np.ndarray:
         v = full0.copy()
         v[_FREE_INDEX] = x
         return v
 
-    def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # One batched replay of x and its forward-difference perturbations per run.
-        key = np.asarray(x, dtype=np.float64).tobytes()
-        if key not in cache:
-            nonlocal n_eval
-            n_eval += 1
-            h = np.maximum(1e-3 * np.abs(x), 1e-4)
-            h = np.where(x + h > hi, -h, h)
-            X = np.vstack([full(x)] + [full(x + h[i] * np.eye(len(x))[i])
-                                       for i in range(len(x))])
-            parts = [weights[n] * _residuals(runs[n], _replay_batch(runs[n].data, X, L))
-                     for n in train]
-            r = np.concatenate(parts, axis=1)
-            cache.clear()
-            cache[key] = (r[0], ((r[1:] - r[0]) / h[:, None]).T)
-        return cache[key]
+    def batch(X: np.ndarray) -> np.ndarray:
+        # One batched replay per run of a point and its forward-difference steps.
+        full_x = np.vstack([full(x) for x in X])
+        return np.concatenate([weights[n] * _residuals(runs[n], _replay_batch(
+            runs[n].data, full_x, L)) for n in train], axis=1)
 
-    sol = least_squares(lambda x: evaluate(x)[0], np.clip(full0[_FREE_INDEX], lo, hi),
-                        jac=lambda x: evaluate(x)[1], bounds=(lo, hi), max_nfev=int(max_nfev),
+    fd = ForwardDifferences(batch, hi, min_step=1e-4)
+    sol = least_squares(fd.residuals, np.clip(full0[_FREE_INDEX], lo, hi),
+                        jac=fd.jacobian, bounds=(lo, hi), max_nfev=int(max_nfev),
                         x_scale=np.array([0.1, 0.3, 0.005, 0.2]))
     best = ReplayParameters.from_vector(full(sol.x), L)
     ci = _confidence(sol, best, [runs[n] for n in train])
@@ -330,7 +319,7 @@ def calibrate_on_runs(run_paths: Sequence[str | os.PathLike[str]], *,
     cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in pooled.items()}
     return CalibrationReport(best, ci, table, train, test, _rms(cat["train"]),
                              _rms(cat["btrain"]), _rms(cat["test"]), _rms(cat["btest"]),
-                             n_eval, bool(sol.status > 0), str(sol.message))
+                             fd.n_evaluations, bool(sol.status > 0), str(sol.message))
 
 
 def _confidence(sol: Any, best: ReplayParameters, runs: Sequence[_Prepared]

@@ -29,7 +29,7 @@ from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, load_task, uniform
 from fosplan.robot import Robot
 from fosplan.testbed import VirtualCell, table_one
-from fosplan.testbed.package import _table_spec
+from fosplan.testbed.catalogue import table_spec
 
 __all__ = [
     "PAPER_TABLE_IV",
@@ -170,9 +170,9 @@ def out_of_range_packages() -> dict[str, PackageSpec]:
     from fosplan.core import GripperSpec
 
     g = GripperSpec.paper_cell()
-    return {"2.2kg-10.25cm": _table_spec("X1", 2.2, 0.1025, g),
-            "1.4kg-12cm": _table_spec("X2", 1.4, 0.12, g),
-            "2.2kg-12cm": _table_spec("X3", 2.2, 0.12, g)}
+    return {"2.2kg-10.25cm": table_spec("X1", 2.2, 0.1025, g),
+            "1.4kg-12cm": table_spec("X2", 1.4, 0.12, g),
+            "2.2kg-12cm": table_spec("X3", 2.2, 0.12, g)}
 
 
 def conservative_study(

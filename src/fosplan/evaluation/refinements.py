@@ -7,12 +7,12 @@ QPs, GOMP-style) from the same observation, then executes every feasible plan
 ``repeats`` times on the virtual cell:
 
 * the package is picked up ``repeats`` times with the pickups of Table V
-  (:func:`fosplan.evaluation.table5._pickups`: same seeds, so the same packings,
+  (:func:`fosplan.evaluation.table5.package_pickups`: same seeds, so the same packings,
   clouds and mass estimates as there);
 * every strategy plans once per package and path, from the first pickup's observation
   (:meth:`PackageState.from_observation`), with the predictor's threshold;
 * the i-th execution of a plan uses the i-th pickup; each strategy's executions draw
-  their own random numbers (``_run`` keyed by path, package and strategy).
+  their own random numbers (``execution_drops`` keyed by path, package and strategy).
 
 Both refinements start from the time-optimal trajectory and return it unrefined when
 it already meets the threshold, so on such plans every strategy gives the same
@@ -35,7 +35,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 import numpy as np
 
 from fosplan.errors import ValidationError
-from fosplan.evaluation.table5 import EVALUATION_PACKAGES, _pickups, _run
+from fosplan.evaluation.table5 import EVALUATION_PACKAGES, execution_drops, package_pickups
 from fosplan.models.predictor import PackageState
 from fosplan.planning import FOSFunction, joint_path, list_tasks, load_task, plan, time_optimal
 from fosplan.robot import Robot
@@ -205,7 +205,7 @@ def compare_refinements(
 
     robot = Robot()
     cell = VirtualCell(robot)
-    picks = {p: _pickups(cell, specs[p], repeats, seed, p) for p in packages}
+    picks = {p: package_pickups(cell, specs[p], repeats, seed, p) for p in packages}
     states = {p: PackageState.from_observation(picks[p][0].observation) for p in packages}
     rows: list[dict[str, Any]] = []
     for task in tasks:
@@ -227,7 +227,7 @@ def compare_refinements(
                 entry = res.to_dict()
                 entry["refined"] = bool(res.refined_with)
                 if res.trajectory is not None:
-                    d = _run(cell, picks[p], [res.trajectory] * repeats, seed,
+                    d = execution_drops(cell, picks[p], [res.trajectory] * repeats, seed,
                              f"refinements:{task}:{p}:{s}")
                     entry.update(drops=int(d.sum()), executions=repeats)
                 else:

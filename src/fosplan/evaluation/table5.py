@@ -36,13 +36,15 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core import Trajectory
+from fosplan.core import PackageSpec, Trajectory
 from fosplan.data.recording import PackageObservation
 from fosplan.errors import ValidationError
+from fosplan.evaluation.trials import seeded_drops, seeded_pickups
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, uniform
 from fosplan.robot import Robot
 from fosplan.testbed import VirtualCell, table_one
+from fosplan.testbed.pickup import Pickup
 
 __all__ = ["EVALUATION_PACKAGES", "PAPER_TABLE_V", "BackgroundPlanning", "table_five"]
 
@@ -56,17 +58,16 @@ PAPER_TABLE_V: Final = {"improvement_percent_mean": 21.92, "improvement_percent_
 FACTORS: Final = tuple(np.round(np.arange(1.0, 0.099, -0.05), 3).tolist())
 
 
-def _pickups(cell: VirtualCell, spec, repeats: int, seed: int, name: str) -> list:
-    root = np.random.SeedSequence([seed, *f"table5:{name}".encode()])
-    return [cell.pickup(spec, np.random.default_rng(s)) for s in root.spawn(repeats)]
+def package_pickups(cell: VirtualCell, spec: PackageSpec, repeats: int, seed: int,
+                    name: str) -> list[Pickup]:
+    """The ``repeats`` pickups Table V plans and executes for package ``name``."""
+    return seeded_pickups(cell, spec, repeats, seed, f"table5:{name}")
 
 
-def _run(cell: VirtualCell, pickups: list, trajs: list[Trajectory], seed: int,
-         key: str) -> np.ndarray:
-    """Drops (bool) of executing trajs[i] with pickups[i]."""
-    root = np.random.SeedSequence([seed, *f"run:{key}".encode()])
-    rngs = [np.random.default_rng(s) for s in root.spawn(len(trajs))]
-    return np.array([e.recording.dropped for e in cell.run_batch(pickups, trajs, rngs)])
+def execution_drops(cell: VirtualCell, pickups: list[Pickup], trajs: list[Trajectory],
+                    seed: int, key: str) -> np.ndarray:
+    """Drops (bool, shape (n,)) of executing ``trajs[i]`` with ``pickups[i]``."""
+    return seeded_drops(cell, pickups, trajs, seed, f"run:{key}")
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ class BackgroundPlanning:
         jobs = []
         for task in tasks:
             for p in packages:
-                picks = _pickups(cell, specs[p], repeats, seed, p)
+                picks = package_pickups(cell, specs[p], repeats, seed, p)
                 jobs.append((task, [picks[r].observation for r in range(n_plans)], strategy))
         self.n_jobs = len(jobs)
         self._tmp = tempfile.TemporaryDirectory(prefix="fosplan-table5-")
@@ -250,7 +251,7 @@ def table_five(
     if unknown:
         raise ValidationError(f"unknown package(s) {unknown}; Table I has {sorted(specs)}")
     tasks = list(tasks or list_tasks())
-    picks = {p: _pickups(cell, specs[p], repeats, seed, p) for p in packages}
+    picks = {p: package_pickups(cell, specs[p], repeats, seed, p) for p in packages}
     n_plans = repeats if plan_per_pickup else 1
 
     # Phase 1: per path, the fast trajectory and the conservative / oracle searches.
@@ -272,7 +273,7 @@ def table_five(
                 break
             scaled[f] = uniform(path, robot.limits, f).trajectory
             pk = [x for p in need for x in picks[p]]
-            d = _run(cell, pk, [scaled[f]] * len(pk), seed, f"{task}:{f}").reshape(
+            d = execution_drops(cell, pk, [scaled[f]] * len(pk), seed, f"{task}:{f}").reshape(
                 len(need), repeats)
             for p, row_d in zip(need, d, strict=True):
                 drops[p][f] = int(row_d.sum())
@@ -348,7 +349,7 @@ def table_five(
                 "planning_time_s": float(np.median([r.planning_time_s for r in results])),
                 "min_fos": min((r.min_fos for r in ok), default=None)}
             if pairs:
-                d = _run(cell, [a for a, _ in pairs], [b for _, b in pairs], seed,
+                d = execution_drops(cell, [a for a, _ in pairs], [b for _, b in pairs], seed,
                          f"{task}:{p}:opt")
                 durations = [r.trajectory.duration for r in ok]
                 row.update(optimized_s=float(np.mean(durations)),

@@ -34,6 +34,7 @@ from scipy import stats
 from fosplan.core import GripperSpec, Trajectory
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.errors import ValidationError
+from fosplan.evaluation.trials import seeded_pickups
 from fosplan.perception import pickup_curvature
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal, uniform
 from fosplan.robot import Robot
@@ -79,9 +80,7 @@ def _pooled(groups: Sequence[tuple[float, float]]) -> float:
 
 
 def _pickups(cell: VirtualCell, name: str, n: int, seed: int, tag: str) -> list:
-    spec = table_one()[name]
-    root = np.random.SeedSequence([seed, *f"testbed-check:{tag}:{name}".encode()])
-    return [cell.pickup(spec, np.random.default_rng(s)) for s in root.spawn(n)]
+    return seeded_pickups(cell, table_one()[name], n, seed, f"testbed-check:{tag}:{name}")
 
 
 def _holds(path, n: int) -> list[Trajectory]:

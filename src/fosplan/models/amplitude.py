@@ -4,32 +4,47 @@ The package swings like a driven pendulum; Model 2 predicts the envelope A(t) of
 dynamic part θ_j - θ_j^s of each edge curvature rather than its phase, so that the
 predicted dynamic curvature is θ̂_j = A + θ_j^s (Sec. IV-B).
 
-Three pieces live here:
+:class:`AmplitudeModel` fits the sparse map A = Ξ Θ(X, U) of Eq. 5-6 with PySINDy's
+libraries and its STLSQ optimizer. This is a *static* regression Θ(X, U) -> A (no
+time derivative is identified), so the optimizer is fitted on the library matrix.
+Its pieces live beside it:
 
-* :func:`amplitude_envelope` measures A from a recording (Hilbert transform [20]);
-* :func:`control_features` and :func:`package_features` build the inputs U and X of
-  Eq. 4 (n waypoints of the TCP motion; mass, initial curvature and edge length);
-* :class:`AmplitudeModel` fits the sparse map A = Ξ Θ(X, U) of Eq. 5-6 with PySINDy's
-  libraries and its STLSQ optimizer. This is a *static* regression Θ(X, U) -> A (no
-  time derivative is identified), so the optimizer is fitted on the library matrix.
+* :mod:`fosplan.models.envelope`: :func:`amplitude_envelope` measures A from a
+  recording (Hilbert transform [20]), the training target;
+* :mod:`fosplan.models.amplitude_inputs`: :func:`control_features` and
+  :func:`package_features` build the inputs U and X of Eq. 4;
+* :mod:`fosplan.models.amplitude_library`: the library Θ of Eq. 5 and the direct
+  evaluation of the terms a fit kept.
+
+They are re-exported here.
 """
 
 from __future__ import annotations
 
 import logging
-import re
 import warnings
 from collections.abc import Sequence
+from typing import Any, Final
 
 import numpy as np
-from scipy import signal
-from scipy.spatial.transform import Rotation
 
-from fosplan.core import TcpMotion
-from fosplan.core._checks import as_array, check_positive
-from fosplan.errors import NotFittedError, ShapeError, ValidationError
+from fosplan.core._checks import check_positive
+from fosplan.errors import ArtifactError, ShapeError, ValidationError
+from fosplan.models.amplitude_inputs import (
+    CONTROL_CHANNELS,
+    N_CONTROL_PER_WAYPOINT,
+    PACKAGE_FEATURE_NAMES,
+    control_feature_names,
+    control_features,
+    input_names,
+    package_features,
+)
+from fosplan.models.amplitude_library import LibrarySpec, compile_active_terms
+from fosplan.models.envelope import amplitude_envelope
+from fosplan.models.estimator import ArtifactFiles, Estimator, artifact_fields, check_fitted
 
 __all__ = [
+    "AMPLITUDE_ARTIFACT_KIND",
     "CONTROL_CHANNELS",
     "N_CONTROL_PER_WAYPOINT",
     "PACKAGE_FEATURE_NAMES",
@@ -42,297 +57,11 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: Per-waypoint channels of U in Eq. 4, in order (α, β, γ: extrinsic xyz Euler angles;
-#: ``d``/``dd``: first/second time derivative; ``gap``: time since the previous waypoint).
-CONTROL_CHANNELS: tuple[str, ...] = (
-    "x", "y", "z", "alpha", "beta", "gamma",
-    "dx", "dy", "dz", "dalpha", "dbeta", "dgamma",
-    "ddx", "ddy", "ddz", "ddalpha", "ddbeta", "ddgamma",
-    "gap",
-)
-#: Values per waypoint in U (19 in Eq. 4).
-N_CONTROL_PER_WAYPOINT: int = len(CONTROL_CHANNELS)
-#: Columns of X in Eq. 4 (per edge j): mass (kg), θ_j(0) (rad), edge length l_j (m).
-PACKAGE_FEATURE_NAMES: tuple[str, ...] = ("m", "theta0", "l")
+#: ``kind`` of a saved :class:`AmplitudeModel` artifact (:mod:`fosplan.data.artifact`).
+AMPLITUDE_ARTIFACT_KIND: Final = "amplitude-model"
 
 
-# --------------------------------------------------------------------------- envelope
-
-
-def _fill_short_gaps(x: np.ndarray, max_gap: int) -> np.ndarray:
-    """Linearly interpolate interior NaN runs of at most ``max_gap`` samples (1-D)."""
-    out = x.copy()
-    bad = ~np.isfinite(out)
-    if not bad.any() or max_gap <= 0:
-        return out
-    edges = np.diff(np.concatenate(([0], bad.astype(np.int8), [0])))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    idx = np.arange(len(out))
-    for s, e in zip(starts, stops, strict=True):
-        if s == 0 or e == len(out) or e - s > max_gap:
-            continue  # leading/trailing NaN (before pickup, after a drop) or a long gap
-        out[s:e] = np.interp(idx[s:e], [s - 1, e], [out[s - 1], out[e]])
-    return out
-
-
-def _valid_spans(x: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open index ranges [start, stop) of the runs of finite samples of ``x``."""
-    ok = np.isfinite(x)
-    edges = np.diff(np.concatenate(([0], ok.astype(np.int8), [0])))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
-
-
-def _envelope_1d(d: np.ndarray, pad: int, discard: int, max_gap: int) -> np.ndarray:
-    out = np.full(d.shape, np.nan)
-    filled = _fill_short_gaps(d, max_gap)
-    for s, e in _valid_spans(filled):
-        if e - s <= 2 * discard + 1:
-            continue  # too short to leave anything after discarding the edges
-        seg = filled[s:e] - filled[s:e].mean()  # residual offset
-        p = min(pad, e - s - 1)  # np.pad "reflect" needs pad < length
-        padded = np.pad(seg, p, mode="reflect")
-        env = np.abs(signal.hilbert(padded))[p : p + (e - s)]
-        if discard:
-            env[:discard] = np.nan
-            env[-discard:] = np.nan
-        out[s:e] = env
-    return out
-
-
-def amplitude_envelope(
-    theta: np.ndarray,
-    theta_static: np.ndarray | float,
-    *,
-    fs_hz: float = 240.0,
-    pad_s: float = 0.5,
-    discard_s: float = 0.1,
-    max_gap_s: float = 0.05,
-) -> np.ndarray:
-    """Amplitude envelope A(t) of the dynamic curvature θ - θ^s (Sec. IV-B, Fig. 6).
-
-    For each column, A = |H(θ - θ^s - mean)| where H is the analytic signal
-    (:func:`scipy.signal.hilbert`). Edge effects are handled as follows:
-
-    1. **Offset.** θ^s is subtracted, then the mean of the residual over each valid
-       span (a Hilbert envelope of a signal with an offset measures the offset).
-    2. **Gaps.** Interior NaN runs of at most ``max_gap_s`` (brief occlusions of a
-       marker) are filled by linear interpolation in time before the transform, and
-       the envelope is reported there. Longer gaps, and NaN at the start or end (no
-       curvature before pickup, every frame from a drop on), split the signal into
-       valid spans that are transformed separately; A is NaN outside them.
-    3. **Padding.** Each span is reflect-padded by ``pad_s`` at both ends (less when the
-       span is shorter) so that the FFT's implicit periodic continuation does not join
-       the two ends (even reflection, numpy ``mode="reflect"``; an odd reflection
-       shifts the padding by twice the end value when the span does not end at a
-       zero crossing).
-    4. **Discard.** The first and last ``discard_s`` of each span are still biased by
-       the ends and are set to NaN; spans no longer than 2 ``discard_s`` are all NaN.
-
-    Accuracy: for a 3 Hz sine decaying with τ = 1.5 s on an offset, A is within 5 % of
-    the initial amplitude from 0.5 s after the start to 0.5 s before the end (the
-    ripple left by the non-zero mean of a decaying oscillation; tested).
-
-    Parameters
-    ----------
-    theta : ndarray, shape (T,) or (T, J)
-        Measured curvature, rad, sampled at ``fs_hz``; NaN where not measured.
-    theta_static : float or ndarray broadcastable to ``theta``
-        Static curvature θ^s, rad (e.g. Model 1's prediction, shape (T, J) or (J,)).
-    fs_hz : float, default 240
-        Sampling rate, Hz.
-    pad_s : float, default 0.5
-        Reflect padding at both ends of each valid span, s (>= 0).
-    discard_s : float, default 0.1
-        Length marked NaN at both ends of each valid span, s (>= 0).
-    max_gap_s : float, default 0.05
-        Longest interior NaN gap that is interpolated, s (>= 0).
-
-    Returns
-    -------
-    ndarray, same shape as ``theta``
-        A(t) >= 0, rad; NaN outside the valid spans and in their discarded ends.
-    """
-    fs = check_positive("fs_hz", fs_hz, unit="Hz")
-    pad = round(check_positive("pad_s", pad_s, unit="s", strict=False) * fs)
-    discard = round(check_positive("discard_s", discard_s, unit="s", strict=False) * fs)
-    max_gap = round(check_positive("max_gap_s", max_gap_s, unit="s", strict=False) * fs)
-    th = np.asarray(theta, dtype=np.float64)
-    if th.ndim not in (1, 2) or th.shape[0] < 1:
-        raise ShapeError.expected("theta", th.shape, "(T,) or (T, J)")
-    if np.isinf(th).any():
-        raise ValidationError("theta holds an infinite curvature (use NaN for a missing one)")
-    ths = np.asarray(theta_static, dtype=np.float64)
-    try:
-        d = th - ths
-    except ValueError:
-        raise ShapeError(f"theta_static of shape {ths.shape} does not broadcast against "
-                         f"theta {th.shape}") from None
-    if d.shape != th.shape:
-        raise ShapeError(f"theta_static of shape {ths.shape} would broadcast theta "
-                         f"{th.shape} to {d.shape}")
-    if not np.isfinite(ths).all():
-        raise ValidationError("theta_static holds NaN or infinity")
-    cols = d[:, None] if d.ndim == 1 else d
-    out = np.column_stack([_envelope_1d(cols[:, j], pad, discard, max_gap)
-                           for j in range(cols.shape[1])])
-    return out[:, 0] if d.ndim == 1 else out
-
-
-# --------------------------------------------------------------------------- features
-
-
-def control_feature_names(n: int) -> list[str]:
-    """Names of the ``19 n`` columns of :func:`control_features`, e.g. ``"dx[0]"``.
-
-    ``[k]`` is the waypoint: 0 the current sample, k the one ``k`` steps earlier.
-    """
-    return [f"{c}[{k}]" for k in range(int(n)) for c in CONTROL_CHANNELS]
-
-
-def control_features(
-    t: np.ndarray, tcp: TcpMotion, *, n: int = 5, step_s: float = 0.02
-) -> np.ndarray:
-    """Control input U of Eq. 4 at every sample: ``n`` waypoints of the TCP motion.
-
-    Waypoint k (k = 0 .. n-1) of sample i is taken at τ_k = t_i - k ``step_s``: k = 0
-    is the current sample and k increases back in time. Column block
-    ``U[:, 19 k : 19 (k + 1)]`` holds, in the order of :data:`CONTROL_CHANNELS`:
-
-    * x, y, z: TCP position, m; α, β, γ: extrinsic xyz Euler angles of the TCP
-      rotation (``Rotation.as_euler("xyz")``), rad, unwrapped over time (continuous
-      through ±π; undefined near gimbal lock |β| = π/2);
-    * their first derivatives: ``tcp.linear_velocity`` (m/s) and the finite
-      differences (:func:`numpy.gradient` on ``t``) of the unwrapped angles (rad/s; Euler
-      angle rates, not the angular velocity ω);
-    * their second derivatives: ``tcp.linear_acceleration`` (m/s^2) and the finite
-      differences of the angle rates (rad/s^2);
-    * gap: τ_k - τ_{k+1}, s, the time since the previous (earlier) waypoint.
-
-    ``step_s`` need not be a multiple of the sample period (0.02 s at 240 Hz is 4.8
-    samples): every channel is linearly interpolated in time at τ_k. Waypoints before
-    the first sample are clamped to it, i.e. the starting condition is duplicated
-    (Sec. VI-B of the paper); τ_{k+1} is clamped likewise, so ``gap`` is 0 for a
-    duplicated waypoint and shorter than ``step_s`` for the first one after.
-
-    Parameters
-    ----------
-    t : ndarray, shape (T,)
-        Sample times, s, strictly increasing.
-    tcp : TcpMotion
-        TCP motion at those samples (T samples).
-    n : int, default 5
-        Number of waypoints (>= 1).
-    step_s : float, default 0.02
-        Spacing of the waypoints, s (> 0).
-
-    Returns
-    -------
-    ndarray, shape (T, 19 n)
-        U, one row per sample; column names from :func:`control_feature_names`.
-    """
-    tt = as_array("t", t, (None,), unit="s")
-    if not isinstance(tcp, TcpMotion):
-        raise ValidationError(f"tcp must be a TcpMotion, got {type(tcp).__name__}")
-    if len(tcp) != tt.shape[0]:
-        raise ShapeError(f"tcp has {len(tcp)} samples but t has {tt.shape[0]}")
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValidationError(f"n = {n!r} waypoints must be an integer >= 1")
-    step = check_positive("step_s", step_s, unit="s")
-    if tt.shape[0] > 1 and (np.diff(tt) <= 0).any():
-        raise ValidationError("t must be strictly increasing")
-    ang = np.unwrap(Rotation.from_matrix(tcp.rotation).as_euler("xyz"), axis=0)
-    if tt.shape[0] > 1:
-        dang = np.gradient(ang, tt, axis=0)
-        ddang = np.gradient(dang, tt, axis=0)
-    else:
-        dang = ddang = np.zeros_like(ang)
-    chans = np.hstack([tcp.position, ang, tcp.linear_velocity, dang,
-                       tcp.linear_acceleration, ddang])  # (T, 18)
-    out = np.empty((tt.shape[0], N_CONTROL_PER_WAYPOINT * int(n)))
-    last = tt.shape[0] - 1
-    for k in range(int(n)):
-        tau = np.maximum(tt - k * step, tt[0])
-        tau_prev = np.maximum(tt - (k + 1) * step, tt[0])
-        # linear interpolation of all 18 channels at tau (np.interp, vectorised)
-        hi = np.clip(np.searchsorted(tt, tau, side="right"), 1, max(last, 1))
-        lo = hi - 1
-        if last == 0:
-            vals = np.repeat(chans[:1], tt.shape[0], axis=0)
-        else:
-            w = ((tau - tt[lo]) / (tt[hi] - tt[lo]))[:, None]
-            vals = chans[lo] * (1.0 - w) + chans[hi] * w
-        c0 = N_CONTROL_PER_WAYPOINT * k
-        out[:, c0:c0 + 18] = vals
-        out[:, c0 + 18] = tau - tau_prev
-    return out
-
-
-def package_features(
-    mass_kg: float | np.ndarray, theta0: np.ndarray, l_j: np.ndarray
-) -> np.ndarray:
-    """Package state X of Eq. 4: ``[m, θ_j(0), l_j]`` for each edge j.
-
-    Parameters
-    ----------
-    mass_kg : float or ndarray
-        Package mass, kg (> 0), e.g. ``observation.mass_estimate_kg``.
-    theta0 : ndarray, shape (J,) or broadcastable
-        Static curvature of each edge at pickup, rad.
-    l_j : ndarray, shape (J,) or broadcastable
-        Edge distance of each edge, m (> 0), e.g. ``spec.edge_distances_m``.
-
-    Returns
-    -------
-    ndarray, shape (..., 3)
-        The broadcast shape of the three inputs, with the columns of
-        :data:`PACKAGE_FEATURE_NAMES` on the last axis.
-    """
-    try:
-        m, th, ll = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
-                                          for v in (mass_kg, theta0, l_j)))
-    except ValueError:
-        raise ShapeError(f"mass_kg {np.shape(mass_kg)}, theta0 {np.shape(theta0)} and l_j "
-                         f"{np.shape(l_j)} do not broadcast together") from None
-    for name, v, unit in (("mass_kg", m, "kg"), ("theta0", th, "rad"), ("l_j", ll, "m")):
-        if not np.isfinite(v).all():
-            raise ValidationError(f"{name} holds NaN or infinity ({unit})")
-    if (m <= 0).any():
-        raise ValidationError(f"mass_kg = {float(m.min()):g} kg must be > 0 kg")
-    if (ll <= 0).any():
-        raise ValidationError(f"l_j = {float(ll.min()):g} m must be > 0 m")
-    return np.stack([m, th, ll], axis=-1)
-
-
-# --------------------------------------------------------------------------- model
-
-
-def _input_names(prefix: str, width: int) -> list[str]:
-    if prefix == "x" and width == len(PACKAGE_FEATURE_NAMES):
-        return list(PACKAGE_FEATURE_NAMES)
-    if prefix == "u" and width > 0 and width % N_CONTROL_PER_WAYPOINT == 0:
-        return control_feature_names(width // N_CONTROL_PER_WAYPOINT)
-    return [f"{prefix}{i}" for i in range(width)]
-
-
-class _Chain:
-    """Θ = PolynomialLibrary(W) of W = base(Z): Eq. 5 literally (two PySINDy libraries)."""
-
-    def __init__(self, base, poly) -> None:
-        self.base, self.poly = base, poly
-
-    def fit(self, z: np.ndarray) -> _Chain:
-        self.base.fit(z)
-        self.poly.fit(np.asarray(self.base.transform(z)))
-        return self
-
-    def get_feature_names(self, names: list[str] | None = None) -> list[str]:
-        return self.poly.get_feature_names(self.base.get_feature_names(names))
-
-    def transform(self, z: np.ndarray) -> np.ndarray:
-        return np.asarray(self.poly.transform(np.asarray(self.base.transform(z))))
-
-
-class AmplitudeModel:
+class AmplitudeModel(Estimator, ArtifactFiles):
     """Model 2: sparse regression A = Ξ Θ(X, U) (Eq. 5-6), with PySINDy.
 
     Library (Eq. 5)
@@ -357,7 +86,7 @@ class AmplitudeModel:
         acceleration whatever its sign. U⊗U across waypoints is left out. With n = 5
         this is about 850 terms.
 
-        Regression (Eq. 6)
+    Regression (Eq. 6)
     ------------------
     Each column of Θ is scaled to unit root-mean-square on the training rows before
     ``ps.STLSQ(threshold, alpha)`` is fitted on (Θ, A), so that λ compares terms of
@@ -432,6 +161,14 @@ class AmplitudeModel:
         Per-column range of [X, U] over the finite training rows: :meth:`predict_clipped`
         clamps its inputs to this box before evaluating the library.
     """
+
+    _artifact_kind = AMPLITUDE_ARTIFACT_KIND
+    _fitted_attribute = "coef_"
+    _fit_advice = "call fit(X, U, A) first"
+    # Constructor parameters stored in an artifact (random_state only seeds fit).
+    _ARTIFACT_PARAMS: Final = ("threshold", "thresholds", "selection_tolerance", "alpha",
+                               "library", "degree", "fourier_frequencies", "include_cos",
+                               "max_samples", "max_library_mb", "validation_fraction")
 
     def __init__(
         self,
@@ -513,120 +250,32 @@ class AmplitudeModel:
 
     # -- library ------------------------------------------------------------------
 
-    def _library(self, n_x: int, n_u: int):
-        """The (unfitted) PySINDy library over Z = [X, U] for this configuration."""
-        import pysindy as ps
-
-        k = int(self.fourier_frequencies)
-        cos = bool(self.include_cos)
-        if self.library == "eq5":
-            base = ps.IdentityLibrary()
-            if k > 0:
-                base = base + ps.FourierLibrary(n_frequencies=k, include_cos=cos)
-            return _Chain(base, ps.PolynomialLibrary(degree=int(self.degree), include_bias=True))
-        xs = list(range(n_x))
-        us = list(range(n_x, n_x + n_u))
-        # Current-waypoint rates and accelerations: columns 6..17 of the first block.
-        now = [n_x + c for c in range(6, 18)] if n_u >= 18 else us
-        libs = [ps.PolynomialLibrary(degree=2, include_bias=True),   # 1, X, X⊗X
-                ps.IdentityLibrary(),                                # U
-                ps.IdentityLibrary()]                                # X (tensor factor only)
-        inputs = [xs, us, xs]
-        exclude = [2]
-        tensors = [[0, 1, 1]]                                        # X⊗U
-        if k > 0:
-            libs += [ps.FourierLibrary(n_frequencies=k, include_cos=cos),  # sin U
-                     ps.FourierLibrary(n_frequencies=k, include_cos=cos)]  # sin X
-            inputs += [us, xs]
-            tensors = [[0, 1, 1, 0, 0], [0, 0, 1, 1, 0]]             # X⊗U, X⊗sin U
-        if int(self.degree) == 2:
-            libs.append(ps.PolynomialLibrary(degree=2, include_bias=False))  # u_now⊗u_now
-            inputs.append(now)
-            tensors = [[*row, 0] for row in tensors]
-        return ps.GeneralizedLibrary(libs, tensor_array=tensors, inputs_per_library=inputs,
-                                     exclude_libraries=exclude)
-
-    def _build_library(self, z: np.ndarray, names: list[str]):
-        lib = self._library(self.n_features_x_, z.shape[1] - self.n_features_x_)
-        lib.fit(z[:1])
-        all_names = list(lib.get_feature_names(names))
-        # GeneralizedLibrary repeats a term that two sub-libraries both produce (the
-        # linear u_now terms); keep the first copy of each name.
-        seen: set[str] = set()
-        cols = []
-        for i, nm in enumerate(all_names):
-            if nm not in seen:
-                seen.add(nm)
-                cols.append(i)
-        return lib, np.asarray(cols), [all_names[i] for i in cols]
+    def _library_spec(self) -> LibrarySpec:
+        return LibrarySpec(self.library, self.degree, self.fourier_frequencies,
+                           self.include_cos)
 
     def _theta(self, z: np.ndarray) -> np.ndarray:
+        """The library matrix Θ(z), shape (N, n_terms), of rows z = [X, U]."""
         return np.asarray(self._lib_.transform(z))[:, self._cols_]
-
-    def _n_terms(self, n_x: int, n_u: int) -> int:
-        lib = self._library(n_x, n_u)
-        lib.fit(np.zeros((1, n_x + n_u)))
-        return len(set(lib.get_feature_names()))
 
     def _compile_active(self, names: list[str], z_check: np.ndarray) -> None:
         """Evaluate the active terms directly from Z, checked against the library.
 
-        Each PySINDy term name is a product of factors ``v``, ``v^p``, ``sin(k v)`` or
-        ``cos(k v)`` of the named inputs. :meth:`predict` evaluates only the active
-        terms: the distinct factors they use are computed once (a few dozen columns
-        instead of the whole library) and every term is a product of a few of them.
-        The compiled terms are compared with the library's own columns on
-        ``z_check``; a mismatch (an unknown name pattern) falls back to the full
-        library transform.
+        :meth:`predict` evaluates only the active terms
+        (:func:`~fosplan.models.amplitude_library.compile_active_terms`). The compiled
+        terms are compared with the library's own columns on ``z_check``; a mismatch
+        (an unknown name pattern) falls back to the full library transform.
         """
-        index = {n: i for i, n in enumerate(names)}
-        pat = re.compile(r"(sin|cos)\((\d+) ([^\s()]+)\)|([^\s^]+)(?:\^(\d+))?")
-        factors: list[tuple[int, str, int]] = []      # (input, "id" | "sin" | "cos", k)
-        slot = {}
-        terms: list[list[int]] = []
-        ok = True
-        for nm in self.active_terms_:
-            cols: list[int] = []
-            for m in ([] if nm == "1" else pat.finditer(nm)):
-                var = m.group(3) if m.group(1) else m.group(4)
-                if var not in index:
-                    ok = False
-                    break
-                key = ((index[var], m.group(1), int(m.group(2))) if m.group(1)
-                       else (index[var], "id", 1))
-                if key not in slot:
-                    slot[key] = len(factors) + 1   # column 0 is the constant 1
-                    factors.append(key)
-                cols.extend([slot[key]] * (1 if m.group(1) else int(m.group(5) or 1)))
-            terms.append(cols)
-        self._active_idx_ = np.flatnonzero(self.coef_)
-        width = max((len(c) for c in terms), default=0)
-        self._active_factor_specs_ = factors
-        self._active_factors_ = np.array([c + [0] * (width - len(c)) for c in terms],
-                                         dtype=np.int64).reshape(len(terms), width)
-        self._active_coef_ = np.asarray(self.coef_)[self._active_idx_]
-        self._active_compiled_ = ok
+        terms = compile_active_terms(self.active_terms_, names, self.coef_)
+        ok = terms.parsed
         if ok and z_check.size:
-            fast = self._active_theta(z_check)
-            full = self._theta(z_check)[:, self._active_idx_]
+            fast = terms.matrix(z_check)
+            full = self._theta(z_check)[:, terms.index]
             ok = np.allclose(fast, full, rtol=1e-12, atol=1e-12)
         if not ok:
             logger.warning("Model 2: active terms could not be compiled; predict uses the "
                            "full library")
-        self._active_compiled_ = ok
-
-    def _active_theta(self, z: np.ndarray) -> np.ndarray:
-        f = np.empty((z.shape[0], len(self._active_factor_specs_) + 1))
-        f[:, 0] = 1.0
-        for c, (i, fn, k) in enumerate(self._active_factor_specs_, start=1):
-            v = z[:, i]
-            f[:, c] = v if fn == "id" else (np.sin(k * v) if fn == "sin" else np.cos(k * v))
-        if self._active_factors_.shape[1] == 0:
-            return np.ones((z.shape[0], self._active_factors_.shape[0]))
-        out = f[:, self._active_factors_[:, 0]]
-        for s in range(1, self._active_factors_.shape[1]):
-            out *= f[:, self._active_factors_[:, s]]
-        return out
+        self._active_ = terms if ok else None
 
     def _stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float) -> np.ndarray:
         import pysindy as ps
@@ -702,7 +351,8 @@ class AmplitudeModel:
             logger.info("Model 2: subsampling %d of %d rows (max_samples)", idx.size, a.size)
             z, a = z[idx], a[idx]
             g = g[idx] if g is not None else None
-        n_terms = self._n_terms(xa.shape[1], ua.shape[1])
+        spec = self._library_spec()
+        n_terms = spec.n_terms(xa.shape[1], ua.shape[1])
         mb = z.shape[0] * n_terms * 8 / 2**20
         if mb > self.max_library_mb:
             raise ValidationError(
@@ -712,9 +362,9 @@ class AmplitudeModel:
         min_rows = 2 if self.threshold is not None else 4
         if a.size < min_rows:
             raise ValidationError(f"{a.size} finite row(s) of A; fit needs at least {min_rows}")
-        names = _input_names("x", xa.shape[1]) + _input_names("u", ua.shape[1])
+        names = input_names("x", xa.shape[1]) + input_names("u", ua.shape[1])
         self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
-        self._lib_, self._cols_, self.feature_names_ = self._build_library(z, names)
+        self._lib_, self._cols_, self.feature_names_ = spec.build(z, xa.shape[1], names)
         theta = self._theta(z)
 
         self.validation_mse_ = None
@@ -766,18 +416,14 @@ class AmplitudeModel:
 
     # -- persistence ----------------------------------------------------------------
 
-    _INIT = ("threshold", "thresholds", "selection_tolerance", "alpha", "library", "degree",
-             "fourier_frequencies", "include_cos", "max_samples", "max_library_mb",
-             "validation_fraction")
-
-    def to_artifact(self) -> tuple[dict, dict[str, np.ndarray]]:
+    def to_artifact(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """JSON parameters and arrays from which :meth:`from_artifact` rebuilds the model.
 
         The library is not stored: it is rebuilt from the constructor parameters and
         the input count, and its term names must match the stored ones.
         """
-        self._check_fitted()
-        init = {k: getattr(self, k) for k in self._INIT}
+        check_fitted(self)
+        init = {k: getattr(self, k) for k in self._ARTIFACT_PARAMS}
         init["thresholds"] = [float(v) for v in init["thresholds"]]
         params = {"model": "AmplitudeModel", "init": init,
                   "n_features_x": self.n_features_x_, "n_features_u": self.n_features_u_,
@@ -792,7 +438,8 @@ class AmplitudeModel:
                         "input_max": np.asarray(self.input_max_, dtype=np.float64)}
 
     @classmethod
-    def from_artifact(cls, params: dict, arrays: dict[str, np.ndarray]) -> AmplitudeModel:
+    def from_artifact(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]
+                      ) -> AmplitudeModel:
         """Rebuild a fitted model from :meth:`to_artifact` output (identical predictions).
 
         Raises
@@ -800,13 +447,8 @@ class AmplitudeModel:
         ArtifactError
             When a field is missing or the rebuilt library differs from the stored one.
         """
-        from fosplan.errors import ArtifactError
-
         where = "<AmplitudeModel artifact>"
-        try:
-            if params.get("model") != "AmplitudeModel":
-                raise ArtifactError(where, f"params describe {params.get('model')!r}, not an "
-                                    "'AmplitudeModel'")
+        with artifact_fields(where, params, "AmplitudeModel"):
             model = cls(**dict(params["init"]))
             model._validate_params()
             n_x, n_u = int(params["n_features_x"]), int(params["n_features_u"])
@@ -815,8 +457,6 @@ class AmplitudeModel:
             cols = np.asarray(arrays["cols"], dtype=np.int64)
             box = (np.asarray(arrays["input_min"], dtype=np.float64),
                    np.asarray(arrays["input_max"], dtype=np.float64))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ArtifactError(where, f"malformed AmplitudeModel params: {exc!r}") from None
         if coef.shape != (len(names),) or not np.isfinite(coef).all():
             raise ArtifactError(where, f"coef has shape {coef.shape}, expected ({len(names)},) "
                                 "finite values")
@@ -826,9 +466,9 @@ class AmplitudeModel:
                                 f"shape ({n_x + n_u},)")
         model.input_min_, model.input_max_ = box
         model.n_features_x_, model.n_features_u_ = n_x, n_u
-        inputs = _input_names("x", n_x) + _input_names("u", n_u)
-        model._lib_, model._cols_, rebuilt = model._build_library(np.zeros((1, n_x + n_u)),
-                                                                   inputs)
+        inputs = input_names("x", n_x) + input_names("u", n_u)
+        model._lib_, model._cols_, rebuilt = model._library_spec().build(
+            np.zeros((1, n_x + n_u)), n_x, inputs)
         if rebuilt != names or not np.array_equal(model._cols_, cols):
             raise ArtifactError(where, "the library rebuilt from the stored parameters differs "
                                 "from the stored term names (another PySINDy version?)")
@@ -858,13 +498,9 @@ class AmplitudeModel:
         k = min(labels.size - 1, max(1, round(self.validation_fraction * labels.size)))
         return np.isin(g, rng.choice(labels, size=k, replace=False))
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "coef_"):
-            raise NotFittedError("AmplitudeModel is not fitted yet; call fit(X, U, A) first")
-
     def get_feature_names(self) -> list[str]:
         """Names of the library terms Θ, in the order of ``coef_``."""
-        self._check_fitted()
+        check_fitted(self)
         return list(self.feature_names_)
 
     def predict(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -882,12 +518,12 @@ class AmplitudeModel:
         ndarray, shape (N,)
             Predicted envelope, rad (not clipped at 0).
         """
-        self._check_fitted()
+        check_fitted(self)
         xa, ua = self._check_inputs(X, U, self.n_features_x_, self.n_features_u_)
         z = np.hstack([xa, ua])
-        if not self._active_compiled_:
+        if self._active_ is None:
             return self._theta(z) @ self.coef_
-        return self._active_theta(z) @ self._active_coef_
+        return self._active_.matrix(z) @ self._active_.coef
 
     def predict_clipped(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """:meth:`predict` kept to the training domain: the envelope, rad, shape (N,).
@@ -900,7 +536,7 @@ class AmplitudeModel:
         an envelope is >= 0 by definition and the largest one measured is the most the
         data support. Inside the box this equals ``clip(predict(X, U), 0, max)``.
         """
-        self._check_fitted()
+        check_fitted(self)
         xa, ua = self._check_inputs(X, U, self.n_features_x_, self.n_features_u_)
         z = np.clip(np.hstack([xa, ua]), self.input_min_, self.input_max_)
         n_x = self.n_features_x_

@@ -31,9 +31,17 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core._checks import as_array, check_finite, check_positive, readonly
-from fosplan.errors import ArtifactError, NotFittedError, ShapeError, ValidationError
+from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
-from fosplan.models.estimator import ArtifactFiles, EstimatorParams
+from fosplan.models.estimator import (
+    ArtifactFiles,
+    Estimator,
+    artifact_fields,
+    artifact_float_arrays,
+    check_artifact_params,
+    check_fitted,
+    json_params,
+)
 
 __all__ = [
     "FOS_ARTIFACT_KIND",
@@ -69,9 +77,6 @@ _JITTER: Final = 1e-10
 _CHUNK: Final = 64
 # Elements of one kernel block in the std path (16 MiB of float64).
 _STD_BLOCK: Final = 2**21
-_INIT_PARAMS: Final = ("constant_value", "length_scale", "rq_alpha", "noise_level",
-                       "optimize", "n_restarts_optimizer", "max_train", "max_optimize",
-                       "random_state")
 
 
 def int_seed(random_state: int | np.random.Generator | None, rng: np.random.Generator) -> int:
@@ -93,7 +98,7 @@ def check_features(name: str, x: object) -> np.ndarray:
     return a
 
 
-class FOSModel(EstimatorParams, ArtifactFiles):
+class FOSModel(Estimator, ArtifactFiles):
     """Model 3: Gaussian process regression of the FOS on x = [θ, A, L_l, L_a] (Eq. 10-11).
 
     The kernel is ``C · RQ + White`` on inputs standardized with the training mean
@@ -158,8 +163,10 @@ class FOSModel(EstimatorParams, ArtifactFiles):
     n_train_ : int
     """
 
-    _param_names = _INIT_PARAMS
     _artifact_kind = FOS_ARTIFACT_KIND
+    _fitted_attribute = "alpha_"
+    _fit_advice = ("call fit(x, y) or FOSModel.from_artifact first (an unfitted GP would "
+                   "silently predict its prior)")
 
     def __init__(
         self,
@@ -324,13 +331,6 @@ class FOSModel(EstimatorParams, ArtifactFiles):
         self._weights = constant * np.asarray(alpha)  # (n,)
         self._L_inv: np.ndarray | None = None
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "alpha_"):
-            raise NotFittedError(
-                "FOSModel is not fitted yet; call fit(x, y) or FOSModel.from_artifact first "
-                "(an unfitted GP would silently predict its prior)"
-            )
-
     def _kernel_block(self, z: np.ndarray) -> np.ndarray:
         """RQ part of k(z, X_train) / c for standardized queries z (m, 4), shape (m, n)."""
         d = z @ self._cross
@@ -363,7 +363,7 @@ class FOSModel(EstimatorParams, ArtifactFiles):
         std : ndarray, shape (...)
             Only when ``return_std``: posterior standard deviation, FOS units.
         """
-        self._check_fitted()
+        check_fitted(self)
         xa = check_features("x", x)
         lead = xa.shape[:-1]
         flat = xa.reshape(-1, N_FEATURES)
@@ -431,15 +431,14 @@ class FOSModel(EstimatorParams, ArtifactFiles):
             ``x_mean``, ``x_scale`` (4,), ``X_train`` (n, 4), ``y_train``, ``alpha``
             (n,) and ``L`` (n, n).
         """
-        self._check_fitted()
+        check_fitted(self)
         init = self.get_params()
         rs = init["random_state"]
         init["random_state"] = int(rs) if isinstance(rs, (int, np.integer)) else None
         params = {
             "model": "FOSModel",
             "features": list(FEATURE_NAMES),
-            "init": {k: (v if not isinstance(v, np.generic) else v.item())
-                     for k, v in init.items()},
+            "init": json_params(init),
             "kernel": {"constant_value": self.constant_value_,
                        "length_scale": self.length_scale_,
                        "rq_alpha": self.rq_alpha_, "noise_level": self.noise_level_},
@@ -454,45 +453,27 @@ class FOSModel(EstimatorParams, ArtifactFiles):
     @classmethod
     def from_artifact(cls, params: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
                       ) -> FOSModel:
-        """Rebuild a fitted model from :meth:`to_artifact` output; predictions are identical.
+        """Rebuild a fitted GP from :meth:`to_artifact` output; predictions are identical.
 
         Raises
         ------
         ArtifactError
-            When a parameter or array is missing or inconsistent.
+            When the parameters describe another model or other features, a field or
+            array is missing or malformed, an array has another shape than ``n_train``
+            implies, or a kernel hyperparameter is not finite and > 0.
         """
         where = "<FOSModel artifact>"
-        try:
-            if params.get("model") != "FOSModel":
-                raise ArtifactError(where, f"params describe {params.get('model')!r}, "
-                                    "not a 'FOSModel'")
-            if list(params.get("features", [])) != list(FEATURE_NAMES):
-                raise ArtifactError(where, f"features {params.get('features')!r} differ from "
-                                    f"{list(FEATURE_NAMES)}")
+        with artifact_fields(where, params, "FOSModel", FEATURE_NAMES):
             kern = params["kernel"]
             hyper = {k: float(kern[k]) for k in ("constant_value", "length_scale",
                                                  "rq_alpha", "noise_level")}
             init = dict(params["init"])
             lml = float(params["log_marginal_likelihood"])
             n = int(params["n_train"])
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise ArtifactError(where, f"malformed FOSModel params: {exc!r}") from None
-        unknown = sorted(set(init) - set(_INIT_PARAMS))
-        if unknown:
-            raise ArtifactError(where, f"unknown FOSModel parameters {unknown}")
-        want = {"x_mean": (N_FEATURES,), "x_scale": (N_FEATURES,), "X_train": (n, N_FEATURES),
-                "y_train": (n,), "alpha": (n,), "L": (n, n)}
-        got: dict[str, np.ndarray] = {}
-        for name, shape in want.items():
-            if name not in arrays:
-                raise ArtifactError(where, f"lacks array {name!r}")
-            a = np.asarray(arrays[name])
-            if a.shape != shape or a.dtype != np.float64:
-                raise ArtifactError(where, f"array {name!r} has shape {a.shape} and dtype "
-                                    f"{a.dtype}, expected {shape} float64")
-            if not np.isfinite(a).all():
-                raise ArtifactError(where, f"array {name!r} holds NaN or infinity")
-            got[name] = a
+        check_artifact_params(where, "FOSModel", init, cls._get_param_names())
+        got = artifact_float_arrays(where, arrays, {
+            "x_mean": (N_FEATURES,), "x_scale": (N_FEATURES,), "X_train": (n, N_FEATURES),
+            "y_train": (n,), "alpha": (n,), "L": (n, n)})
         if any(not (math.isfinite(v) and v > 0) for v in hyper.values()):
             raise ArtifactError(where, f"kernel hyperparameters {hyper} must be finite and > 0")
         model = cls(**init)

@@ -26,7 +26,6 @@ raises :class:`~fosplan.errors.ArtifactError`.
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +41,7 @@ from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel, control_features, package_features
 from fosplan.models.critical import waypoint_features
+from fosplan.models.estimator import ArtifactFiles
 from fosplan.models.fos import FOSModel
 from fosplan.models.loads import package_loads
 from fosplan.models.margin import MarginModel
@@ -258,7 +258,7 @@ def motion_features(
 
 
 @dataclass(eq=False)
-class FOSPredictor:
+class FOSPredictor(ArtifactFiles):
     """Curvature → Model 1 → Model 2 → loads → Model 3 for one robot cell.
 
     Parameters
@@ -303,6 +303,8 @@ class FOSPredictor:
     margin_offset: float = 0.0
     margin_threshold: float = 1.0
     fos_model: str = "paper"
+
+    _artifact_kind = PREDICTOR_ARTIFACT_KIND
 
     def __post_init__(self) -> None:
         check_positive("threshold", self.threshold, unit="(FOS)")
@@ -434,13 +436,20 @@ class FOSPredictor:
 
     # -- persistence ------------------------------------------------------------
 
-    def save(self, directory: str | os.PathLike[str], *, overwrite: bool = False) -> None:
-        """Write the predictor as a versioned artifact folder (``model.json`` + NPZ)."""
-        from fosplan.data.artifact import write_artifact
+    def to_artifact(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Parameters and arrays of the artifact that ``save`` writes.
 
+        Returns
+        -------
+        params : dict
+            Options, report and each model's parameters (``model1``-``model3``, ``margin``).
+        arrays : dict of str to ndarray
+            Each model's arrays, prefixed ``m2_``, ``m3_`` and ``m4_`` (margin model).
+        """
+        p1, _ = self.static.to_artifact()
         p2, a2 = self.amplitude.to_artifact()
         p3, a3 = self.fos.to_artifact()
-        params = {"fosplan_version": __version__, "model1": self.static.to_dict(),
+        params = {"fosplan_version": __version__, "model1": p1,
                   "model2": p2, "model3": p3, "threshold": self.threshold,
                   "conservative_z": self.conservative_z, "n_waypoints": int(self.n_waypoints),
                   "step_s": self.step_s, "report": self.report, "fos_model": self.fos_model}
@@ -450,7 +459,7 @@ class FOSPredictor:
             params["margin"] = {"model": p4, "offset": self.margin_offset,
                                 "threshold": self.margin_threshold}
             arrays |= {f"m4_{k}": v for k, v in a4.items()}
-        write_artifact(directory, PREDICTOR_ARTIFACT_KIND, params, arrays, overwrite=overwrite)
+        return params, arrays
 
     @classmethod
     def default(cls) -> FOSPredictor:
@@ -467,17 +476,15 @@ class FOSPredictor:
         return cls.load(path)
 
     @classmethod
-    def load(cls, directory: str | os.PathLike[str]) -> FOSPredictor:
-        """Read a predictor written by :meth:`save`.
+    def from_artifact(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]
+                      ) -> FOSPredictor:
+        """Rebuild a predictor from :meth:`to_artifact` output (what ``load`` reads).
 
         Raises
         ------
         ArtifactError
-            Missing files, another format version, altered arrays, malformed fields.
+            Malformed fields, or a model's own artifact error.
         """
-        from fosplan.data.artifact import read_artifact
-
-        params, arrays = read_artifact(directory, PREDICTOR_ARTIFACT_KIND)
         try:
             a2 = {k[3:]: v for k, v in arrays.items() if k.startswith("m2_")}
             a3 = {k[3:]: v for k, v in arrays.items() if k.startswith("m3_")}
@@ -487,7 +494,7 @@ class FOSPredictor:
                 margin = MarginModel.from_artifact(params["margin"]["model"], a4)
                 offset = float(params["margin"]["offset"])
                 mthr = float(params["margin"]["threshold"])
-            return cls(StaticCurvatureModel.from_dict(params["model1"]),
+            return cls(StaticCurvatureModel.from_artifact(params["model1"], {}),
                        AmplitudeModel.from_artifact(params["model2"], a2),
                        FOSModel.from_artifact(params["model3"], a3),
                        threshold=float(params["threshold"]),
@@ -497,10 +504,11 @@ class FOSPredictor:
                        report=dict(params.get("report") or {}), margin=margin,
                        margin_offset=offset, margin_threshold=mthr,
                        fos_model=str(params.get("fos_model", "paper")))
-        except ArtifactError as exc:
-            raise ArtifactError(directory, exc.problem) from None
+        except ArtifactError:
+            raise
         except (KeyError, TypeError, ValueError) as exc:
-            raise ArtifactError(directory, f"malformed predictor parameters: {exc!r}") from None
+            raise ArtifactError("<FOSPredictor artifact>",
+                                f"malformed predictor parameters: {exc!r}") from None
 
     def with_options(self, *, threshold: float | None = None,
                      conservative_z: float | str | None = "keep",

@@ -27,20 +27,25 @@ here).
 from __future__ import annotations
 
 import logging
+from typing import Any, Final
 
 import numpy as np
 from scipy import stats
 
 from fosplan.core._checks import as_array
 from fosplan.core.geometry import edge_tilt
-from fosplan.errors import NotFittedError, ShapeError, ValidationError
+from fosplan.errors import ArtifactError, ShapeError, ValidationError
+from fosplan.models.estimator import ArtifactFiles, Estimator, check_fitted
 
-__all__ = ["StaticCurvatureModel", "edge_tilt"]
+__all__ = ["STATIC_ARTIFACT_KIND", "StaticCurvatureModel", "edge_tilt"]
 
 logger = logging.getLogger(__name__)
 
+#: ``kind`` of a saved :class:`StaticCurvatureModel` artifact (:mod:`fosplan.data.artifact`).
+STATIC_ARTIFACT_KIND: Final = "static-curvature-model"
 
-class StaticCurvatureModel:
+
+class StaticCurvatureModel(Estimator, ArtifactFiles):
     """Model 1: θ^s(t) = θ^s(0) + κ · Δα(t), fitted by least squares through the origin.
 
     Parameters
@@ -63,7 +68,14 @@ class StaticCurvatureModel:
     rmse_ : float
         Root-mean-square residual on the training samples, rad.
     n_samples_ : int
+        Training samples.
+    n_groups_ : int or None
+        Runs in ``groups`` (None when ``fit`` had no groups).
     """
+
+    _artifact_kind = STATIC_ARTIFACT_KIND
+    _fitted_attribute = "kappa_"
+    _fit_advice = "call fit(theta0, tilt, theta) first"
 
     def __init__(
         self,
@@ -151,12 +163,6 @@ class StaticCurvatureModel:
                     k, *self.kappa_ci_, self.rmse_, n)
         return self
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "kappa_"):
-            raise NotFittedError(
-                "StaticCurvatureModel is not fitted yet; call fit(theta0, tilt, theta) first"
-            )
-
     def predict(self, theta0: np.ndarray, tilt: np.ndarray) -> np.ndarray:
         """θ^s = θ^s(0) + κ · Δα (Eq. 3).
 
@@ -172,7 +178,7 @@ class StaticCurvatureModel:
         ndarray, same shape as ``tilt``
             Predicted static curvature, rad.
         """
-        self._check_fitted()
+        check_fitted(self)
         a = np.asarray(tilt, dtype=np.float64)
         th0 = np.asarray(theta0, dtype=np.float64)
         try:
@@ -190,17 +196,28 @@ class StaticCurvatureModel:
         pred = self.predict(theta0, tilt)
         return float(np.sqrt(np.mean((pred - np.asarray(theta, dtype=np.float64)) ** 2)))
 
-    def to_dict(self) -> dict:
-        """Fitted parameters as JSON-ready numbers."""
-        self._check_fitted()
+    def to_dict(self) -> dict[str, Any]:
+        """Fitted parameters as JSON-ready numbers.
+
+        Returns
+        -------
+        dict
+            ``kappa`` (rad/rad), ``kappa_ci`` (two values, rad/rad), ``rmse_rad`` (rad),
+            ``n_samples`` and ``confidence``.
+        """
+        check_fitted(self)
         return {"kappa": self.kappa_, "kappa_ci": list(self.kappa_ci_), "rmse_rad": self.rmse_,
                 "n_samples": self.n_samples_, "confidence": self.confidence}
 
     @classmethod
-    def from_dict(cls, d: dict) -> StaticCurvatureModel:
-        """Rebuild a fitted model from :meth:`to_dict` output."""
-        from fosplan.errors import ArtifactError
+    def from_dict(cls, d: dict[str, Any]) -> StaticCurvatureModel:
+        """Rebuild a fitted model from :meth:`to_dict` output (identical predictions).
 
+        Raises
+        ------
+        ArtifactError
+            When a field is missing or malformed, or κ is not finite.
+        """
         try:
             model = cls(confidence=float(d["confidence"]))
             model.kappa_ = float(d["kappa"])
@@ -214,3 +231,27 @@ class StaticCurvatureModel:
             raise ArtifactError("<StaticCurvatureModel artifact>", "kappa is not finite")
         return model
 
+
+    def to_artifact(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Artifact parameters (:meth:`to_dict`) and arrays (none) of the fitted model.
+
+        Returns
+        -------
+        params : dict
+            :meth:`to_dict`.
+        arrays : dict
+            Empty: Model 1 is a handful of numbers.
+        """
+        return self.to_dict(), {}
+
+    @classmethod
+    def from_artifact(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]
+                      ) -> StaticCurvatureModel:
+        """Rebuild a fitted model from :meth:`to_artifact` output (identical predictions).
+
+        Raises
+        ------
+        ArtifactError
+            As :meth:`from_dict`.
+        """
+        return cls.from_dict(params)

@@ -26,7 +26,7 @@ from fosplan.core._checks import as_array, readonly
 from fosplan.core.constants import N_EDGES
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["DEFAULT_HALF_WIDTH", "N_EDGES", "GraspFrame", "StripGeometry"]
+__all__ = ["DEFAULT_HALF_WIDTH", "N_EDGES", "GraspFrame", "StripGeometry", "as_grasp_frame"]
 
 logger = logging.getLogger(__name__)
 
@@ -133,6 +133,35 @@ class GraspFrame:
             ``rotation.T @ (p - center)`` for every row ``p``, m.
         """
         return (np.asarray(points, dtype=np.float64) - self.center) @ self.rotation
+
+
+def as_grasp_frame(field: str, grasp: object) -> GraspFrame:
+    """A grasp frame, given as itself or as its homogeneous pose.
+
+    Parameters
+    ----------
+    field : str
+        Name of the argument in the error message.
+    grasp : GraspFrame or array_like, shape (4, 4)
+        The frame, or ``[[R, u], [0, 0, 0, 1]]`` (see :meth:`GraspFrame.from_pose`).
+
+    Returns
+    -------
+    GraspFrame
+
+    Raises
+    ------
+    ShapeError
+        If ``grasp`` is neither a frame nor (4, 4).
+    ValidationError
+        If the pose is not a proper rigid transform.
+    """
+    if isinstance(grasp, GraspFrame):
+        return grasp
+    a = np.asarray(grasp, dtype=np.float64)
+    if a.shape == (4, 4):
+        return GraspFrame.from_pose(a)
+    raise ShapeError.expected(field, a.shape, "a GraspFrame or a (4, 4) pose")
 
 
 def _per_edge(name: str, value: object) -> np.ndarray:

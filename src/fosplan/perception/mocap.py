@@ -18,8 +18,8 @@ from fosplan.core._checks import as_array, readonly
 from fosplan.core.geometry import edge_tilt
 from fosplan.data.mocap import MocapRun
 from fosplan.errors import ValidationError
-from fosplan.perception.curvature import RobustStripEstimator
 from fosplan.perception.grasp import N_EDGES, GraspFrame, StripGeometry
+from fosplan.perception.strip import RobustStripEstimator
 from fosplan.perception.surface import SurfaceFitEstimator
 
 __all__ = [

@@ -14,12 +14,9 @@ import numpy as np
 
 from fosplan.core import GripperSpec, PackageSpec
 from fosplan.errors import ValidationError
-from fosplan.perception.curvature import (
-    CurvatureEstimate,
-    EdgeCurvature,
-    RobustStripEstimator,
-)
 from fosplan.perception.grasp import DEFAULT_HALF_WIDTH, GraspFrame, StripGeometry
+from fosplan.perception.results import CurvatureEstimate, EdgeCurvature
+from fosplan.perception.strip import RobustStripEstimator
 
 __all__ = ["TCP_TO_GRASP", "pickup_curvature"]
 

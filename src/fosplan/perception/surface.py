@@ -14,27 +14,40 @@ quadratic sampled uniformly on ``[d_c, d_f]`` has the slope of its tangent at th
 midpoint: ``k_j = b_j + a_j (d_c + d_f)`` (the residual of a parabola about that
 line is odd about the midpoint). So θ_j = arctan(-k_j), with the standard error of
 ``k_j`` from the coefficient covariance by the delta method.
+
+This module owns :class:`SurfaceFitEstimator`, a
+:class:`~fosplan.perception.base.CurvatureEstimator` that replaces the strip stage of
+the base class (:meth:`~fosplan.perception.base.CurvatureEstimator._estimate_frames`)
+by the surface fit; parameter protocol and input checks are the base class's.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable
 
 import numpy as np
 
 from fosplan.errors import ValidationError
-from fosplan.perception.curvature import CurvatureEstimate, EdgeCurvature, EdgeStatus
-from fosplan.perception.grasp import N_EDGES, GraspFrame, StripGeometry
+from fosplan.perception.base import CurvatureEstimator, LineFit, LocalCloud
+from fosplan.perception.grasp import N_EDGES, StripGeometry
+from fosplan.perception.results import CurvatureEstimate, EdgeCurvature, EdgeStatus
 
 __all__ = ["SurfaceFitEstimator"]
 
 logger = logging.getLogger(__name__)
 
 
-class SurfaceFitEstimator:
+class SurfaceFitEstimator(CurvatureEstimator):
     """Edge curvatures from a robust quadratic surface through every point of a frame.
+
+    :meth:`~CurvatureEstimator.estimate` and :meth:`~CurvatureEstimator.estimate_many`
+    are the base class's: clouds in the frame of the grasp, NaN rows dropped and
+    counted, one grasp frame for all clouds or one per cloud. Of the strip geometry
+    only ``d_c``, ``d_f`` and the edge directions are used (each edge's region is
+    the quarter sector ``|across| <= along`` at radial distance ``>= d_c``;
+    ``half_width`` and ``sector_half_angle_rad`` are unused).
 
     Parameters
     ----------
@@ -68,7 +81,8 @@ class SurfaceFitEstimator:
         self.epsilon = epsilon
         self.n_iter = n_iter
 
-    def _validate(self) -> None:
+    def _validate_params(self) -> None:
+        """Check the parameters (called by :meth:`~CurvatureEstimator.estimate_many`)."""
         if int(self.min_points) < 7:
             raise ValidationError(f"min_points = {self.min_points} must be >= 7")
         if not 0 <= float(self.min_reach_fraction) <= 1:
@@ -112,34 +126,39 @@ class SurfaceFitEstimator:
             return None
         return coef, cov
 
-    def estimate(
-        self, points: np.ndarray, grasp: GraspFrame, strips: StripGeometry
-    ) -> CurvatureEstimate:
-        """Curvatures of one cloud; see :meth:`estimate_many`."""
-        return self.estimate_many([points], grasp, strips)[0]
+    def _fit_line(self, w: np.ndarray, h: np.ndarray) -> LineFit:
+        """Not used: Eq. 1 is evaluated on the fitted surface, not on a strip of points.
 
-    def estimate_many(
-        self,
-        clouds: Sequence[np.ndarray],
-        grasp: GraspFrame,
-        strips: StripGeometry,
+        Raises
+        ------
+        NotImplementedError
+            Always; this estimator replaces the strip stage (:meth:`_estimate_frames`).
+        """
+        raise NotImplementedError(
+            f"{type(self).__name__} fits one surface per frame, not a line per strip"
+        )
+
+    def _estimate_frames(
+        self, frames: Iterable[LocalCloud], strips: StripGeometry
     ) -> list[CurvatureEstimate]:
-        """Curvatures of many clouds sharing one grasp frame.
+        """Eq. 1 on the surface fitted to each frame.
 
         Parameters
         ----------
-        clouds : sequence of ndarray, shape (N_i, 3)
-            Points in the frame of ``grasp``, m; rows with NaN are dropped.
-        grasp : GraspFrame
-            Grasp centre and axes (z up, away from the package).
+        frames : iterable of LocalCloud
+            Finite points of each frame in grasp coordinates, m.
         strips : StripGeometry
-            ``d_c``, ``d_f`` and the edge directions (``half_width`` is unused).
+            ``d_c``, ``d_f`` and the edge directions.
 
         Returns
         -------
         list of CurvatureEstimate
+            One per frame. An edge is EMPTY_STRIP without points in its sector,
+            TOO_FEW_POINTS when the surface fit has fewer than ``min_points`` points
+            beyond the cup or failed, or the sector has fewer than
+            ``min_edge_points``, and DEGENERATE when the sector does not reach
+            ``min_reach_fraction`` of the way to ``d_f``.
         """
-        self._validate()
         dirs = strips.directions[:, :2]  # (4, 2)
         d_c, d_f = strips.d_c, strips.d_f
         # slope of the profile along v_j as a linear function of the coefficients
@@ -150,11 +169,8 @@ class SurfaceFitEstimator:
         g[:, 4] = dirs[:, 0] * dirs[:, 1] * mid2
         g[:, 5] = dirs[:, 1] ** 2 * mid2
         out = []
-        for cloud in clouds:
-            pts = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
-            finite = np.isfinite(pts).all(axis=1)
-            n_drop = int((~finite).sum())
-            q = grasp.to_local(pts[finite])
+        for cloud in frames:
+            q = cloud.points
             xy, h = q[:, :2], q[:, 2]
             r = np.hypot(xy[:, 0], xy[:, 1])
             beyond = r >= d_c.min()
@@ -183,5 +199,5 @@ class SurfaceFitEstimator:
                 se_k = math.sqrt(max(float(g[j] @ cov @ g[j]), 0.0))
                 edges.append(EdgeCurvature(e, math.atan(-k), se_k / (1 + k * k),
                                            int(n_sec[j]), int(n_sec[j]), EdgeStatus.OK))
-            out.append(CurvatureEstimate(tuple(edges), n_drop))
+            out.append(CurvatureEstimate(tuple(edges), cloud.n_dropped))
         return out

@@ -58,6 +58,11 @@ Every accepted horizon is re-integrated exactly (the accelerations corrected by 
 minimum-norm change that lands at rest at the goal), sampled every ``dt``, checked
 against the joint limits (every sample, and the position extremum between knots) and
 its FOS predicted again on those samples: the returned trajectory is what was checked.
+
+The transcription, the QP and its assembly from an iterate are in
+:mod:`fosplan.planning.sqp_problem`; this module owns the start, the trust-region
+iterations at one horizon and the horizon search. The result types are in
+:mod:`fosplan.planning.refinement` (re-exported here).
 """
 
 from __future__ import annotations
@@ -65,27 +70,20 @@ from __future__ import annotations
 import logging
 import math
 import time
-import warnings
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core._checks import check_positive
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
-from fosplan.errors import JointLimitError, ValidationError
-from fosplan.planning.fos import FOSFunction, evaluate_fos, history_of, rest_fos
-from fosplan.planning.retime import RefinementOutcome, RefineStatus
-from fosplan.planning.timing import (
-    GeometricPath,
-    PathProfile,
-    TimingResult,
-    sample_profile,
-    time_optimal,
-)
+from fosplan.errors import ValidationError
+from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos
+from fosplan.planning.profile import GeometricPath, PathProfile, sample_profile
+from fosplan.planning.refinement import RefineStatus, SQPHorizon, SQPResult, checked_start
+from fosplan.planning.sqp_problem import KnotGrid, KnotQP, SQPProblem
+from fosplan.planning.timing import TimingResult
 
 __all__ = [
     "SQPHorizon",
@@ -95,19 +93,10 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: Finite-difference steps: q (rad), and qd, qdd as fractions of their limits.
-_FD_Q = 1e-5
-_FD_REL = 1e-5
-#: Trust-region box per unit radius: q (rad), sigma (path), qd and qdd (of the limit).
-_TR_Q, _TR_SIGMA, _TR_V, _TR_A = 0.05, 0.05, 0.2, 0.5
-#: Radius bounds and the acceptance thresholds of the ratio actual / predicted.
+#: Trust-region radius bounds and the acceptance thresholds of the ratio actual /
+#: predicted.
 _R_MIN, _R_MAX = 1e-3, 4.0
 _ACCEPT, _GROW = 0.1, 0.75
-#: The limits are tightened by this relative amount in the QP (room for the solver's
-#: tolerance and the end correction).
-_LIMIT_SHRINK = 1e-4
-#: Row target of an inactive FOS row (beyond the horizon).
-_INACTIVE = -1e3
 #: A horizon is abandoned when, after this many QP solves, its best min FOS is still
 #: more than this below the threshold (its constraints are too far from consistent).
 _ABANDON_AFTER, _ABANDON_GAP = 4, 0.05
@@ -115,387 +104,7 @@ _ABANDON_AFTER, _ABANDON_GAP = 4, 0.05
 _MAX_STRETCH = 8.0
 
 
-@dataclass(frozen=True)
-class SQPHorizon:
-    """One horizon of :func:`sqp`.
-
-    Attributes
-    ----------
-    knots : int
-        Horizon N (intervals of ``h``).
-    duration_s : float
-        ``N h``, s.
-    success : bool
-        A trajectory with FOS >= threshold and within the limits was found.
-    iterations : int
-        QP solves at this horizon.
-    min_fos : float
-        Best (largest) minimum FOS over the output samples and edges of the iterates
-        at this horizon.
-    reason : str
-    """
-
-    knots: int
-    duration_s: float
-    success: bool
-    iterations: int
-    min_fos: float
-    reason: str
-
-
-@dataclass(frozen=True, eq=False)
-class SQPResult(RefinementOutcome):
-    """Result of :func:`sqp`.
-
-    Attributes
-    ----------
-    status : RefineStatus
-    reason : str
-    trajectory : Trajectory or None
-        SUCCESS: the shortest feasible horizon's trajectory, samples every ``dt``,
-        checked against the limits, with its predicted FOS (T, 4) attached.
-    min_fos : float
-        Smallest FOS of ``trajectory`` (NaN without one).
-    knot_step_s : float
-        ``h``, s.
-    horizons : tuple of SQPHorizon
-        Every horizon tried, in order.
-    iterations : int
-        QP solves in total.
-    problem_builds : int
-        CVXPY problems constructed (1: built once, re-solved with new parameters).
-    fos_evaluations : int
-        Calls of the FOS function.
-    initial_stretch : float
-        Uniform time scale applied to the time-optimal trajectory for the start.
-    compute_time_s : float
-        Wall time, s.
-    """
-
-    status: RefineStatus
-    reason: str
-    trajectory: Trajectory | None
-    min_fos: float
-    knot_step_s: float
-    horizons: tuple[SQPHorizon, ...]
-    iterations: int
-    problem_builds: int
-    fos_evaluations: int
-    initial_stretch: float
-    compute_time_s: float = 0.0
-
-
-
-# ------------------------------------------------------------------ knot trajectories
-
-
-class _Grid:
-    """Knots, output samples and the maps between them (internal).
-
-    Output sample ``p`` (time ``p dt``) lies in interval ``i = min(p // k, K)`` at the
-    offset ``tau = (p - i k) dt``; its state is linear in the knot ``i``.
-    """
-
-    def __init__(self, n_knots: int, k: int, dt: float, n: int) -> None:
-        self.K, self.k, self.dt, self.n = n_knots, k, dt, n
-        self.h = k * dt
-        self.P = n_knots * k + 1  # output samples on the largest horizon
-        p = np.arange(self.P)
-        self.interval = np.minimum(p // k, n_knots)
-        self.tau = (p - self.interval * k) * dt
-
-    def samples(self, X: np.ndarray, N: int) -> tuple[np.ndarray, ...]:
-        """Times and q, qd, qdd at the output samples of horizon ``N`` (0..N h)."""
-        P = N * self.k + 1
-        i, tau = self.interval[:P], self.tau[:P, None]
-        n = self.n
-        q, v, a = X[i, :n], X[i, n:2 * n], X[i, 2 * n:]
-        return (np.arange(P) * self.dt, q + tau * v + 0.5 * tau**2 * a, v + tau * a,
-                np.array(a))
-
-
-def _integrate(X: np.ndarray, N: int, h: float, q_goal: np.ndarray) -> np.ndarray:
-    """Knots 0..N re-integrated from the start with the accelerations of ``X``.
-
-    The accelerations of intervals ``0..N-1`` are changed by the minimum-norm amount
-    (per joint) that lands exactly at rest at ``q_goal``: ``qd_N = h sum(a_i) = 0`` and
-    ``q_N = q_0 + h^2 sum((N - i - 1/2) a_i) = q_goal``. The change is of the order of
-    the QP's equality tolerance.
-    """
-    n = q_goal.shape[0]
-    q0 = X[0, :n]
-    A = np.array(X[:N, 2 * n:])
-    C = np.vstack([np.full(N, h), h**2 * (N - np.arange(N) - 0.5)])  # (2, N)
-    e = np.vstack([-(C[0] @ A), q_goal - q0 - C[1] @ A])  # (2, n) residuals
-    A += C.T @ np.linalg.solve(C @ C.T, e)
-    out = np.zeros((N + 1, 3 * n))
-    out[0, :n] = q0
-    for i in range(N):
-        out[i, 2 * n:] = A[i]
-        out[i + 1, :n] = out[i, :n] + h * out[i, n:2 * n] + 0.5 * h**2 * A[i]
-        out[i + 1, n:2 * n] = out[i, n:2 * n] + h * A[i]
-    out[N, :n] = q_goal
-    out[N, n:] = 0.0
-    return out
-
-
-def _position_extrema(X: np.ndarray, N: int, h: float, n: int) -> np.ndarray:
-    """Joint positions at the interior extrema of each interval's parabola (M, n) (NaN if none)."""
-    q, v, a = X[:N, :n], X[:N, n:2 * n], X[:N, 2 * n:]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = -v / a
-    inside = np.isfinite(tau) & (tau > 0) & (tau < h)
-    ext = q + tau * v + 0.5 * tau**2 * a
-    return np.where(inside, ext, np.nan)
-
-
-# ------------------------------------------------------------------ the QP
-
-
-class _QP:
-    """The CVXPY problem, built once; parameters updated per solve (internal)."""
-
-    #: Problems constructed in this process (``SQPResult.problem_builds`` is the count
-    #: during one :func:`sqp` call).
-    builds = 0
-
-    def __init__(self, grid: _Grid, n_lags: int, *, penalty: float, tube_rad: float,
-                 acceleration: np.ndarray, solver: str) -> None:
-        import cvxpy as cp  # heavy: only when the SQP is used
-
-        type(self).builds += 1
-        self.cp = cp
-        K, n = grid.K, grid.n
-        R = grid.P * 4
-        self.R, self.n_lags = R, n_lags
-        self.solver = solver
-        X = cp.Variable((K + 1, 3 * n), name="x")
-        sigma = cp.Variable(K + 1, name="sigma")
-        slack = cp.Variable(R, nonneg=True, name="slack")
-        self.X, self.sigma, self.slack = X, sigma, slack
-        self.lb = cp.Parameter((K + 1, 3 * n), name="lb")
-        self.ub = cp.Parameter((K + 1, 3 * n), name="ub")
-        self.slb = cp.Parameter(K + 1, name="sigma_lb")
-        self.sub = cp.Parameter(K + 1, name="sigma_ub")
-        self.fc = cp.Parameter(R, name="fos_const")
-        self.target = cp.Parameter(R, name="fos_target")
-        # Sparse Jacobian of the FOS rows (sample p, edge j) w.r.t. the knot variables
-        # (row-major flattening of X): row (p, j) depends on knots interval[p] - lag,
-        # lag = 0..n_lags-1. A sparse parameter keeps the DPP compilation small.
-        rows_interval = np.repeat(grid.interval, 4)
-        rr, cc = [], []
-        for lag in range(n_lags):
-            knot = rows_interval - lag
-            ok = np.flatnonzero(knot >= 0)
-            rr.append(np.repeat(ok, 3 * n))
-            cc.append(np.repeat(knot[ok], 3 * n) * (3 * n)
-                       + np.tile(np.arange(3 * n), ok.size))
-        rows, cols = np.concatenate(rr), np.concatenate(cc)
-        order = np.lexsort((cols, rows))
-        self.g_rows, self.g_cols = rows[order], cols[order]
-        self.g_lag = np.concatenate([np.full(r.size, lag) for lag, r in enumerate(rr)])[order]
-        self.G = cp.Parameter((R, (K + 1) * 3 * n), name="fos_jacobian",
-                              sparsity=(self.g_rows, self.g_cols))
-        self.C = cp.Parameter((K + 1, n), name="tube_centre")
-        self.D = cp.Parameter((K + 1, n), name="tube_tangent")
-        h = grid.h
-        Q, V, A = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
-        cons = [
-            Q[1:] == Q[:-1] + h * V[:-1] + 0.5 * h**2 * A[:-1],
-            V[1:] == V[:-1] + h * A[:-1],
-            X >= self.lb, X <= self.ub,
-            sigma >= self.slb, sigma <= self.sub,
-            sigma[1:] >= sigma[:-1],
-        ]
-        dev = Q - self.C - cp.multiply(self.D, cp.reshape(sigma, (K + 1, 1), order="C"))
-        cons += [dev <= tube_rad, dev >= -tube_rad]
-        cons.append(self.G @ cp.vec(X, order="C") + self.fc + slack >= self.target)
-        scale = 1.0 / acceleration
-        jerk = cp.multiply(A[1:] - A[:-1], scale[None, :])
-        acc = cp.multiply(A, scale[None, :])
-        self.objective_expr = (cp.sum_squares(jerk) + 0.1 * cp.sum_squares(acc)) / K
-        self.problem = cp.Problem(cp.Minimize(self.objective_expr + penalty * cp.sum(slack)),
-                                  cons)
-        self.scale = scale
-        self.penalty = penalty
-        self.solves = 0
-
-    def objective(self, X: np.ndarray) -> float:
-        """The smoothness objective at knots ``X`` (the same as in the QP)."""
-        n = X.shape[1] // 3
-        A = X[:, 2 * n:] * self.scale[None, :]
-        return float((np.sum((A[1:] - A[:-1]) ** 2) + 0.1 * np.sum(A**2)) / (X.shape[0] - 1))
-
-    def solve(self, warm: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray] | str:
-        """Solve with the current parameters; (X, sigma, slack) or why it failed.
-
-        ``warm`` (the current iterate) is set as the variables' value; the solvers are
-        warm-started by CVXPY's solver cache (``warm_start=True``) from their previous
-        solve of this same problem.
-        """
-        cp = self.cp
-        self.X.value, self.sigma.value = warm
-        self.solves += 1
-        if self.solver == "OSQP":
-            opts: dict[str, Any] = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 20000,
-                                    "polish": True}
-        else:  # no presolve, so that CVXPY may update the cached solver's data in place
-            opts = {"presolve_enable": False}
-        try:
-            with warnings.catch_warnings():
-                # CVXPY reads the sparse parameter's .value itself when it stuffs the data
-                warnings.filterwarnings("ignore", message="Reading from a sparse CVXPY",
-                                        category=RuntimeWarning)
-                self.problem.solve(solver=self.solver, warm_start=True, **opts)
-        except cp.error.SolverError as exc:
-            return f"QP solver failed: {exc}"
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            return f"QP status {self.problem.status}"
-        return (np.array(self.X.value), np.array(self.sigma.value), np.array(self.slack.value))
-
-
-# ------------------------------------------------------------------ the SQP
-
-
-class _SQP:
-    """State of one :func:`sqp` call (internal)."""
-
-    def __init__(self, path: GeometricPath, limits: JointLimits, fos: FOSFunction,
-                 grid: _Grid, *, threshold: float, margin: float, tube_rad: float,
-                 penalty: float, solver: str) -> None:
-        self.path, self.limits, self.fos, self.grid = path, limits, fos, grid
-        self.threshold, self.target = threshold, threshold + margin
-        self.tube_rad, self.penalty = tube_rad, penalty
-        n = limits.n
-        self.n = n
-        self.q_start = np.asarray(path(0.0, 0), dtype=np.float64)
-        self.q_goal = np.asarray(path(1.0, 0), dtype=np.float64)
-        self.history_s = history_of(fos)
-        self.lags = math.ceil(self.history_s / grid.h - 1e-9) + 1
-        shrink = 1.0 - _LIMIT_SHRINK
-        mid, half = 0.5 * (limits.upper + limits.lower), 0.5 * (limits.upper - limits.lower)
-        self.lim_lo = np.concatenate([mid - shrink * half, -shrink * limits.velocity,
-                                      -shrink * limits.acceleration])
-        self.lim_hi = np.concatenate([mid + shrink * half, shrink * limits.velocity,
-                                      shrink * limits.acceleration])
-        self.tr = np.concatenate([np.full(n, _TR_Q), _TR_V * limits.velocity,
-                                  _TR_A * limits.acceleration])
-        self.fd = np.concatenate([np.full(n, _FD_Q), _FD_REL * limits.velocity,
-                                  _FD_REL * limits.acceleration])
-        self.qp = _QP(grid, self.lags, penalty=penalty, tube_rad=tube_rad,
-                      acceleration=limits.acceleration, solver=solver)
-        self.evaluations = 0
-
-    # ------------------------------------------------------------ FOS
-
-    def fos_at(self, X: np.ndarray, N: int) -> np.ndarray:
-        """FOS (P_N, 4) at the output samples of horizon ``N`` of knots ``X``."""
-        self.evaluations += 1
-        t, q, qd, qdd = self.grid.samples(X, N)
-        return evaluate_fos(self.fos, t, q, qd, qdd)
-
-    def linearise(self, X: np.ndarray, N: int, F: np.ndarray) -> list[np.ndarray]:
-        """FD Jacobian blocks ``W[lag]`` (R, 3n) of the FOS rows w.r.t. knot ``interval - lag``.
-
-        Coloured forward differences: knots ``i = g mod L`` (``L = lags``) are perturbed
-        together in one coordinate; the FOS at a sample sees at most one of them in
-        its window ``interval - L + 1 .. interval``.
-        """
-        g = self.grid
-        L = self.lags
-        P = F.shape[0]
-        interval = g.interval[:P]
-        W = [np.zeros((g.P, 4, 3 * self.n)) for _ in range(L)]
-        knots = np.arange(N + 1)
-        for colour in range(L):
-            members = knots[knots % L == colour]
-            lag = (interval - colour) % L  # lag of the perturbed knot seen by each sample
-            for c in range(3 * self.n):
-                Xp = np.array(X)
-                Xp[members, c] += self.fd[c]
-                D = (self.fos_at(Xp, N) - F) / self.fd[c]  # (P, 4)
-                for ell in range(L):
-                    sel = lag == ell
-                    W[ell][:P][sel, :, c] = D[sel]
-        return [w.reshape(g.P * 4, 3 * self.n) for w in W]
-
-    # ------------------------------------------------------------ parameters
-
-    def set_linearisation(self, X: np.ndarray, N: int, F: np.ndarray,
-                          W: list[np.ndarray]) -> None:
-        """Set ``F(x_k) + G (x - x_k)`` in the QP from the blocks ``W[lag]`` (R, 3n)."""
-        g, qp = self.grid, self.qp
-        n3 = 3 * self.n
-        data = np.stack(W)[qp.g_lag, qp.g_rows, qp.g_cols % n3]
-        G = sp.coo_array((data, (qp.g_rows, qp.g_cols)), shape=qp.G.shape)
-        const = np.zeros(g.P * 4)
-        const[: F.size] = F.ravel()
-        const -= G @ X.ravel()
-        qp.G.value_sparse = G
-        qp.fc.value = const
-        target = np.full(g.P * 4, _INACTIVE)
-        target[: F.size] = self.target
-        qp.target.value = target
-
-    def set_tube(self, sigma: np.ndarray) -> None:
-        s = np.clip(sigma, 0.0, 1.0)
-        c, d = self.path(s, 0), self.path(s, 1)
-        self.qp.C.value = c - d * s[:, None]
-        self.qp.D.value = d
-
-    def set_bounds(self, X: np.ndarray, sigma: np.ndarray, N: int, radius: float) -> None:
-        n = self.n
-        lb = np.clip(X - radius * self.tr, self.lim_lo, self.lim_hi)
-        ub = np.clip(X + radius * self.tr, self.lim_lo, self.lim_hi)
-        lb[0, :n] = ub[0, :n] = self.q_start  # start at rest (qdd_0 free)
-        lb[0, n:2 * n] = ub[0, n:2 * n] = 0.0
-        lb[N:, :] = ub[N:, :] = 0.0  # at rest at the goal from the horizon on
-        lb[N:, :n] = ub[N:, :n] = self.q_goal
-        self.qp.lb.value, self.qp.ub.value = lb, ub
-        slb = np.clip(sigma - radius * _TR_SIGMA, 0.0, 1.0)
-        sub = np.clip(sigma + radius * _TR_SIGMA, 0.0, 1.0)
-        slb[0] = sub[0] = 0.0
-        slb[N:] = sub[N:] = 1.0
-        self.qp.slb.value, self.qp.sub.value = slb, sub
-
-    # ------------------------------------------------------------ merit
-
-    def violation(self, X: np.ndarray, sigma: np.ndarray, N: int, F: np.ndarray) -> float:
-        """Penalised constraint violation: FOS below target, tube, dynamics (scaled)."""
-        n, h = self.n, self.grid.h
-        fos_v = float(np.maximum(self.target - F, 0.0).sum())
-        dev = np.abs(X[:N + 1, :n] - self.path(np.clip(sigma[:N + 1], 0, 1), 0))
-        tube_v = float(np.maximum(dev - self.tube_rad, 0.0).sum()) / self.tube_rad
-        Q, V, A = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
-        dyn = (np.abs(Q[1:] - Q[:-1] - h * V[:-1] - 0.5 * h**2 * A[:-1]).sum() / _FD_Q
-               + np.abs(V[1:] - V[:-1] - h * A[:-1]).sum() / (h * self.limits.acceleration.min()))
-        return fos_v + tube_v + 1e-3 * float(dyn)
-
-    def merit(self, X: np.ndarray, sigma: np.ndarray, N: int, F: np.ndarray) -> float:
-        return self.qp.objective(X) + self.penalty * self.violation(X, sigma, N, F)
-
-    # ------------------------------------------------------------ output
-
-    def output(self, X: np.ndarray, N: int) -> tuple[Trajectory, np.ndarray] | str:
-        """Re-integrated, limit-checked trajectory of horizon ``N`` and its FOS, or why not."""
-        g, n, lim = self.grid, self.n, self.limits
-        Y = _integrate(X, N, g.h, self.q_goal)
-        ext = _position_extrema(Y, N, g.h, n)
-        bad = np.isfinite(ext) & ((ext < lim.lower) | (ext > lim.upper))
-        if bad.any():
-            i, j = (int(v) for v in np.argwhere(bad)[0])
-            return (f"joint {j + 1} leaves its position limits between knots {i} and "
-                    f"{i + 1}: {ext[i, j]:.6g} rad outside [{lim.lower[j]:.6g}, "
-                    f"{lim.upper[j]:.6g}] rad")
-        t, q, qd, qdd = g.samples(Y, N)
-        self.evaluations += 1
-        F = evaluate_fos(self.fos, t, q, qd, qdd)
-        try:
-            traj = Trajectory(t, q, qd, qdd, readonly(F), lim)
-        except JointLimitError as exc:
-            return f"output samples exceed the limits: {exc}"
-        return traj, F
+# ------------------------------------------------------------------ the start
 
 
 def _stretched(path: GeometricPath, profile: PathProfile, fos: FOSFunction, dt: float,
@@ -528,7 +137,7 @@ def _stretched(path: GeometricPath, profile: PathProfile, fos: FOSFunction, dt: 
     return hi, evals
 
 
-def _initial_knots(path: GeometricPath, profile: PathProfile, grid: _Grid, N: int,
+def _initial_knots(path: GeometricPath, profile: PathProfile, grid: KnotGrid, N: int,
                    n: int) -> tuple[np.ndarray, np.ndarray]:
     """Knot states and sigma of ``profile`` stretched to last exactly ``N h``."""
     prof = profile.time_scaled(N * grid.h / profile.duration)
@@ -541,7 +150,7 @@ def _initial_knots(path: GeometricPath, profile: PathProfile, grid: _Grid, N: in
     return X, np.array(smp.s[:-1])
 
 
-def _rescaled(X: np.ndarray, sigma: np.ndarray, N_old: int, N_new: int, grid: _Grid,
+def _rescaled(X: np.ndarray, sigma: np.ndarray, N_old: int, N_new: int, grid: KnotGrid,
               n: int) -> tuple[np.ndarray, np.ndarray]:
     """Knots of the horizon-``N_old`` solution re-timed to horizon ``N_new``.
 
@@ -560,6 +169,232 @@ def _rescaled(X: np.ndarray, sigma: np.ndarray, N_old: int, N_new: int, grid: _G
     Y[:, 2 * n:] = (v[1:] - v[:-1]) / h
     s = np.interp(t_old[:-1], np.arange(grid.K + 1) * h, sigma)
     return Y, s
+
+
+def _unheld_end(path: GeometricPath, fos: FOSFunction, threshold: float) -> str | None:
+    """Why the package cannot be held at rest at the path's start or goal (None if it can).
+
+    One model call: the FOS at rest in both end poses.
+    """
+    q_ends = np.vstack([path(0.0, 0), path(1.0, 0)])
+    rest = rest_fos(fos, q_ends, q_ends[0])
+    for k, where in ((0, "start"), (1, "goal")):
+        if rest[k].min() < threshold:
+            j = int(np.argmin(rest[k]))
+            return (f"the package cannot be held even at rest in the {where} "
+                    f"orientation: FOS {rest[k, j]:.4g} < {threshold:g} on edge {j + 1}")
+    return None
+
+
+# ------------------------------------------------------------------ one horizon
+
+
+@dataclass(frozen=True, eq=False)
+class _Solution:
+    """A feasible horizon: knots, their path parameters and the checked output."""
+
+    N: int
+    X: np.ndarray
+    sigma: np.ndarray
+    traj: Trajectory
+    F: np.ndarray
+
+
+@dataclass(eq=False)
+class _TrustRegion:
+    """The iterate and trust region of the SQP at one horizon.
+
+    Attributes
+    ----------
+    X, sigma : ndarray
+        Current knots (K + 1, 3n) and their path parameters (K + 1,).
+    F : ndarray, shape (P_N, 4)
+        FOS of ``X`` at the output samples.
+    merit : float
+        Merit of the current iterate.
+    best_min : float
+        Largest min FOS of the iterates so far.
+    radius : float
+        Trust-region radius (scaled units).
+    solves : int
+        QP solves at this horizon.
+    reason : str
+        Why the last step failed (the horizon's reason when it fails).
+    output_note : str
+        Why the last iterate meeting the FOS at the knots failed on its output samples.
+    """
+
+    X: np.ndarray
+    sigma: np.ndarray
+    F: np.ndarray
+    merit: float
+    best_min: float
+    radius: float = 1.0
+    solves: int = 0
+    reason: str = "no QP step accepted"
+    output_note: str = ""
+
+    def solver_failed(self, why: str) -> bool:
+        """React to a failed QP solve; False when the horizon should stop.
+
+        The hard constraints (dynamics, pins, tube) may not fit in the box: an
+        infeasible QP widens it (the FOS rows are elastic and never make a QP
+        infeasible); any other failure shrinks it.
+        """
+        self.reason = why
+        if "infeasible" in why and self.radius < _R_MAX:
+            self.radius = min(4.0 * self.radius, _R_MAX)
+            return True
+        self.radius *= 0.25
+        return self.radius >= _R_MIN
+
+    def failed(self, N: int, h: float, threshold: float, max_iterations: int) -> SQPHorizon:
+        """The record of horizon ``N`` (``N h`` s) when no feasible output was found."""
+        reason = self.reason
+        if reason == "no QP step accepted" and self.solves >= max_iterations:
+            reason = (f"best min FOS {self.best_min:.4g} < {threshold:g} after "
+                      f"{self.solves} QP solves")
+        if self.output_note and self.output_note != reason:
+            # the knots met the FOS, the output samples between them did not
+            reason += f"; an iterate meeting the FOS at the knots failed: {self.output_note}"
+        return SQPHorizon(N, N * h, False, self.solves, self.best_min, reason)
+
+
+def _feasible_output(opt: SQPProblem, X: np.ndarray, N: int
+                     ) -> tuple[Trajectory, np.ndarray] | str:
+    """The checked output of knots ``X`` at horizon ``N`` and its FOS, if it is feasible.
+
+    Returns the trajectory and its FOS (T, 4) when its re-evaluated FOS is >= the
+    threshold, otherwise why not.
+    """
+    out = opt.output(X, N)
+    if isinstance(out, str):
+        return out
+    if out[1].min() >= opt.threshold:
+        return out
+    return f"re-integrated output has min FOS {out[1].min():.4g} < {opt.threshold:g}"
+
+
+def _take_step(opt: SQPProblem, tr: _TrustRegion, N: int,
+               sol: tuple[np.ndarray, np.ndarray, np.ndarray]) -> _Solution | bool:
+    """Judge the QP step ``sol = (X, sigma, slack)``: accept or reject it, adapt the radius.
+
+    Returns the feasible solution when an accepted step's output meets the FOS,
+    otherwise whether the iterations at this horizon go on.
+    """
+    threshold = opt.threshold
+    Xn, sn, slack = sol
+    Fn = opt.fos_at(Xn, N)
+    tr.best_min = max(tr.best_min, float(Fn.min()))
+    merit_n = opt.merit(Xn, sn, N, Fn)
+    model_n = opt.qp.objective(Xn) + opt.penalty * float(slack[: Fn.size].sum())
+    predicted = tr.merit - model_n
+    actual = tr.merit - merit_n
+    rho = actual / predicted if predicted > 1e-12 else (1.0 if actual >= 0 else -1.0)
+    logger.debug("sqp N=%d iter %d: radius %.3g, merit %.6g -> %.6g (model %.6g), "
+                 "rho %.3g, min FOS %.5f", N, tr.solves, tr.radius, tr.merit, merit_n, model_n,
+                 rho, Fn.min())
+    if tr.solves >= _ABANDON_AFTER and tr.best_min < threshold - _ABANDON_GAP:
+        tr.reason = (f"abandoned: best min FOS {tr.best_min:.4g} after {tr.solves} QP solves, "
+                     f"more than {_ABANDON_GAP:g} below {threshold:g}")
+        return False
+    # At a fixed horizon the goal is feasibility: a step that meets the FOS
+    # everywhere ends this horizon even when its merit ratio would reject it
+    # (the smoothing objective may rise while the violation falls to zero).
+    feasible_step = Fn.min() >= threshold
+    if rho >= _ACCEPT or (actual >= 0 and predicted <= 1e-12) or feasible_step:
+        tr.X, tr.sigma, tr.F, tr.merit = Xn, sn, Fn, merit_n
+        if rho >= _GROW:
+            tr.radius = min(2.0 * tr.radius, _R_MAX)
+        if tr.F.min() >= threshold:
+            out = _feasible_output(opt, tr.X, N)
+            if not isinstance(out, str):
+                return _Solution(N, tr.X, tr.sigma, *out)
+            tr.reason = out
+            tr.output_note = out
+        opt.relinearise(tr.X, tr.sigma, N, tr.F)
+        return True
+    tr.radius *= 0.25
+    if tr.radius < _R_MIN:
+        tr.reason = f"trust region collapsed (radius < {_R_MIN:g})"
+        return False
+    return True
+
+
+def _solve_horizon(opt: SQPProblem, X: np.ndarray, sigma: np.ndarray, N: int, *,
+                   max_iterations: int) -> tuple[_Solution | None, SQPHorizon]:
+    """SQP at horizon ``N`` from ``(X, sigma)``: the feasible output (or None) and its record.
+
+    The starting knots (a warm start re-timed to ``N``) may meet the FOS already;
+    otherwise trust-region QP steps, at most ``max_iterations``.
+    """
+    threshold, h = opt.threshold, opt.grid.h
+    F = opt.fos_at(X, N)
+    tr = _TrustRegion(X, sigma, F, opt.merit(X, sigma, N, F), float(F.min()))
+    opt.relinearise(X, sigma, N, F)
+    if F.min() >= threshold:
+        out = _feasible_output(opt, X, N)
+        if not isinstance(out, str):
+            return (_Solution(N, X, sigma, *out),
+                    SQPHorizon(N, N * h, True, 0, float(out[1].min()),
+                               "the starting iterate is feasible"))
+        tr.output_note = out
+    while tr.solves < max_iterations:
+        opt.set_bounds(tr.X, tr.sigma, N, tr.radius)
+        sol = opt.qp.solve((tr.X, tr.sigma))
+        tr.solves += 1
+        go_on = tr.solver_failed(sol) if isinstance(sol, str) else _take_step(opt, tr, N, sol)
+        if isinstance(go_on, _Solution):
+            return go_on, SQPHorizon(N, N * h, True, tr.solves, float(go_on.F.min()),
+                                     f"feasible after {tr.solves} QP solves")
+        if not go_on:
+            break
+    return None, tr.failed(N, h, threshold, max_iterations)
+
+
+# ------------------------------------------------------------------ the horizon search
+
+
+def _horizon_search(opt: SQPProblem, X: np.ndarray, sigma: np.ndarray, N0: int, lo: int, *,
+                    max_horizons: int, max_iterations: int
+                    ) -> tuple[_Solution | None, list[SQPHorizon]]:
+    """Bisect the horizon between ``lo`` (infeasible) and the shortest feasible one.
+
+    hi: shortest feasible horizon so far; lo: longest known (or assumed) infeasible
+    one. The time-optimal duration under the joint limits alone, less one knot, is
+    taken as infeasible: the FOS only adds constraints (the tube lets the SQP deviate
+    from the path by tube_rad, which cannot gain a whole knot on these paths).
+    Bisection between them, each horizon warm-started from the shortest feasible
+    solution re-timed to it (GOMP shortens by one knot at a time; bisection needs
+    log2(N_0 - N_lo) horizons instead of N_0 - N_lo).
+
+    Returns
+    -------
+    best : _Solution or None
+        The shortest feasible horizon; None when the first one (``N0``) failed.
+    horizons : list of SQPHorizon
+        Every horizon tried, in order.
+    """
+    horizons: list[SQPHorizon] = []
+    best: _Solution | None = None
+    N = N0
+    for _ in range(max_horizons):
+        out, horizon = _solve_horizon(opt, X, sigma, N, max_iterations=max_iterations)
+        horizons.append(horizon)
+        if out is not None:
+            best = out
+        elif best is None:
+            break
+        else:
+            lo = N
+        if best.N - lo <= 1:
+            break
+        N = (lo + best.N) // 2
+        X, sigma = _rescaled(best.X, best.sigma, best.N, N, opt.grid, opt.n)
+    return best, horizons
+
+
+# ------------------------------------------------------------------ sqp
 
 
 def sqp(
@@ -584,7 +419,7 @@ def sqp(
     Parameters
     ----------
     path : GeometricPath
-        Joint path over ``s`` in [0, 1] (a :class:`~fosplan.planning.paths.JointPath`).
+        Joint path over ``s`` in [0, 1] (a :class:`~fosplan.planning.curves.JointPath`).
     limits : JointLimits
         Joint position (rad), velocity (rad/s) and acceleration (rad/s^2) limits.
     fos : FOSFunction
@@ -638,14 +473,7 @@ def sqp(
             raise ValidationError(f"{name} = {value!r} must be an integer >= {low}")
     if solver not in ("OSQP", "CLARABEL"):
         raise ValidationError(f"solver = {solver!r} must be 'OSQP' or 'CLARABEL'")
-    if not callable(fos):
-        raise ValidationError(f"fos = {fos!r} is not callable as fos(t, q, qd, qdd)")
-    if initial is None:
-        initial = time_optimal(path, limits)
-    if not isinstance(initial, TimingResult):
-        raise ValidationError(f"initial = {initial!r} must be a TimingResult")
-    if not initial.success or initial.profile is None:
-        raise ValidationError(f"initial timing did not succeed: {initial.reason}")
+    initial = checked_start(path, limits, fos, initial, need_sample=False)
     dt = initial.dt
     h = knot_steps * dt
     evals = 0
@@ -659,16 +487,12 @@ def sqp(
                          horizons, solves, builds, evals, stretch,
                          time.perf_counter() - t_start)
 
-    q_ends = np.vstack([path(0.0, 0), path(1.0, 0)])
-    rest = rest_fos(fos, q_ends, q_ends[0])
+    unheld = _unheld_end(path, fos, threshold)
     evals += 1
-    for k, where in ((0, "start"), (1, "goal")):
-        if rest[k].min() < threshold:
-            j = int(np.argmin(rest[k]))
-            return result(RefineStatus.INFEASIBLE,
-                          f"the package cannot be held even at rest in the {where} "
-                          f"orientation: FOS {rest[k, j]:.4g} < {threshold:g} on edge {j + 1}")
+    if unheld is not None:
+        return result(RefineStatus.INFEASIBLE, unheld)
 
+    # The start: the time-optimal trajectory stretched until its FOS holds.
     stretch, n_ev = _stretched(path, initial.profile, fos, dt, threshold + margin)
     evals += n_ev
     if not math.isfinite(stretch):
@@ -676,132 +500,19 @@ def sqp(
                       f"even the time-optimal trajectory slowed {_MAX_STRETCH:g} times has "
                       f"FOS < {threshold + margin:g}: no feasible start for the SQP")
     N0 = max(2, math.ceil(stretch * initial.profile.duration / h - 1e-9))
-    grid = _Grid(N0, knot_steps, dt, limits.n)
-    builds_before = _QP.builds
-    opt = _SQP(path, limits, fos, grid, threshold=threshold, margin=margin, tube_rad=tube_rad,
-               penalty=penalty, solver=solver)
-    n = limits.n
-    X, sigma = _initial_knots(path, initial.profile, grid, N0, n)
+    grid = KnotGrid(N0, knot_steps, dt, limits.n)
+    builds_before = KnotQP.builds
+    opt = SQPProblem(path, limits, fos, grid, threshold=threshold, margin=margin,
+                     tube_rad=tube_rad, penalty=penalty, solver=solver)
+    X, sigma = _initial_knots(path, initial.profile, grid, N0, limits.n)
 
-    horizons: list[SQPHorizon] = []
-    best: tuple[int, Trajectory, np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    def solve_horizon(X: np.ndarray, sigma: np.ndarray, N: int
-                      ) -> tuple[np.ndarray, np.ndarray, Trajectory, np.ndarray] | None:
-        """SQP at horizon N from (X, sigma); the feasible output or None."""
-        radius = 1.0
-        F = opt.fos_at(X, N)
-        merit = opt.merit(X, sigma, N, F)
-        W = opt.linearise(X, N, F)
-        opt.set_linearisation(X, N, F, W)
-        opt.set_tube(sigma)
-        solves = 0
-        best_min = float(F.min())
-        reason = "no QP step accepted"
-        output_note = ""
-        if F.min() >= threshold:
-            # the starting knots (a warm start re-timed to N) may meet the FOS already
-            out = opt.output(X, N)
-            if not isinstance(out, str) and out[1].min() >= threshold:
-                horizons.append(SQPHorizon(N, N * h, True, 0, float(out[1].min()),
-                                           "the starting iterate is feasible"))
-                return X, sigma, out[0], out[1]
-            output_note = (out if isinstance(out, str) else
-                           f"re-integrated output has min FOS {out[1].min():.4g} < "
-                           f"{threshold:g}")
-        while solves < max_iterations:
-            opt.set_bounds(X, sigma, N, radius)
-            sol = opt.qp.solve((X, sigma))
-            solves += 1
-            if isinstance(sol, str):
-                reason = sol
-                if "infeasible" in sol and radius < _R_MAX:
-                    # The hard constraints (dynamics, pins, tube) do not fit in the box:
-                    # widen it (the FOS rows are elastic and never make a QP infeasible).
-                    radius = min(4.0 * radius, _R_MAX)
-                    continue
-                radius *= 0.25
-                if radius < _R_MIN:
-                    break
-                continue
-            Xn, sn, slack = sol
-            Fn = opt.fos_at(Xn, N)
-            best_min = max(best_min, float(Fn.min()))
-            merit_n = opt.merit(Xn, sn, N, Fn)
-            model_n = opt.qp.objective(Xn) + penalty * float(slack[: Fn.size].sum())
-            predicted = merit - model_n
-            actual = merit - merit_n
-            rho = actual / predicted if predicted > 1e-12 else (1.0 if actual >= 0 else -1.0)
-            logger.debug("sqp N=%d iter %d: radius %.3g, merit %.6g -> %.6g (model %.6g), "
-                         "rho %.3g, min FOS %.5f", N, solves, radius, merit, merit_n, model_n,
-                         rho, Fn.min())
-            if solves >= _ABANDON_AFTER and best_min < threshold - _ABANDON_GAP:
-                reason = (f"abandoned: best min FOS {best_min:.4g} after {solves} QP solves, "
-                          f"more than {_ABANDON_GAP:g} below {threshold:g}")
-                break
-            # At a fixed horizon the goal is feasibility: a step that meets the FOS
-            # everywhere ends this horizon even when its merit ratio would reject it
-            # (the smoothing objective may rise while the violation falls to zero).
-            feasible_step = Fn.min() >= threshold
-            if rho >= _ACCEPT or (actual >= 0 and predicted <= 1e-12) or feasible_step:
-                X, sigma, F, merit = Xn, sn, Fn, merit_n
-                if rho >= _GROW:
-                    radius = min(2.0 * radius, _R_MAX)
-                if F.min() >= threshold:
-                    out = opt.output(X, N)
-                    if not isinstance(out, str):
-                        traj, Fo = out
-                        if Fo.min() >= threshold:
-                            horizons.append(SQPHorizon(N, N * h, True, solves, float(Fo.min()),
-                                                       f"feasible after {solves} QP solves"))
-                            return X, sigma, traj, Fo
-                        reason = (f"re-integrated output has min FOS {Fo.min():.4g} < "
-                                  f"{threshold:g}")
-                    else:
-                        reason = out
-                    output_note = reason
-                W = opt.linearise(X, N, F)
-                opt.set_linearisation(X, N, F, W)
-                opt.set_tube(sigma)
-            else:
-                radius *= 0.25
-                if radius < _R_MIN:
-                    reason = f"trust region collapsed (radius < {_R_MIN:g})"
-                    break
-        if reason == "no QP step accepted" and solves >= max_iterations:
-            reason = f"best min FOS {best_min:.4g} < {threshold:g} after {solves} QP solves"
-        if output_note and output_note != reason:
-            # the knots met the FOS, the output samples between them did not
-            reason += f"; an iterate meeting the FOS at the knots failed: {output_note}"
-        horizons.append(SQPHorizon(N, N * h, False, solves, best_min, reason))
-        return None
-
-    # Horizon search. hi: shortest feasible horizon so far; lo: longest known (or
-    # assumed) infeasible one. The time-optimal duration under the joint limits alone,
-    # less one knot, is taken as infeasible: the FOS only adds constraints (the tube
-    # lets the SQP deviate from the path by tube_rad, which cannot gain a whole knot on
-    # these paths). Bisection between them, each horizon warm-started from the
-    # shortest feasible solution re-timed to it (GOMP shortens by one knot at a time;
-    # bisection needs log2(N_0 - N_lo) horizons instead of N_0 - N_lo).
+    # The horizon search, from N0 down to the time-optimal duration less one knot.
     lo = max(1, math.floor(initial.profile.duration / h) - 1)
-    N = N0
-    for _ in range(max_horizons):
-        out = solve_horizon(X, sigma, N)
-        if out is not None:
-            Xs, ss, traj, Fo = out
-            best = (N, traj, Fo, Xs, ss)
-        elif best is None:
-            break
-        else:
-            lo = N
-        N_b, _, _, Xs, ss = best
-        if N_b - lo <= 1:
-            break
-        N = (lo + N_b) // 2
-        X, sigma = _rescaled(Xs, ss, N_b, N, grid, n)
+    best, horizons = _horizon_search(opt, X, sigma, N0, lo, max_horizons=max_horizons,
+                                     max_iterations=max_iterations)
     evals += opt.evaluations
     solves = opt.qp.solves
-    builds = _QP.builds - builds_before
+    builds = KnotQP.builds - builds_before
     if best is None:
         last = horizons[-1] if horizons else None
         return result(RefineStatus.NOT_CONVERGED,
@@ -809,7 +520,7 @@ def sqp(
                       f"QP iteration(s) at the initial horizon {N0 * h:.3f} s"
                       + (f" (best min FOS {last.min_fos:.4g}: {last.reason})" if last else ""),
                       horizons=tuple(horizons), solves=solves, builds=builds, stretch=stretch)
-    N_b, traj, Fo, _, _ = best
+    N_b, traj, Fo = best.N, best.traj, best.F
     return result(RefineStatus.SUCCESS,
                   f"FOS >= {threshold:g} at every sample and edge (min {Fo.min():.4g}) at "
                   f"horizon {N_b} x {h * 1000:.0f} ms = {N_b * h:.4f} s after {solves} QP "

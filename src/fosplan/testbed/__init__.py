@@ -5,15 +5,25 @@ and produces the recordings a real cell would (:class:`fosplan.data.Recording`).
 Nothing in the method layer imports it. The physics is written down, equation by
 equation, in ``docs/testbed.md``.
 
-- :mod:`~fosplan.testbed.package`: hidden parameters, their prior, derived physics,
-  the paper's Table I packages and their rigid twins.
-- :mod:`~fosplan.testbed.swing`: the content as a base-driven two-axis pendulum (RK2,
-  vectorised over a batch).
+- :mod:`~fosplan.testbed.sag`: gravity and the pseudo-rigid-body sag of an overhang.
+- :mod:`~fosplan.testbed.hidden`: hidden package parameters, their prior, the
+  calibrated package kinds.
+- :mod:`~fosplan.testbed.package`: a physical package instance and its derived physics.
+- :mod:`~fosplan.testbed.catalogue`: the paper's Table I packages and their rigid twins.
+- :mod:`~fosplan.testbed.pendulum`: the content as a base-driven two-axis pendulum
+  (parameters, tool drive, equations of motion).
+- :mod:`~fosplan.testbed.swing`: integration of the swing (RK2, vectorised over a
+  batch).
+- :mod:`~fosplan.testbed.loads`: the content's position and wrench on the gripper.
 - :mod:`~fosplan.testbed.interface`: dynamic curvature, cup loads, suction capacity,
-  drop.
+  drop rule.
 - :mod:`~fosplan.testbed.sensors`: depth camera, MoCap, mass and wrench estimates.
 - :mod:`~fosplan.testbed.priors`: the named worlds of the cell (``"paper"``, the
   default, and ``"stress"``).
+- :mod:`~fosplan.testbed.pickup`: a package on the gripper and what the cell observed.
+- :mod:`~fosplan.testbed.execution`: the tool's motion at the frames, a run's result.
+- :mod:`~fosplan.testbed.drop_test`: the drop rule applied to executed runs, vacuum
+  derating.
 - :mod:`~fosplan.testbed.cell`: :class:`VirtualCell` (pickup, execute, batches).
 - :mod:`~fosplan.testbed.calibration`: fit of the swing to real MoCap recordings.
 """
@@ -31,13 +41,15 @@ from fosplan.testbed.calibration import (
     replay_curvature,
     replay_data,
 )
-from fosplan.testbed.cell import (
-    DEFAULT_SETTLE_S,
-    REST_TOLERANCE_RAD_S,
-    Execution,
-    Pickup,
-    RunTruth,
-    VirtualCell,
+from fosplan.testbed.catalogue import rigid_box, table_one
+from fosplan.testbed.cell import DEFAULT_SETTLE_S, VirtualCell
+from fosplan.testbed.execution import REST_TOLERANCE_RAD_S, Execution, RunTruth
+from fosplan.testbed.hidden import (
+    CALIBRATED_KINDS,
+    HiddenParameters,
+    PackagePrior,
+    calibrated_defaults,
+    package_kind,
 )
 from fosplan.testbed.interface import (
     DEFAULT_CUP_SD,
@@ -51,19 +63,12 @@ from fosplan.testbed.interface import (
     SuctionModel,
     edge_curvature,
 )
-from fosplan.testbed.package import (
-    CALIBRATED_KINDS,
-    GRAVITY_M_S2,
-    HiddenParameters,
-    PackageInstance,
-    PackagePrior,
-    calibrated_defaults,
-    package_kind,
-    rigid_box,
-    sag_angle,
-    table_one,
-)
+from fosplan.testbed.loads import ContentLoads, content_loads
+from fosplan.testbed.package import PackageInstance
+from fosplan.testbed.pendulum import SwingParameters, ToolDrive, swing_energy
+from fosplan.testbed.pickup import Pickup
 from fosplan.testbed.priors import CELL_PRIORS, DEFAULT_CELL_PRIOR, CellPrior, cell_prior
+from fosplan.testbed.sag import GRAVITY_M_S2, sag_angle
 from fosplan.testbed.sensors import (
     MOCAP_RATE_HZ,
     DepthCamera,
@@ -73,14 +78,9 @@ from fosplan.testbed.sensors import (
 )
 from fosplan.testbed.swing import (
     DEFAULT_SUBSTEPS,
-    ContentLoads,
-    SwingParameters,
     SwingTrajectory,
-    ToolDrive,
-    content_loads,
     simulate_swing,
     static_equilibrium,
-    swing_energy,
 )
 
 __all__ = [

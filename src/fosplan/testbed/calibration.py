@@ -23,16 +23,12 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core._checks import as_array, readonly
+from fosplan.core.numerics import ForwardDifferences
 from fosplan.data.mocap import MocapRun
 from fosplan.errors import ValidationError
-from fosplan.testbed.package import GRAVITY_M_S2
-from fosplan.testbed.swing import (
-    DEFAULT_SUBSTEPS,
-    SwingParameters,
-    ToolDrive,
-    simulate_swing,
-    static_equilibrium,
-)
+from fosplan.testbed.pendulum import SwingParameters, ToolDrive
+from fosplan.testbed.sag import GRAVITY_M_S2
+from fosplan.testbed.swing import DEFAULT_SUBSTEPS, simulate_swing, static_equilibrium
 
 __all__ = [
     "FIT_BOUNDS",
@@ -271,31 +267,12 @@ def fit_swing(run: MocapRun | MocapSwingData, *, x0: np.ndarray | None = None,
     else:
         start = np.clip(as_array("x0", x0, (4,)), lo, hi)
 
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # Residual and forward-difference Jacobian from one batched simulation of x and
-        # its four perturbations (a batch of 5 costs about as much as one run).
-        key = np.asarray(x, dtype=np.float64).tobytes()
-        if key not in cache:
-            nonlocal n_eval
-            n_eval += 1
-            h = np.maximum(1e-3 * np.abs(x), 1e-5)
-            h = np.where(x + h > hi, -h, h)
-            X = np.vstack([x, x + np.diag(h)])
-            r = _batch(data, X).reshape(5, -1) - meas.ravel()[None]
-            cache.clear()
-            cache[key] = (r[0], ((r[1:] - r[0]) / h[:, None]).T)
-        return cache[key]
-
-    def fun(x: np.ndarray) -> np.ndarray:
-        return evaluate(x)[0]
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        return evaluate(x)[1]
-
-    sol = least_squares(fun, start, jac=jac, bounds=(lo, hi), max_nfev=int(max_nfev),
-                        x_scale=np.array([0.01, 0.1, 0.1, 0.1]))
+    # One batched simulation of x and its four forward steps (a batch of 5 costs about
+    # as much as one run) gives the residuals and their Jacobian.
+    fd = ForwardDifferences(lambda X: _batch(data, X).reshape(5, -1) - meas.ravel()[None],
+                            hi, min_step=1e-5)
+    sol = least_squares(fd.residuals, start, jac=fd.jacobian, bounds=(lo, hi),
+                        max_nfev=int(max_nfev), x_scale=np.array([0.01, 0.1, 0.1, 0.1]))
     L, rho, xf, zeta = (float(v) for v in sol.x)
     m = data.mass_kg
     mgl = m * GRAVITY_M_S2 * L
@@ -308,7 +285,7 @@ def fit_swing(run: MocapRun | MocapSwingData, *, x0: np.ndarray | None = None,
                    natural_frequency_hz=f, damping_ratio=zeta, stiffness_nm_rad=float(k),
                    inertia_kgm2=float(inertia), rms_error_m=rms_err, rms_signal_m=rms_sig,
                    explained=1.0 - (rms_err / rms_sig) ** 2 if rms_sig > 0 else 0.0,
-                   n_frames=int(meas.shape[0]), n_evaluations=n_eval,
+                   n_frames=int(meas.shape[0]), n_evaluations=n_eval + fd.n_evaluations,
                    converged=bool(sol.status > 0), message=str(sol.message))
     logger.info("swing fit %s: L %.3f m, rho %.2f, f %.2f Hz, zeta %.2f, rms %.2f mm of %.2f mm",
                 data.name, L, rho, f, zeta, rms_err * 1e3, rms_sig * 1e3)
@@ -450,7 +427,7 @@ def replay_data(run: MocapRun) -> MocapReplayData:
 def _replay_batch(data: MocapReplayData, X: np.ndarray, pivot_length_m: float) -> np.ndarray:
     """Testbed curvature θ_j for rows X = (ρ, f/f_max, ζ, c_sag, g), shape (B, N, 4), rad."""
     from fosplan.testbed.interface import EdgeModel, edge_curvature
-    from fosplan.testbed.swing import content_loads
+    from fosplan.testbed.loads import content_loads
 
     X = np.atleast_2d(np.asarray(X, dtype=np.float64))
     rho, xf, zeta, csag, gain = X.T

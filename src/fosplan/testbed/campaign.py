@@ -57,8 +57,8 @@ from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
 from fosplan.planning import TransportTask, joint_path, list_tasks, load_task, uniform
 from fosplan.robot import Robot
+from fosplan.testbed.catalogue import table_one
 from fosplan.testbed.cell import VirtualCell
-from fosplan.testbed.package import table_one
 from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
 __all__ = [

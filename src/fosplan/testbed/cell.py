@@ -3,19 +3,18 @@
 :class:`VirtualCell` stands in for the paper's cell (KUKA iiwa 7, six suction cups,
 depth camera, MoCap). :meth:`VirtualCell.pickup` draws the physical package instance
 (its hidden parameters) and returns what the cell observes at pickup: the depth point
-cloud and the mass estimate. :meth:`VirtualCell.execute` runs a joint trajectory with
-that package and returns a :class:`~fosplan.data.Recording`, exactly what a real cell
-would record; :meth:`VirtualCell.run` also returns the testbed's ground truth
-(:class:`RunTruth`). The ``*_batch`` methods integrate many experiments in one
-vectorised pass.
+cloud and the mass estimate (:class:`~fosplan.testbed.pickup.Pickup`).
+:meth:`VirtualCell.execute` runs a joint trajectory with that package and returns a
+:class:`~fosplan.data.Recording`, exactly what a real cell would record;
+:meth:`VirtualCell.run` also returns the testbed's ground truth (:class:`RunTruth`,
+:mod:`fosplan.testbed.execution`). The ``*_batch`` methods integrate many experiments
+in one vectorised pass; the interface of every run is then evaluated against the drop
+rule (:mod:`fosplan.testbed.drop_test`).
 
 Vacuum derating (``derate=True``): every run's margin is also *measured* as a real cell
 measures it, by repeating the transport at reduced supply vacuum and bisecting for the
-critical fraction v* at which it still holds (:mod:`fosplan.data.derating`). The swing
-does not depend on the vacuum, so the repeats are re-evaluations of the interface with
-the run's capacity factors scaled by v (``V = nominal x seal x factors x erosion``, so
-this is exactly running at v x the supply vacuum); the result is
-``Recording.derating``.
+critical fraction v* at which it still holds (:func:`fosplan.testbed.drop_test.derate`);
+the result is ``Recording.derating``.
 
 Randomness: the pickup's generator draws the packing state and the pickup sensors;
 the execution's generator draws only the run-to-run capacity factors and the MoCap and
@@ -30,30 +29,37 @@ import math
 import operator
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
+from fosplan.core import GripperSpec, PackageSpec, Trajectory
 from fosplan.core._checks import check_positive, readonly
 from fosplan.data.derating import (
     DEFAULT_DERATE_BOUNDS,
     DEFAULT_DERATE_TOL,
     VacuumDerating,
-    bisect_steps,
     check_derate_settings,
 )
-from fosplan.data.recording import PackageObservation, Recording
+from fosplan.data.recording import Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.robot import Robot
-from fosplan.testbed.interface import CupLoads, EdgeModel, SuctionModel, edge_curvature
-from fosplan.testbed.package import (
-    GRAVITY_M_S2,
-    HiddenParameters,
-    PackageInstance,
-    PackagePrior,
+from fosplan.testbed.drop_test import derate, drop_test
+from fosplan.testbed.execution import (
+    GRAVITY_BASE,
+    REST_TOLERANCE_RAD_S,
+    Execution,
+    FrameMotion,
+    RunTruth,
+    frame_motion,
+    stack_drive,
 )
+from fosplan.testbed.hidden import HiddenParameters, PackagePrior
+from fosplan.testbed.interface import SuctionModel
+from fosplan.testbed.loads import content_loads
+from fosplan.testbed.package import PackageInstance
+from fosplan.testbed.pendulum import SwingParameters, ToolDrive
+from fosplan.testbed.pickup import Pickup
 from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, CellPrior, cell_prior
 from fosplan.testbed.sensors import (
     DepthCamera,
@@ -61,17 +67,11 @@ from fosplan.testbed.sensors import (
     MotionCapture,
     WrenchSensor,
 )
-from fosplan.testbed.swing import (
-    DEFAULT_SUBSTEPS,
-    SwingParameters,
-    SwingTrajectory,
-    ToolDrive,
-    content_loads,
-    simulate_swing,
-)
+from fosplan.testbed.swing import DEFAULT_SUBSTEPS, SwingTrajectory, simulate_swing
 
 __all__ = [
     "DEFAULT_SETTLE_S",
+    "GRAVITY_BASE",
     "REST_TOLERANCE_RAD_S",
     "Execution",
     "Pickup",
@@ -84,13 +84,8 @@ logger = logging.getLogger(__name__)
 #: Time the cell keeps recording after the trajectory ends (the robot holds its last
 #: pose while the package swings out), s.
 DEFAULT_SETTLE_S: Final = 0.5
-#: Largest joint speed accepted at the first and last sample of a trajectory, rad/s:
-#: a transport starts and ends at rest.
-REST_TOLERANCE_RAD_S: Final = 1e-3
 # Experiments post-processed together (bounds the memory of the (B, N, cups) arrays).
 _POST_CHUNK: Final = 40
-#: Gravity in the robot base frame (z up), m/s^2.
-GRAVITY_BASE: Final = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
 
 def _generator(rng: object, what: str = "rng") -> np.random.Generator:
@@ -103,125 +98,6 @@ def _generator(rng: object, what: str = "rng") -> np.random.Generator:
     except TypeError:
         raise ValidationError(
             f"{what} = {rng!r}: pass a numpy.random.Generator or an int seed") from None
-
-
-@dataclass(frozen=True, eq=False)
-class Pickup:
-    """A package on the gripper: the physical instance and what the cell observed.
-
-    Parameters
-    ----------
-    instance : PackageInstance
-        The physical package with its hidden parameters (testbed only).
-    point_cloud : ndarray, shape (N, 3)
-        Depth points of the envelope top at pickup, TCP frame, m (read-only).
-    mass_estimate_kg : float
-        Mass estimated after pickup, kg.
-    """
-
-    instance: PackageInstance
-    point_cloud: np.ndarray
-    mass_estimate_kg: float
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.instance, PackageInstance):
-            raise ValidationError(
-                f"instance must be a PackageInstance, got {type(self.instance).__name__}")
-        pc = np.asarray(self.point_cloud, dtype=np.float64)
-        if pc.ndim != 2 or pc.shape[1] != 3:
-            raise ShapeError.expected("point_cloud", pc.shape, "(N, 3)")
-        object.__setattr__(self, "point_cloud", readonly(pc))
-        object.__setattr__(self, "mass_estimate_kg",
-                           check_positive("mass_estimate_kg", self.mass_estimate_kg, unit="kg"))
-
-    @property
-    def spec(self) -> PackageSpec:
-        """The observable package description."""
-        return self.instance.spec
-
-    @property
-    def observation(self) -> PackageObservation:
-        """What the method layer may see: spec, mass estimate, point cloud (TCP frame)."""
-        return PackageObservation(self.spec, self.mass_estimate_kg, self.point_cloud, "tcp")
-
-
-@dataclass(frozen=True, eq=False)
-class RunTruth:
-    """What only the testbed knows of one run (arrays at the MoCap frames, read-only).
-
-    Parameters
-    ----------
-    t : ndarray, shape (T,)
-        Frame times, s (those of the recording).
-    curvature : ndarray, shape (T, 4)
-        Noise-free θ_j, rad (computed after the drop as if still attached).
-    swing : ndarray, shape (T, 2)
-        Swing angles (a, b) towards TCP x and y, rad.
-    demand : ndarray, shape (T,)
-        Overall demand/capacity ratio at the frames (drops are decided on these).
-    wrench : ndarray, shape (T, 6)
-        Noise-free force (N) and moment (N·m) of the package on the gripper, TCP axes.
-    cup_peak_ratio : ndarray, shape (n_cups,)
-        Largest lip-opening ratio of each cup while attached.
-    friction_peak_ratio : float
-        Largest group friction ratio while attached.
-    peak_demand : float
-        Largest overall ratio while attached.
-    peak_time_s : float
-        When it occurred, s.
-    capacity_factors : ndarray, shape (n_cups,)
-        The run's capacity factors ``(1 + ε_run)(1 + ε_i)``.
-    drop_cause : str or None
-        ``"cup k"`` (1-based) or ``"friction"``: which limit opened first in the dwell
-        that ended in the drop; None when the package held.
-    nominal_demand : ndarray, shape (T,)
-        The overall demand/capacity ratio at the frames with the run's capacity factors
-        set to 1 (no run-to-run or cup-to-cup vacuum variation): the noise-free demand,
-        computed as if the package stayed attached.
-    held_peak_demand : float
-        Largest level that ``nominal_demand`` keeps for a whole dwell window (the
-        largest over frames k of the smallest ratio in frames k - n_dwell .. k, the
-        window the drop rule D1 uses): the demand the drop rule actually sees.
-    margin : float
-        ``1 / held_peak_demand``: the run's true Factor of Safety (> 1 holds with the
-        nominal vacuum, < 1 drops). For evaluation only; the method layer never reads it.
-    """
-
-    t: np.ndarray
-    curvature: np.ndarray
-    swing: np.ndarray
-    demand: np.ndarray
-    wrench: np.ndarray
-    cup_peak_ratio: np.ndarray
-    friction_peak_ratio: float
-    peak_demand: float
-    peak_time_s: float
-    capacity_factors: np.ndarray
-    drop_cause: str | None
-    nominal_demand: np.ndarray
-    held_peak_demand: float
-    margin: float
-
-
-@dataclass(frozen=True, eq=False)
-class Execution:
-    """A run's recording and its ground truth."""
-
-    recording: Recording
-    truth: RunTruth
-    pickup: Pickup
-
-
-@dataclass
-class _Motion:
-    """TCP motion of one trajectory at the MoCap frames (K frames incl. settling)."""
-
-    t: np.ndarray
-    tcp: TcpMotion
-    gravity: np.ndarray           # (K, 3) tool axes
-    linear_acceleration: np.ndarray
-    angular_velocity: np.ndarray
-    angular_acceleration: np.ndarray
 
 
 class VirtualCell:
@@ -244,7 +120,7 @@ class VirtualCell:
     camera, mocap, mass_sensor, wrench_sensor : optional
         Sensor models (defaults of :mod:`fosplan.testbed.sensors`).
     substeps : int, default 5
-        RK4 steps per MoCap frame (5 x 240 Hz = 1.2 kHz).
+        Integrator steps per MoCap frame (5 x 240 Hz = 1.2 kHz).
     settle_s : float, default 0.5
         Recording time after the trajectory ends, s.
     """
@@ -473,27 +349,17 @@ class VirtualCell:
             if len(names) != B:
                 raise ShapeError(f"{len(names)} ids for {B} pickups")
 
-        motions: dict[int, _Motion] = {}
+        motions: dict[int, FrameMotion] = {}
         for i, tr in enumerate(trajs):
             if not isinstance(tr, Trajectory):
                 raise ValidationError(f"trajectories[{i}] is a {type(tr).__name__}, "
                                       "not a Trajectory")
             if id(tr) not in motions:
-                motions[id(tr)] = self._motion(tr, i)
+                motions[id(tr)] = frame_motion(self._robot, tr, self._mocap.rate_hz,
+                                               self._settle, i)
         per = [motions[id(tr)] for tr in trajs]
         frames = np.array([len(m.t) for m in per])
-        K = int(frames.max())
-
-        def pad(get: str) -> np.ndarray:
-            out = np.empty((B, K, 3))
-            for b, m in enumerate(per):
-                a = getattr(m, get)
-                out[b, : len(a)] = a
-                out[b, len(a):] = a[-1]
-            return out
-
-        drive = ToolDrive(self._mocap.rate_hz, pad("gravity"), pad("linear_acceleration"),
-                          pad("angular_velocity"), pad("angular_acceleration"))
+        drive = stack_drive(per, self._mocap.rate_hz)
         instances = [p.instance for p in pickups]
         params = SwingParameters.from_instances(instances)
         factors = np.array([self._suction.draw_factors(g) for g in rngs])
@@ -522,42 +388,8 @@ class VirtualCell:
         raise ValidationError(f"rng = {rng!r}: pass a Generator, an int seed or a sequence of "
                               "them")
 
-    def _motion(self, tr: Trajectory, i: int) -> _Motion:
-        """TCP motion of a trajectory at the MoCap frames, then held for the settling time."""
-        if tr.n_joints != self._robot.n_joints:
-            raise ShapeError(f"trajectories[{i}] has {tr.n_joints} joints; the robot has "
-                             f"{self._robot.n_joints}")
-        for k, where in ((0, "first"), (-1, "last")):
-            v = float(np.abs(tr.qd[k]).max())
-            if v > REST_TOLERANCE_RAD_S:
-                raise ValidationError(
-                    f"trajectories[{i}]: joint speed {v:.4g} rad/s at the {where} sample; a "
-                    f"transport must start and end at rest (<= {REST_TOLERANCE_RAD_S:g} rad/s)")
-        rate = self._mocap.rate_hz
-        t0, t1 = float(tr.t[0]), float(tr.t[-1])
-        n_frames = math.floor((t1 - t0 + self._settle) * rate + 1e-9) + 1
-        t = t0 + np.arange(n_frames) / rate
-        n_in = int(np.searchsorted(t, t1 + 1e-12, side="right"))
-        q, qd, qdd = tr.sample(np.append(t[:n_in], t1))
-        tm = self._robot.tcp_motion(q, qd, qdd)
-        hold = n_frames - n_in
-
-        def held(a: np.ndarray, zero: bool) -> np.ndarray:
-            tail = np.zeros((hold, *a.shape[1:])) if zero else np.repeat(a[-1:], hold, axis=0)
-            return np.concatenate([a[:n_in], tail])
-
-        rot = held(tm.rotation, False)
-        tcp = TcpMotion(held(tm.position, False), rot, held(tm.linear_velocity, True),
-                        held(tm.angular_velocity, True), held(tm.linear_acceleration, True),
-                        held(tm.angular_acceleration, True))
-        to_tool = lambda v: np.einsum("kji,kj->ki", rot, v)  # noqa: E731 - R^T v
-        return _Motion(t=t, tcp=tcp, gravity=np.einsum("kji,j->ki", rot, GRAVITY_BASE),
-                       linear_acceleration=to_tool(tcp.linear_acceleration),
-                       angular_velocity=to_tool(tcp.angular_velocity),
-                       angular_acceleration=to_tool(tcp.angular_acceleration))
-
     def _post(self, idx: np.ndarray, instances: list[PackageInstance], pickups: list[Pickup],
-              trajs: list[Trajectory], per: list[_Motion], frames: np.ndarray,
+              trajs: list[Trajectory], per: list[FrameMotion], frames: np.ndarray,
               params: SwingParameters, drive: ToolDrive, swing: SwingTrajectory,
               factors: np.ndarray, rngs: list[np.random.Generator],
               names: list[str],
@@ -570,28 +402,13 @@ class VirtualCell:
                       drive.angular_velocity[idx], drive.angular_acceleration[idx])
         s = SwingTrajectory(swing.dt_s, swing.angle[idx], swing.rate[idx],
                             swing.acceleration[idx])
-        insts = [instances[i] for i in idx]
         loads = content_loads(p, d, s)
-        edge = edge_curvature(EdgeModel.from_instances(insts), loads)
-        theta = edge.curvature
-        seal = np.array([1.0 if q.rigid else q.hidden.seal_quality for q in insts])
-        dirs = np.array([q.spec.edge_directions for q in insts])
-        # evaluate(...) at the run's factors and at 1, sharing the vacuum-free cup loads
-        cup = self._suction.cup_loads(loads, edge, dirs)
-        state = self._suction.ratios(cup, seal, factors[idx])
-        demand = np.array(state.demand)
-        nominal = np.array(self._suction.ratios(cup, seal, np.ones_like(factors[idx])).demand)
-        n_frames = frames[idx]
-        beyond = np.arange(demand.shape[1])[None, :] >= n_frames[:, None]
-        demand[beyond] = 0.0
-        nominal[beyond] = 0.0
-        dt = swing.dt_s
-        first = self._suction.first_drop(demand, dt)
-        n_dwell = max(round(self._suction.dwell_s / dt), 0)
-        held = self._suction.held_demand(nominal, dt)
+        test = drop_test(self._suction, [instances[i] for i in idx], loads, factors[idx],
+                         frames[idx], swing.dt_s)
         derated: list[VacuumDerating | None] = [None] * len(idx)
         if derating is not None:
-            derated = self._derate(cup, seal, factors[idx], beyond, dt, first, *derating)
+            derated = derate(self._suction, test, factors[idx], *derating)
+        state, first, held = test.state, test.first_drop, test.held_demand
         out = []
         for c, i in enumerate(idx):
             m = per[i]
@@ -599,27 +416,22 @@ class VirtualCell:
             dropped = bool(first[c] >= 0)
             drop_t = float(m.t[first[c]]) if dropped else None
             attached = int(first[c]) + 1 if dropped else Kf
-            th_f = theta[c, :Kf]
+            th_f = test.curvature[c, :Kf]
             meas = self._mocap.measure(th_f, rngs[i])
             wr_f = np.concatenate([loads.force_n[c, :Kf], loads.moment_nm[c, :Kf]], axis=1)
             gone = np.zeros(Kf, dtype=bool) if drop_t is None else np.arange(Kf) >= first[c]
             meas[gone] = np.nan
             wr_meas = self._wrench.measure(np.where(gone[:, None], 0.0, wr_f), rngs[i])
-            dem = demand[c, :Kf]
+            dem = test.demand[c, :Kf]
             k_peak = int(np.argmax(dem[:attached]))
-            cause = None
-            if dropped:
-                k0 = max(int(first[c]) - n_dwell, 0)
-                cup0, fr0 = state.cup_ratio[c, k0], state.friction_ratio[c, k0]
-                cause = "friction" if fr0 >= cup0.max() else f"cup {int(np.argmax(cup0)) + 1}"
             truth = RunTruth(
                 t=m.t, curvature=readonly(th_f), swing=readonly(s.angle[c, :Kf]),
                 demand=readonly(dem), wrench=readonly(wr_f),
                 cup_peak_ratio=readonly(state.cup_ratio[c, :attached].max(axis=0)),
                 friction_peak_ratio=float(state.friction_ratio[c, :attached].max()),
                 peak_demand=float(dem[k_peak]), peak_time_s=float(m.t[k_peak]),
-                capacity_factors=readonly(factors[i]), drop_cause=cause,
-                nominal_demand=readonly(nominal[c, :Kf]),
+                capacity_factors=readonly(factors[i]), drop_cause=test.drop_cause(c),
+                nominal_demand=readonly(test.nominal_demand[c, :Kf]),
                 held_peak_demand=float(held[c]),
                 margin=float(1.0 / held[c]) if held[c] > 0 else math.inf)
             rec = Recording(
@@ -628,61 +440,6 @@ class VirtualCell:
                 frame_rate_hz=self._mocap.rate_hz, experiment_id=names[i],
                 metadata=self._metadata(), derating=derated[c])
             out.append(Execution(rec, truth, pickups[i]))
-        return out
-
-    def _derate(self, cup: CupLoads, seal: np.ndarray, factors: np.ndarray,
-                beyond: np.ndarray, dt: float, first_full: np.ndarray,
-                lower: float, upper: float, tol: float) -> list[VacuumDerating]:
-        """Vacuum derating of C runs, bisected together (the protocol of ``bisect_vacuum``).
-
-        Each trial at fractions v is ``SuctionModel.evaluate`` with the factors times v
-        (computed as ``ratios(cup, seal, factors * v)``, the same numbers) followed by
-        the drop rule ``first_drop``.
-
-        Parameters
-        ----------
-        cup : CupLoads
-            The runs' vacuum-independent cup loads, shape (C, N, n_cups).
-        seal : ndarray, shape (C,)
-        factors : ndarray, shape (C, n_cups)
-            The runs' capacity factors at the full supply vacuum.
-        beyond : ndarray of bool, shape (C, N)
-            Steps past each run's last frame (demand set to 0 there).
-        dt : float
-            Step of the demand series, s.
-        first_full : ndarray of int, shape (C,)
-            :meth:`SuctionModel.first_drop` at the full supply vacuum (-1: held).
-        lower, upper, tol : float
-            Validated bisection settings (fractions of the supply vacuum).
-
-        Returns
-        -------
-        list of VacuumDerating, length C
-        """
-        C = factors.shape[0]
-
-        def holds(v: np.ndarray) -> np.ndarray:
-            d = np.array(self._suction.ratios(cup, seal, factors * v[:, None]).demand)
-            d[beyond] = 0.0
-            return self._suction.first_drop(d, dt) < 0
-
-        holds_hi = first_full < 0 if upper == 1.0 else holds(np.full(C, upper))
-        holds_lo = holds(np.full(C, lower))
-        a, b = np.full(C, lower), np.full(C, upper)
-        if (holds_hi & ~holds_lo).any():
-            for _ in range(bisect_steps(lower, upper, tol)):
-                m = 0.5 * (a + b)
-                ok = holds(m)
-                a, b = np.where(ok, a, m), np.where(ok, m, b)
-        out = []
-        for c in range(C):
-            if not holds_hi[c]:
-                out.append(VacuumDerating(upper, "drops_at_full", lower, upper, tol))
-            elif holds_lo[c]:
-                out.append(VacuumDerating(lower, "holds_at_min", lower, upper, tol))
-            else:
-                out.append(VacuumDerating(float(0.5 * (a[c] + b[c])), "bracketed", lower,
-                                          upper, tol))
         return out
 
     def _metadata(self) -> dict[str, Any]:

@@ -20,8 +20,10 @@ from fosplan.core import PackageSpec
 from fosplan.core.io import atomic_write
 from fosplan.data.observation import read_observation, write_observation
 from fosplan.errors import FileFormatError, FosplanError
-from fosplan.testbed.cell import Pickup, VirtualCell
-from fosplan.testbed.package import HiddenParameters, PackageInstance
+from fosplan.testbed.cell import VirtualCell
+from fosplan.testbed.hidden import HiddenParameters
+from fosplan.testbed.package import PackageInstance
+from fosplan.testbed.pickup import Pickup
 from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
 __all__ = ["INSTANCE_FILE", "OBSERVATION_FILE", "pickup_prior", "read_package_file",

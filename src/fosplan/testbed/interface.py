@@ -1,6 +1,7 @@
 """The package-cup interface: dynamic curvature, wrench on the cups, suction capacity, drop.
 
-Given the content's swing and loads (:mod:`fosplan.testbed.swing`), this module computes
+Given the content's swing and loads (:mod:`fosplan.testbed.swing`,
+:mod:`fosplan.testbed.loads`), this module computes
 
 * the dynamic curvature of every edge, ``θ_j = Θ(β_j λ_z ω_j) + arcsin(u · v_j)``
   (Eq. C1-C3 of ``docs/testbed.md``): the large-deflection sag of the overhang under the
@@ -34,8 +35,9 @@ import numpy as np
 from fosplan.core import GripperSpec
 from fosplan.core._checks import check_positive, readonly
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.testbed.package import GRAVITY_M_S2, PackageInstance, sag_angle
-from fosplan.testbed.swing import ContentLoads
+from fosplan.testbed.loads import ContentLoads
+from fosplan.testbed.package import PackageInstance
+from fosplan.testbed.sag import GRAVITY_M_S2, sag_angle
 
 __all__ = [
     "DEFAULT_CUP_SD",
@@ -485,15 +487,31 @@ class SuctionModel:
             cup.torsion_nm / np.maximum(mu * (normal * self._friction_arm).sum(-1), 1e-12))
         return InterfaceState(readonly(ratio), readonly(fric), readonly(V), f_n)
 
+    def dwell_steps(self, dt_s: float) -> int:
+        """The dwell of the drop rule in steps of a demand series, ``round(dwell / dt)``.
+
+        Parameters
+        ----------
+        dt_s : float
+            Step of the demand series, s.
+
+        Returns
+        -------
+        int
+            n >= 0: a drop needs ``demand > 1`` at n + 1 consecutive steps (Eq. D1).
+        """
+        return max(round(self.dwell_s / dt_s), 0)
+
     def held_demand(self, demand: np.ndarray, dt_s: float) -> np.ndarray:
         """Largest demand level held for a whole dwell window, per run (Eq. D1's view).
 
         Parameters
         ----------
         demand : ndarray, shape (B, N)
-            Overall ratio per step.
+            Demand/capacity ratio per step (dimensionless), typically the nominal one
+            (capacity factors 1) of :class:`~fosplan.testbed.RunTruth`.
         dt_s : float
-            Step, s.
+            Step of ``demand``, s; the window spans :meth:`dwell_steps` + 1 steps.
 
         Returns
         -------
@@ -503,7 +521,7 @@ class SuctionModel:
             ``1 / value`` is the run's margin against the drop rule.
         """
         d = np.asarray(demand, dtype=np.float64)
-        n_dwell = max(round(self.dwell_s / dt_s), 0)
+        n_dwell = self.dwell_steps(dt_s)
         if n_dwell == 0:
             return d.max(axis=1)
         if d.shape[1] <= n_dwell:
@@ -517,9 +535,10 @@ class SuctionModel:
         Parameters
         ----------
         demand : ndarray, shape (B, N)
-            Overall ratio per step.
+            Overall demand/capacity ratio per step (dimensionless), as
+            :attr:`InterfaceState.demand` gives it.
         dt_s : float
-            Step, s.
+            Step of ``demand``, s.
 
         Returns
         -------
@@ -528,7 +547,7 @@ class SuctionModel:
             round(dwell / dt)`` with k0 the first step of the run of exceedances), -1
             where the package holds.
         """
-        n_dwell = max(round(self.dwell_s / dt_s), 0)
+        n_dwell = self.dwell_steps(dt_s)
         exceed = demand > 1.0
         idx = np.arange(exceed.shape[1])
         last_ok = np.maximum.accumulate(np.where(exceed, -1, idx[None, :]), axis=1)

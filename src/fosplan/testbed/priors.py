@@ -22,8 +22,8 @@ from typing import Any, Final
 
 from fosplan.core import GripperSpec
 from fosplan.errors import ValidationError
+from fosplan.testbed.hidden import PackagePrior
 from fosplan.testbed.interface import SuctionModel
-from fosplan.testbed.package import PackagePrior
 
 __all__ = ["CELL_PRIORS", "DEFAULT_CELL_PRIOR", "CellPrior", "cell_prior"]
 

@@ -1,4 +1,4 @@
-"""Figures of the reports (matplotlib, imported lazily, Agg backend)."""
+"""Figures of the models' inputs and outputs: curvature, its envelope, Model 2's fit."""
 
 from __future__ import annotations
 
@@ -7,31 +7,98 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fosplan.core.io import atomic_write
+from fosplan.core.constants import N_EDGES
+from fosplan.evaluation.figures.canvas import (
+    GRID_ALPHA,
+    check_out,
+    per_time,
+    pyplot,
+    save,
+    time_axis,
+)
 
 if TYPE_CHECKING:
     from fosplan.data.mocap import MocapRun
     from fosplan.models.training import AmplitudeRows
     from fosplan.perception.mocap import CurvatureSeries
 
-__all__ = ["plot_curvature_series", "plot_envelope"]
+__all__ = ["plot_curvature_amplitude", "plot_curvature_series", "plot_envelope"]
 
 
-def _pyplot():
-    import matplotlib
+def plot_curvature_amplitude(
+    t: np.ndarray,
+    theta: np.ndarray,
+    theta_static: np.ndarray,
+    amplitude: np.ndarray,
+    out: Path,
+    *,
+    title: str = "",
+) -> Path:
+    """Static and dynamic edge curvature (top) and oscillation envelope (bottom).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Two stacked panels share the time axis; each edge keeps one colour in both. NaN
+    values are gaps: the lines break there.
 
-    return plt
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Times, s; finite and non-decreasing.
+    theta : ndarray, shape (T, 4)
+        Dynamic edge curvature θ̂ per edge, rad (solid); NaN allowed.
+    theta_static : ndarray, shape (T, 4)
+        Static edge curvature θ^s per edge, rad (dashed); NaN allowed.
+    amplitude : ndarray, shape (T, 4)
+        Oscillation envelope A per edge, rad; NaN allowed.
+    out : Path
+        Destination ``.png``; its directory must exist.
+    title : str, optional
+        Figure title; a default one is used when empty.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValidationError
+        If a value is infinite, ``t`` decreases or ``out`` is not a ``.png``.
+    """
+    out = check_out(out)
+    tt = time_axis("t", t)
+    n = tt.size
+    th = per_time("theta", theta, n, N_EDGES, unit="rad", allow_nan=True)
+    ts = per_time("theta_static", theta_static, n, N_EDGES, unit="rad", allow_nan=True)
+    amp = per_time("amplitude", amplitude, n, N_EDGES, unit="rad", allow_nan=True)
+
+    plt = pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), layout="constrained",
+                                   gridspec_kw={"height_ratios": [1.6, 1]})
+    for j in range(N_EDGES):
+        color = f"C{j}"
+        ax1.plot(tt, ts[:, j], color=color, ls="--", lw=1.0, label=rf"$\theta^s$, edge {j + 1}")
+        ax1.plot(tt, th[:, j], color=color, ls="-", lw=1.1, label=rf"$\hat\theta$, edge {j + 1}")
+        ax2.plot(tt, amp[:, j], color=color, lw=1.1, label=f"edge {j + 1}")
+    ax1.set_ylabel("edge curvature (rad)")
+    ax1.set_title(title or r"Static $\theta^s$ (dashed) and dynamic $\hat\theta$ (solid) "
+                  "edge curvature")
+    ax1.legend(ncol=4, fontsize=7, loc="best")
+    ax1.grid(alpha=GRID_ALPHA)
+    ax2.set_ylabel("envelope A (rad)")
+    ax2.set_xlabel("time (s)")
+    ax2.legend(ncol=4, fontsize=8, loc="best")
+    ax2.grid(alpha=GRID_ALPHA)
+    return save(fig, plt, out)
 
 
 def plot_curvature_series(series: CurvatureSeries, run: MocapRun, out: Path) -> None:
     """Draw θ1..θ4 over time with the tool speed beneath, written atomically to ``out``."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(9, 5.5),
                                    gridspec_kw={"height_ratios": [2.2, 1]})
-    for j in range(4):
+    for j in range(N_EDGES):
         ax1.plot(series.t, series.theta[:, j], lw=0.9, label=f"θ{j + 1}")
     ax1.set_ylabel("edge curvature θ (rad)")
     ax1.legend(ncol=4, fontsize=8, loc="upper left")
@@ -42,9 +109,7 @@ def plot_curvature_series(series: CurvatureSeries, run: MocapRun, out: Path) -> 
     ax2.set_xlabel("time (s)")
     ax2.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_write(out, "wb") as fh:
-        fig.savefig(fh, format=out.suffix.lstrip(".") or "png", dpi=120)
-    plt.close(fig)
+    save(fig, plt, Path(out))
 
 
 def plot_envelope(rows: AmplitudeRows, predictions: dict[str, np.ndarray], out: Path,
@@ -58,7 +123,7 @@ def plot_envelope(rows: AmplitudeRows, predictions: dict[str, np.ndarray], out: 
     predictions : dict of str to ndarray, shape (N,)
         Predicted A per model name (``sindy``, ``ridge``, ``mean``), rad.
     """
-    plt = _pyplot()
+    plt = pyplot()
     edges = sorted(set(rows.edge.tolist()))
     fig, axes = plt.subplots(len(edges), 1, sharex=True, figsize=(9, 1.9 * len(edges) + 0.8),
                              squeeze=False)
@@ -87,51 +152,4 @@ def plot_envelope(rows: AmplitudeRows, predictions: dict[str, np.ndarray], out: 
     axes[0, 0].set_title(title)
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
-    with atomic_write(out, "wb") as fh:
-        fig.savefig(fh, format=out.suffix.lstrip(".") or "png", dpi=120)
-    plt.close(fig)
-
-
-def plot_testbed_check(result: dict, out: Path) -> None:
-    """Drops and smallest true margin against the uniform scaling, one panel per path.
-
-    ``result`` is the output of :func:`fosplan.evaluation.testbed_check.testbed_check`;
-    the total drops of P11-P19 and those of P16 and P19 are drawn against the factor,
-    with the smallest true margin on a second axis and the conservative factor marked.
-    Written atomically to ``out``.
-    """
-    plt = _pyplot()
-    paths = result["paths"]
-    n = max(len(paths), 1)
-    cols = min(n, 3)
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
-    for ax, (task, row) in zip(axes.flat, paths.items(), strict=False):
-        f = [c["factor"] for c in row["curve"]]
-        ax.plot(f, [c["drops"] for c in row["curve"]], "o-", color="k", label="P11-P19")
-        for name, colour in (("P16", "tab:blue"), ("P19", "tab:red")):
-            ax.plot(f, [c["drops_by_package"][name] for c in row["curve"]], ".--",
-                    color=colour, label=name)
-        if row["conservative_factor"] is not None:
-            ax.axvline(row["conservative_factor"], color="tab:green", lw=1,
-                       label="conservative")
-        ax.set_xlim(1.02, min(f) - 0.02)
-        ax.set_ylim(-0.3, max(1, max(c["drops"] for c in row["curve"])) + 0.5)
-        ax.yaxis.get_major_locator().set_params(integer=True)
-        ax.set_xlabel("uniform limit scaling")
-        ax.set_ylabel("drops")
-        ax.set_title(f"{task}: fast {row['fast_s']:.2f} s")
-        ax.grid(alpha=0.3)
-        twin = ax.twinx()
-        twin.plot(f, [c["min_margin"] for c in row["curve"]], color="tab:orange", lw=1)
-        twin.axhline(1.0, color="tab:orange", lw=0.6, ls=":")
-        twin.set_ylabel("smallest true margin", color="tab:orange")
-        ax.legend(fontsize=7, loc="upper right")
-    for ax in list(axes.flat)[n:]:
-        ax.set_visible(False)
-    fig.suptitle(f"virtual cell, prior {result['prior']['name']}, seed {result['seed']}: "
-                 f"drops of {result['repeats']} pickups per package")
-    fig.tight_layout()
-    with atomic_write(out, "wb") as fh:
-        fig.savefig(fh, format=out.suffix.lstrip(".") or "png", dpi=110)
-    plt.close(fig)
+    save(fig, plt, Path(out))

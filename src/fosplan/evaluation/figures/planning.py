@@ -1,17 +1,9 @@
-"""Figures of the evaluation report, drawn from plain arrays and dicts.
-
-Every function validates its input before drawing, writes one PNG (dpi 120) atomically
-to ``out`` with :func:`fosplan.core.io.atomic_write` (an existing file is replaced only
-once the new one is complete), closes its figure even when writing fails, and returns
-``out``. Matplotlib is imported lazily with the Agg backend.
-"""
+"""Figures of planned motion: the FOS profile, joint speeds, Table V transport times."""
 
 from __future__ import annotations
 
 import logging
 import numbers
-import os
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
@@ -19,105 +11,28 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core.constants import N_EDGES
-from fosplan.core.io import atomic_write
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.evaluation.plots import _pyplot
+from fosplan.evaluation.figures.canvas import (
+    GRID_ALPHA,
+    check_out,
+    float_array,
+    per_time,
+    pyplot,
+    real,
+    save,
+    task_label,
+    time_axis,
+)
 
-__all__ = [
-    "plot_curvature_amplitude",
-    "plot_fos_profile",
-    "plot_joint_speeds",
-    "plot_transport_times",
-    "transport_time_summary",
-]
+__all__ = ["plot_fos_profile", "plot_joint_speeds", "plot_transport_times",
+           "transport_time_summary"]
 
 logger = logging.getLogger(__name__)
 
 N_JOINTS: Final = 7
-DPI: Final = 120
-GRID_ALPHA: Final = 0.3
 #: Keys every row of :func:`plot_transport_times` must carry (``oracle_s`` is optional).
 TRANSPORT_KEYS: Final = ("task", "package", "fast_s", "conservative_s", "optimized_s")
 _TIME_KEYS: Final = ("fast_s", "conservative_s", "optimized_s", "oracle_s")
-
-
-# ---------------------------------------------------------------------------- validation
-def _check_out(out: str | os.PathLike[str]) -> Path:
-    """``out`` as a Path; a ``.png`` name in an existing directory."""
-    path = Path(out)
-    if path.suffix.lower() != ".png":
-        raise ValidationError(f"out = {str(path)!r} must name a PNG file (suffix '.png'), "
-                              f"got suffix {path.suffix!r}")
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"out = {str(path)!r}: directory {str(path.parent)!r} "
-                                "does not exist")
-    return path
-
-
-def _float_array(name: str, value: Any) -> np.ndarray:
-    """``value`` as a float64 array; a ValidationError naming ``name`` if it is not numeric."""
-    try:
-        return np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} = {value!r:.60} is not a numeric array: {exc}") from exc
-
-
-def _time_axis(name: str, t: Any) -> np.ndarray:
-    """``t`` as a finite, non-decreasing float array of shape (T,) with T >= 1."""
-    arr = _float_array(name, t)
-    if arr.ndim != 1 or arr.size == 0:
-        raise ShapeError.expected(name, arr.shape, "(T,) with T >= 1")
-    if not np.all(np.isfinite(arr)):
-        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ValidationError(f"{name}[{bad}] = {arr[bad]} s is not finite")
-    back = np.flatnonzero(np.diff(arr) < 0)
-    if back.size:
-        i = int(back[0])
-        raise ValidationError(f"{name} must be non-decreasing, but {name}[{i + 1}] = "
-                              f"{arr[i + 1]:g} s < {name}[{i}] = {arr[i]:g} s")
-    return arr
-
-
-def _per_time(name: str, value: Any, n_rows: int, n_cols: int, *, unit: str,
-              allow_nan: bool) -> np.ndarray:
-    """``value`` as a float array of shape (n_rows, n_cols); NaN only if ``allow_nan``."""
-    arr = _float_array(name, value)
-    if arr.shape != (n_rows, n_cols):
-        raise ShapeError.expected(name, arr.shape, f"({n_rows}, {n_cols}) = (T, {n_cols}) "
-                                                   "matching the time axis")
-    bad = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
-    if np.any(bad):
-        i, j = (int(k) for k in np.argwhere(bad)[0])
-        what = "finite or NaN (a gap)" if allow_nan else "finite"
-        u = f" {unit}" if unit else ""
-        raise ValidationError(f"{name}[{i}, {j}] = {arr[i, j]}{u} must be {what}")
-    return arr
-
-
-def _real(name: str, value: Any) -> float:
-    """``value`` as a finite float (bools are refused)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValidationError(f"{name} = {value!r} must be a real number")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ValidationError(f"{name} = {x} must be finite")
-    return x
-
-
-def _save(fig: Any, plt: Any, out: Path) -> Path:
-    """Write ``fig`` as PNG atomically to ``out`` and close it, also on failure."""
-    try:
-        with atomic_write(out, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
-    finally:
-        plt.close(fig)
-    logger.debug("figure written to %s", out)
-    return out
-
-
-def _task_label(task: str) -> str:
-    """``tau3`` -> ``τ3`` for axis labels; other names unchanged."""
-    return re.sub(r"^tau(\d+)$", r"τ\1", task)
 
 
 # ---------------------------------------------------------------------------- FOS
@@ -169,23 +84,23 @@ def plot_fos_profile(
         If a value is infinite, ``t`` decreases, ``std`` is negative, ``threshold`` is
         not a positive finite number, ``fos`` is all NaN or ``out`` is not a ``.png``.
     """
-    out = _check_out(out)
-    tt = _time_axis("t", t)
+    out = check_out(out)
+    tt = time_axis("t", t)
     n = tt.size
-    f = _per_time("fos", fos, n, N_EDGES, unit="", allow_nan=True)
+    f = per_time("fos", fos, n, N_EDGES, unit="", allow_nan=True)
     if not np.any(np.isfinite(f)):
         raise ValidationError(f"fos (shape {f.shape}) has no finite value")
-    thr = _real("threshold", threshold)
+    thr = real("threshold", threshold)
     if thr <= 0:
         raise ValidationError.out_of_range("threshold", thr, lower=0.0)
-    s = None if std is None else _per_time("std", std, n, N_EDGES, unit="", allow_nan=True)
+    s = None if std is None else per_time("std", std, n, N_EDGES, unit="", allow_nan=True)
     if s is not None and np.any(s < 0):
         i, j = (int(k) for k in np.argwhere(s < 0)[0])
         raise ValidationError(f"std[{i}, {j}] = {s[i, j]:g} must be >= 0")
-    lo = None if lower is None else _per_time("lower", lower, n, N_EDGES, unit="",
+    lo = None if lower is None else per_time("lower", lower, n, N_EDGES, unit="",
                                               allow_nan=True)
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
     for j in range(N_EDGES):
         color = f"C{j}"
@@ -223,76 +138,7 @@ def plot_fos_profile(
     ax.set_title(title or "Predicted factor of safety per edge")
     ax.grid(alpha=GRID_ALPHA)
     fig.legend(ncol=4, fontsize=8, loc="outside lower center")
-    return _save(fig, plt, out)
-
-
-# ---------------------------------------------------------------------------- curvature
-def plot_curvature_amplitude(
-    t: np.ndarray,
-    theta: np.ndarray,
-    theta_static: np.ndarray,
-    amplitude: np.ndarray,
-    out: Path,
-    *,
-    title: str = "",
-) -> Path:
-    """Static and dynamic edge curvature (top) and oscillation envelope (bottom).
-
-    Two stacked panels share the time axis; each edge keeps one colour in both. NaN
-    values are gaps: the lines break there.
-
-    Parameters
-    ----------
-    t : ndarray, shape (T,)
-        Times, s; finite and non-decreasing.
-    theta : ndarray, shape (T, 4)
-        Dynamic edge curvature θ̂ per edge, rad (solid); NaN allowed.
-    theta_static : ndarray, shape (T, 4)
-        Static edge curvature θ^s per edge, rad (dashed); NaN allowed.
-    amplitude : ndarray, shape (T, 4)
-        Oscillation envelope A per edge, rad; NaN allowed.
-    out : Path
-        Destination ``.png``; its directory must exist.
-    title : str, optional
-        Figure title; a default one is used when empty.
-
-    Returns
-    -------
-    Path
-        ``out``.
-
-    Raises
-    ------
-    ShapeError
-        If an array has the wrong shape.
-    ValidationError
-        If a value is infinite, ``t`` decreases or ``out`` is not a ``.png``.
-    """
-    out = _check_out(out)
-    tt = _time_axis("t", t)
-    n = tt.size
-    th = _per_time("theta", theta, n, N_EDGES, unit="rad", allow_nan=True)
-    ts = _per_time("theta_static", theta_static, n, N_EDGES, unit="rad", allow_nan=True)
-    amp = _per_time("amplitude", amplitude, n, N_EDGES, unit="rad", allow_nan=True)
-
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), layout="constrained",
-                                   gridspec_kw={"height_ratios": [1.6, 1]})
-    for j in range(N_EDGES):
-        color = f"C{j}"
-        ax1.plot(tt, ts[:, j], color=color, ls="--", lw=1.0, label=rf"$\theta^s$, edge {j + 1}")
-        ax1.plot(tt, th[:, j], color=color, ls="-", lw=1.1, label=rf"$\hat\theta$, edge {j + 1}")
-        ax2.plot(tt, amp[:, j], color=color, lw=1.1, label=f"edge {j + 1}")
-    ax1.set_ylabel("edge curvature (rad)")
-    ax1.set_title(title or r"Static $\theta^s$ (dashed) and dynamic $\hat\theta$ (solid) "
-                  "edge curvature")
-    ax1.legend(ncol=4, fontsize=7, loc="best")
-    ax1.grid(alpha=GRID_ALPHA)
-    ax2.set_ylabel("envelope A (rad)")
-    ax2.set_xlabel("time (s)")
-    ax2.legend(ncol=4, fontsize=8, loc="best")
-    ax2.grid(alpha=GRID_ALPHA)
-    return _save(fig, plt, out)
+    return save(fig, plt, out)
 
 
 # ---------------------------------------------------------------------------- joints
@@ -334,7 +180,7 @@ def plot_joint_speeds(
         If ``profiles`` is empty or malformed, a value is not finite, a time axis
         decreases, a limit is not > 0 or ``out`` is not a ``.png``.
     """
-    out = _check_out(out)
+    out = check_out(out)
     if not isinstance(profiles, Mapping) or not profiles:
         raise ValidationError(f"profiles = {profiles!r} must be a non-empty dict of "
                               "name -> (t, qd)")
@@ -345,11 +191,11 @@ def plot_joint_speeds(
         if not isinstance(value, Sequence) or len(value) != 2:
             raise ValidationError(f"profiles[{name!r}] must be a pair (t, qd), got "
                                   f"{type(value).__name__}")
-        tt = _time_axis(f"profiles[{name!r}] t", value[0])
-        qd = _per_time(f"profiles[{name!r}] qd", value[1], tt.size, N_JOINTS, unit="rad/s",
+        tt = time_axis(f"profiles[{name!r}] t", value[0])
+        qd = per_time(f"profiles[{name!r}] qd", value[1], tt.size, N_JOINTS, unit="rad/s",
                        allow_nan=False)
         data[name] = (tt, qd)
-    lim = _float_array("limits_rad_s", limits_rad_s)
+    lim = float_array("limits_rad_s", limits_rad_s)
     if lim.shape != (N_JOINTS,):
         raise ShapeError.expected("limits_rad_s", lim.shape, f"({N_JOINTS},)")
     bad = np.flatnonzero(~np.isfinite(lim) | (lim <= 0))
@@ -358,7 +204,7 @@ def plot_joint_speeds(
         raise ValidationError(f"limits_rad_s[{k}] = {lim[k]} rad/s must be finite and > 0")
     lim_deg = np.degrees(lim)
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 2, sharex=True, figsize=(10, 9), layout="constrained")
     cells = axes.ravel()
     handles: list[Any] = []
@@ -387,7 +233,7 @@ def plot_joint_speeds(
     cells[N_JOINTS - 2].set_xlabel("time (s)")
     cells[N_JOINTS - 2].xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(title or "Absolute joint speed per joint against the velocity limit")
-    return _save(fig, plt, out)
+    return save(fig, plt, out)
 
 
 # ---------------------------------------------------------------------------- Table V
@@ -485,7 +331,7 @@ def transport_time_summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[
     return summary
 
 
-def _improvement_label(percent: float) -> str:
+def improvement_label(percent: float) -> str:
     """Annotation text of an improvement: ``"21.9 % faster"`` or ``"3.0 % slower"``."""
     return f"{percent:.1f} % faster" if percent >= 0 else f"{-percent:.1f} % slower"
 
@@ -524,7 +370,7 @@ def plot_transport_times(
         If ``rows`` is malformed (see :func:`transport_time_summary`) or ``out`` is not
         a ``.png``.
     """
-    out = _check_out(out)
+    out = check_out(out)
     summary = transport_time_summary(rows)
     tasks = list(summary)
     series = [("fast", "fast", None, None, "C3"),
@@ -537,7 +383,7 @@ def plot_transport_times(
     width = 0.8 / len(series)
     x = np.arange(len(tasks), dtype=np.float64)
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(6.0, 1.5 * len(tasks) + 2.0), 5), layout="constrained")
     tops = np.zeros(len(tasks))
     for k, (key, label, kmin, kmax, color) in enumerate(series):
@@ -559,7 +405,7 @@ def plot_transport_times(
     for i, task in enumerate(tasks):
         imp = summary[task]["improvement_percent"]
         if imp is not None:
-            ax.text(x[i], tops[i] + 0.03 * ymax, _improvement_label(imp), ha="center",
+            ax.text(x[i], tops[i] + 0.03 * ymax, improvement_label(imp), ha="center",
                     va="bottom", fontsize=8)
         elif summary[task]["conservative"] is None:
             # no uniform scaling dropped none: say so where its bar would be
@@ -567,11 +413,11 @@ def plot_transport_times(
                     "no safe\nscaling", ha="center", va="bottom", fontsize=7,
                     rotation=90, color="C0")
     ax.set_ylim(0, 1.12 * ymax)
-    ax.set_xticks(x, [_task_label(task) for task in tasks])
+    ax.set_xticks(x, [task_label(task) for task in tasks])
     ax.set_xlabel("task (path)")
     ax.set_ylabel("transport time (s)")
     ax.set_title(title or "Transport time per task; text: optimized vs conservative")
     ax.grid(alpha=GRID_ALPHA, axis="y")
     ax.set_axisbelow(True)
     fig.legend(fontsize=8, loc="outside lower center", ncol=2)
-    return _save(fig, plt, out)
+    return save(fig, plt, out)

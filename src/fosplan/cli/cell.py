@@ -1,0 +1,217 @@
+"""Commands of the robot and the virtual cell: ``robot``, ``pickup``, ``plan``, ``execute``.
+
+A transport on the virtual cell is three commands: ``pickup`` writes the observed
+package, ``plan`` times a path for it, ``execute`` runs the trajectory on the cell.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from fosplan.cli.common import (
+    JsonOption,
+    PriorOption,
+    check_fos_model,
+    check_output_folder,
+    check_prior,
+    check_repeats,
+    decision_z,
+    reports_errors,
+)
+from fosplan.errors import ValidationError
+
+__all__ = ["execute", "pickup", "plan", "robot"]
+
+logger = logging.getLogger(__name__)
+
+
+@reports_errors()
+def robot(as_json: JsonOption = False) -> None:
+    """Print the robot model: joint limits (deg, deg/s, deg/s^2) and the TCP offset (m)."""
+    from fosplan.robot import Robot
+
+    info = Robot().describe()
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{info['model']} (TCP {info['tcp_offset_m']:.3f} m beyond the flange)")
+    for col in ("joint", "min deg", "max deg", "vel deg/s", "acc deg/s^2"):
+        table.add_column(col, justify="right")
+    for j in info["joints"]:
+        table.add_row(
+            j["name"],
+            f"{j['lower_deg']:.1f}",
+            f"{j['upper_deg']:.1f}",
+            f"{j['velocity_deg_s']:.1f}",
+            f"{j['acceleration_deg_s2']:.1f}",
+        )
+    Console().print(table)
+
+
+@reports_errors()
+def pickup(
+    package: Annotated[Path, typer.Option(help="Package file (JSON): name, mass_kg, envelope_m, "
+                                               "content_m, edge_distances_m [, testbed].")],
+    out: Annotated[Path, typer.Option(help="Pickup folder to write.")],
+    seed: Annotated[int, typer.Option(help="Seeds the packing state, cloud and mass.")] = 0,
+    prior: PriorOption = "paper",
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing pickup folder.")] = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Pick a package up on the virtual cell: write the cloud (PLY) and observation.json."""
+    from fosplan.testbed import VirtualCell
+    from fosplan.testbed.files import OBSERVATION_FILE, read_package_file, write_pickup
+
+    check_output_folder(out, overwrite)
+    check_prior(prior)
+    spec, hidden = read_package_file(package)
+    cell = VirtualCell(prior=prior)
+    pick = cell.pickup(spec, seed, hidden=hidden)
+    write_pickup(out, pick, seed=seed, prior=prior)
+    info = {"package": spec.name, "mass_estimate_kg": pick.mass_estimate_kg,
+            "points": int(pick.point_cloud.shape[0]), "observation": str(out / OBSERVATION_FILE),
+            "seed": seed}
+    if as_json:
+        typer.echo(json.dumps(info))
+    else:
+        typer.echo(f"picked up {spec.name}: {pick.mass_estimate_kg:.3f} kg estimated, "
+                   f"{info['points']} points; wrote {info['observation']}")
+
+
+def _check_plan_options(strategy: str, scale: float | None, threshold: float | None,
+                        fos_model: str | None, out: Path) -> None:
+    """Check the options of ``fosplan plan`` before anything is read.
+
+    Raises
+    ------
+    ValidationError
+        Naming the option, its value and the valid choices or range.
+    """
+    from fosplan.planning import STRATEGIES
+
+    if strategy not in STRATEGIES:
+        raise ValidationError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}")
+    if strategy == "uniform" and scale is None:
+        raise ValidationError("--strategy uniform needs --scale F, 0 < F <= 1")
+    if scale is not None and not 0 < scale <= 1:
+        raise ValidationError(f"--scale {scale:g} is outside (0, 1]")
+    if threshold is not None and not threshold > 0:
+        raise ValidationError(f"--threshold {threshold:g} must be > 0")
+    if fos_model is not None:
+        check_fos_model(fos_model)
+    if out.suffix.lower() not in (".csv", ".json"):
+        raise ValidationError(f"--out {out}: write a .csv or .json trajectory")
+
+
+@reports_errors()
+def plan(
+    observation: Annotated[Path, typer.Option(help="observation.json of the held package.")],
+    path: Annotated[str, typer.Option(help="Transport task: a shipped name (tau1..tau6) or a "
+                                           "task JSON file.")],
+    out: Annotated[Path, typer.Option(help="Trajectory file to write (CSV or JSON; with "
+                                           "per-edge FOS).")],
+    model: Annotated[Path | None, typer.Option(
+        help="Model folder ('fosplan train'); default: the embedded model.")] = None,
+    strategy: Annotated[str, typer.Option(
+        help="optimized (FOS-constrained), fast (robot limits), uniform (limits x --scale), "
+             "or one refinement: retime, sqp.")] = "optimized",
+    scale: Annotated[float | None, typer.Option(
+        help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
+    threshold: Annotated[float | None, typer.Option(
+        help="FOS threshold (dimensionless); default: the model's own (1.06 or the trained "
+             "one for the paper's model, 1.0 for the calibrated margin model).")] = None,
+    fos_model: Annotated[str | None, typer.Option(
+        help="paper (Model 3) or margin (measured-margin model with its calibrated "
+             "offset); default: the model's own.")] = None,
+    decision: Annotated[str | None, typer.Option(
+        help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
+             "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
+             "the model's own.")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
+
+    Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
+    written); 2: invalid input.
+    """
+    from fosplan.data.observation import read_observation
+    from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.planning import plan as plan_transport
+    from fosplan.planning import resolve_task
+    from fosplan.robot import Robot
+
+    _check_plan_options(strategy, scale, threshold, fos_model, out)
+    z = decision_z(decision) if decision is not None else "keep"
+    obs = read_observation(observation)
+    predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
+    predictor = predictor.with_options(threshold=threshold, conservative_z=z,
+                                       fos_model=fos_model)
+    threshold = predictor.active_threshold
+    state = PackageState.from_observation(obs)
+    task = resolve_task(path)
+    res = plan_transport(Robot(), task, predictor.for_planning(state), strategy=strategy,
+                         threshold=threshold, scale=scale)
+    if res.trajectory is not None:
+        res.trajectory.write(out)
+    info = res.to_dict()
+    info["fos_model"] = predictor.fos_model
+    if res.trajectory is not None:
+        info["out"] = str(out)
+    if as_json:
+        typer.echo(json.dumps(info))
+    elif res.trajectory is not None:
+        typer.echo(f"{task.name}, {obs.spec.name}: {info['duration_s']:.3f} s, minimum FOS "
+                   f"{info['min_fos']:.3f} (threshold {threshold:g}), planned in "
+                   f"{1e3 * info['planning_time_s']:.0f} ms ({strategy}); wrote {out}")
+    else:
+        typer.secho(f"infeasible: {info['reason']}", err=True, fg=typer.colors.YELLOW)
+    if res.trajectory is None:
+        raise typer.Exit(code=1)
+
+
+@reports_errors()
+def execute(
+    pickup_dir: Annotated[Path, typer.Option("--pickup", help="Pickup folder ('fosplan pickup').")],
+    trajectory: Annotated[Path, typer.Option(help="Joint trajectory (CSV or JSON).")],
+    repeats: Annotated[int, typer.Option(help="Executions of the trajectory.")] = 1,
+    seed: Annotated[int, typer.Option(help="Seeds the executions.")] = 0,
+    as_json: JsonOption = False,
+) -> None:
+    """Execute a trajectory on the virtual cell with the picked package, REPEATS times.
+
+    The cell runs the cell prior the package was picked up on (``fosplan pickup
+    --prior``). ``margins`` in the JSON output are the runs' true Factors of Safety
+    (noise-free, evaluation only).
+    """
+    import numpy as np
+
+    from fosplan.core import Trajectory
+    from fosplan.testbed import VirtualCell
+    from fosplan.testbed.files import pickup_prior, read_pickup
+
+    check_repeats(repeats)
+    cell = VirtualCell(prior=pickup_prior(pickup_dir))
+    pick = read_pickup(pickup_dir, cell)
+    traj = Trajectory.read(trajectory, limits=cell.robot.limits)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(repeats)]
+    runs = cell.run_batch([pick] * repeats, traj, rngs)
+    drops = [e.recording.drop_time_s for e in runs if e.recording.dropped]
+    info = {"successes": repeats - len(drops), "drops": len(drops),
+            "drop_times_s": [round(float(t), 4) for t in drops],
+            "duration_s": traj.duration, "package": pick.spec.name,
+            "prior": cell.prior_name,
+            "margins": [round(float(e.truth.margin), 4) for e in runs]}
+    if as_json:
+        typer.echo(json.dumps(info))
+    else:
+        times = ", ".join(f"{t:.3f} s" for t in info["drop_times_s"]) or "-"
+        typer.echo(f"{pick.spec.name}: {info['successes']} of {repeats} held, "
+                   f"{info['drops']} dropped (at {times}); trajectory {traj.duration:.3f} s")

@@ -1,0 +1,73 @@
+"""The ``fosplan`` application: its root options and its commands, in help order."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated
+
+import typer
+
+from fosplan import __version__
+from fosplan.cli import campaign, cell, realdata, reporting
+
+__all__ = ["app", "main"]
+
+logger = logging.getLogger(__name__)
+
+app = typer.Typer(
+    name="fosplan",
+    help=(
+        "Plan fast and safe suction transport of deformable packages: a trajectory is as "
+        "fast as the robot allows while the predicted Factor of Safety (FOS) stays above a "
+        "threshold on every package edge."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"fosplan {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
+    ] = False,
+    verbose: Annotated[
+        int, typer.Option("--verbose", "-v", count=True, help="More log output (-vv: debug).")
+    ] = 0,
+) -> None:
+    level = logging.WARNING - 10 * min(verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+#: The commands in the order ``fosplan --help`` lists them: (name, function).
+COMMANDS = (
+    ("robot", cell.robot),
+    ("curvature", realdata.curvature),
+    ("model1", realdata.model1),
+    ("amplitude", realdata.amplitude),
+    ("calibrate", realdata.calibrate),
+    ("simulate", campaign.simulate),
+    ("train", campaign.train),
+    ("evaluate", reporting.evaluate),
+    ("pickup", cell.pickup),
+    ("plan", cell.plan),
+    ("execute", cell.execute),
+    ("demo", reporting.demo),
+    ("testbed-check", reporting.testbed_check),
+)
+
+for _name, _command in COMMANDS:
+    app.command(_name)(_command)
+
+
+def main() -> None:
+    """Entry point of the ``fosplan`` console script."""
+    app()

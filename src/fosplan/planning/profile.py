@@ -1,0 +1,194 @@
+"""Time laws ``s(t)`` over a geometric path and the joint motion they give.
+
+A :class:`PathProfile` is toppra's ``ParametrizeConstAccel`` law: path velocities at
+grid points and a constant path acceleration ``sdd`` between them, so ``sd^2`` is
+linear in ``s`` there. :func:`sample_profile` evaluates the joint motion
+``q(s)``, ``q'(s) sd`` and ``q''(s) sd^2 + q'(s) sdd`` of a :class:`GeometricPath`
+traversed with a profile (:class:`PathSample`). The timing
+(:mod:`fosplan.planning.timing`) and the FOS refinements change only the profile; the
+path stays as it is.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.limits import JointLimits
+from fosplan.core.trajectory import Trajectory
+from fosplan.errors import ShapeError, ValidationError
+
+__all__ = [
+    "GeometricPath",
+    "PathProfile",
+    "PathSample",
+    "sample_profile",
+]
+
+logger = logging.getLogger(__name__)
+
+
+class GeometricPath(Protocol):
+    """What the timing needs of a path (toppra's ``AbstractGeometricPath`` interface)."""
+
+    def __call__(self, s: ArrayLike, order: int = 0) -> np.ndarray: ...
+
+    @property
+    def dof(self) -> int: ...
+
+    @property
+    def path_interval(self) -> np.ndarray: ...
+
+
+# ------------------------------------------------------------------------ profile
+
+
+@dataclass(frozen=True, eq=False)
+class PathProfile:
+    """Rest-to-rest time law ``s(t)``: path velocities at grid points, constant ``sdd`` between.
+
+    This is the law of toppra's ``ParametrizeConstAccel``: on grid interval ``i``
+    the path acceleration is ``u_i = (sd_{i+1}^2 - sd_i^2) / (2 (s_{i+1} - s_i))`` and
+    the interval lasts ``2 (s_{i+1} - s_i) / (sd_i + sd_{i+1})``.
+
+    Parameters
+    ----------
+    gridpoints : ndarray, shape (N,)
+        Path positions, strictly increasing (N >= 2).
+    sd : ndarray, shape (N,)
+        Path velocities at the grid points, 1/s (>= 0; no two neighbours both 0).
+    """
+
+    gridpoints: np.ndarray
+    sd: np.ndarray
+    times: np.ndarray = field(init=False)
+    sdd: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        s = as_array("gridpoints", self.gridpoints, (None,))
+        if s.shape[0] < 2:
+            raise ShapeError(f"gridpoints has {s.shape[0]} point(s), expected at least 2")
+        ds = np.diff(s)
+        if (ds <= 0).any():
+            k = int(np.argmax(ds <= 0))
+            raise ValidationError(
+                f"gridpoints must increase strictly: s[{k + 1}] = {s[k + 1]:.9g} <= "
+                f"s[{k}] = {s[k]:.9g}"
+            )
+        sd = as_array("sd", self.sd, s.shape, unit="1/s")
+        if (sd < 0).any():
+            k = int(np.argmax(sd < 0))
+            raise ValidationError(f"sd[{k}] = {sd[k]:g} 1/s must be >= 0 1/s")
+        pair = sd[1:] + sd[:-1]
+        if (pair <= 0).any():
+            k = int(np.argmax(pair <= 0))
+            raise ValidationError(
+                f"sd[{k}] and sd[{k + 1}] are both 0 1/s: the path would stop forever there"
+            )
+        dt = 2.0 * ds / pair
+        object.__setattr__(self, "gridpoints", s)
+        object.__setattr__(self, "sd", sd)
+        object.__setattr__(self, "times", readonly(np.concatenate([[0.0], np.cumsum(dt)])))
+        object.__setattr__(self, "sdd", readonly(0.5 * (sd[1:] ** 2 - sd[:-1] ** 2) / ds))
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last grid point, s."""
+        return float(self.times[-1])
+
+    def time_scaled(self, c: float) -> PathProfile:
+        """The same path ``c`` times slower (``c > 0``): ``sd / c``, duration ``c T``."""
+        c = check_positive("c", c, unit="(time scale)")
+        return PathProfile(self.gridpoints, self.sd / c)
+
+    def evaluate(self, t: ArrayLike, *, side: str = "right"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Path position, velocity and acceleration at times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray, shape (K,)
+            Times in [0, duration], s (clipped to it).
+        side : {"right", "left"}
+            At a grid time, use the interval after (``"right"``) or before it
+            (``"left"``); ``sdd`` jumps there.
+
+        Returns
+        -------
+        s : ndarray, shape (K,)
+        sd : ndarray, shape (K,)
+            1/s.
+        sdd : ndarray, shape (K,)
+            1/s^2.
+        """
+        if side not in ("right", "left"):
+            raise ValidationError(f"side = {side!r} must be 'right' or 'left'")
+        ts = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), 0.0, self.duration)
+        n_int = self.sdd.shape[0]
+        i = np.clip(np.searchsorted(self.times, ts, side=side) - 1, 0, n_int - 1)
+        tau = ts - self.times[i]
+        u = self.sdd[i]
+        s = self.gridpoints[i] + self.sd[i] * tau + 0.5 * u * tau**2
+        sd = np.maximum(self.sd[i] + u * tau, 0.0)
+        end = ts >= self.duration  # the last grid point exactly (no round-off in s, sd)
+        s[end], sd[end] = self.gridpoints[-1], self.sd[-1]
+        return np.minimum(s, self.gridpoints[-1]), sd, u.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class PathSample:
+    """A path traversed with a profile, sampled at given times.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Times, s.
+    s, sd, sdd : ndarray, shape (K,)
+        Path position, velocity (1/s) and acceleration (1/s^2).
+    q, qd, qdd : ndarray, shape (K, n)
+        Joint positions (rad), velocities (rad/s) and accelerations (rad/s^2):
+        ``q(s)``, ``q'(s) sd`` and ``q''(s) sd^2 + q'(s) sdd``.
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    sd: np.ndarray
+    sdd: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+    def trajectory(self, limits: JointLimits | None = None) -> Trajectory:
+        """The samples as a :class:`~fosplan.core.Trajectory` (checked against ``limits``)."""
+        return Trajectory(self.t, self.q, self.qd, self.qdd, limits=limits)
+
+
+def sample_profile(path: GeometricPath, profile: PathProfile, times: ArrayLike, *,
+                   side: str = "right") -> PathSample:
+    """Evaluate the joint motion of ``path`` traversed with ``profile`` at ``times``.
+
+    Parameters
+    ----------
+    path : GeometricPath
+        For example a :class:`~fosplan.planning.paths.JointPath`.
+    profile : PathProfile
+        Time law over the path's ``s``.
+    times : ndarray, shape (K,)
+        Times in [0, ``profile.duration``], s.
+    side : {"right", "left"}
+        Which interval's ``sdd`` to use at a grid time (see :meth:`PathProfile.evaluate`).
+
+    Returns
+    -------
+    PathSample
+    """
+    t = np.clip(np.atleast_1d(np.asarray(times, dtype=np.float64)), 0.0, profile.duration)
+    s, sd, sdd = profile.evaluate(t, side=side)
+    dq = path(s, 1)
+    return PathSample(t, s, sd, sdd, path(s, 0), dq * sd[:, None],
+                      path(s, 2) * (sd**2)[:, None] + dq * sdd[:, None])

@@ -1,0 +1,204 @@
+"""The calls into toppra (TOPP-RA) shared by the time-optimal timing and the FOS re-timing.
+
+toppra 0.6.10 (H. Pham and Q.-C. Pham, "A New Approach to Time-Optimal Path
+Parameterization Based on Reachability Analysis", IEEE T-RO 34(3), 2018) is imported
+lazily, on the first call of a function here: it imports matplotlib.
+
+- :func:`joint_limit_constraints`: joint velocity and acceleration limits as toppra
+  constraints (acceleration with interpolation discretization).
+- :func:`fixed_constraint`, :func:`cut_constraint`: constraints with given stage
+  parameters (a constraint discretised once on a grid; the FOS cuts of
+  :mod:`fosplan.planning.retime`).
+- :func:`solve_rest_to_rest`: one TOPP-RA solve from ``sd = 0`` to ``sd = 0`` with the
+  ``ParametrizeConstAccel`` time law, and :func:`profile_from_velocities`, which turns
+  its grid velocities into a :class:`~fosplan.planning.profile.PathProfile`.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from typing import Any
+
+import numpy as np
+
+from fosplan.core.limits import JointLimits
+from fosplan.errors import ValidationError
+from fosplan.planning.profile import GeometricPath, PathProfile
+
+__all__ = [
+    "cut_constraint",
+    "fixed_constraint",
+    "joint_limit_constraints",
+    "profile_from_velocities",
+    "return_codes",
+    "solve_rest_to_rest",
+]
+
+logger = logging.getLogger(__name__)
+
+
+@functools.cache
+def _toppra() -> Any:
+    """Import toppra lazily (it imports matplotlib) and define the constraint classes."""
+    import toppra.algorithm
+    import toppra.constraint
+    from toppra.constraint import DiscretizationType, LinearConstraint
+
+    class FixedConstraint(LinearConstraint):
+        """A linear constraint whose (already discretised) parameters are given."""
+
+        def __init__(self, params: tuple[Any, ...], identical: bool, scheme: Any) -> None:
+            super().__init__()
+            self._params = params
+            self.identical = identical
+            self.set_discretization_type(scheme)
+
+        def compute_constraint_params(self, path: Any, gridpoints: Any, *args: Any,
+                                      **kwargs: Any) -> tuple[Any, ...]:
+            return self._params
+
+    class CutConstraint(LinearConstraint):
+        """FOS cuts ``a_i u + b_i x <= beta_i`` per stage (collocation)."""
+
+        def __init__(self, a: np.ndarray, b: np.ndarray, beta: np.ndarray) -> None:
+            super().__init__()
+            self._a, self._b, self._c = a, b, -beta
+            k = a.shape[1]
+            self._F = np.eye(k)
+            self._g = np.zeros(k)
+            self.identical = True
+            self.set_discretization_type(DiscretizationType.Collocation)
+
+        def compute_constraint_params(self, path: Any, gridpoints: Any, *args: Any,
+                                      **kwargs: Any) -> tuple[Any, ...]:
+            return self._a, self._b, self._c, self._F, self._g, None, None
+
+    return toppra, FixedConstraint, CutConstraint
+
+
+def joint_limit_constraints(limits: JointLimits) -> list[Any]:
+    """toppra's ``JointVelocityConstraint`` and ``JointAccelerationConstraint`` for ``limits``.
+
+    Parameters
+    ----------
+    limits : JointLimits
+        Velocity (rad/s) and acceleration (rad/s^2) limits, symmetric about 0.
+
+    Returns
+    -------
+    list
+        The velocity constraint and the acceleration constraint (interpolation
+        discretization), in that order.
+    """
+    toppra = _toppra()[0]
+    return [
+        toppra.constraint.JointVelocityConstraint(
+            np.column_stack([-limits.velocity, limits.velocity])),
+        toppra.constraint.JointAccelerationConstraint(
+            np.column_stack([-limits.acceleration, limits.acceleration]),
+            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation),
+    ]
+
+
+def fixed_constraint(constraint: Any, path: GeometricPath, grid: np.ndarray) -> Any:
+    """``constraint`` discretised once on ``grid``: its parameters no longer recomputed.
+
+    Parameters
+    ----------
+    constraint : toppra.constraint.LinearConstraint
+        The constraint to freeze.
+    path : GeometricPath
+        The path it is evaluated on.
+    grid : ndarray, shape (N,)
+        The TOPP-RA grid points in ``s``.
+
+    Returns
+    -------
+    toppra.constraint.LinearConstraint
+        A constraint with the same parameters, discretization and ``identical`` flag.
+    """
+    fixed = _toppra()[1]
+    return fixed(constraint.compute_constraint_params(path, grid), constraint.identical,
+                 constraint.get_discretization_type())
+
+
+def cut_constraint(a: np.ndarray, b: np.ndarray, beta: np.ndarray) -> Any:
+    """Linear cuts ``a_i u + b_i x <= beta_i`` per stage as a toppra constraint.
+
+    Parameters
+    ----------
+    a, b, beta : ndarray, shape (N, k)
+        Per stage ``i`` (grid point) ``k`` cuts on ``u = sdd`` and ``x = sd^2`` (both
+        1/s^2), collocation discretization; a row ``0 u + 0 x <= 1`` is no cut.
+
+    Returns
+    -------
+    toppra.constraint.LinearConstraint
+    """
+    cut = _toppra()[2]
+    return cut(a, b, beta)
+
+
+def return_codes() -> Any:
+    """toppra's ``ParameterizationReturnCode`` enum."""
+    return _toppra()[0].algorithm.ParameterizationReturnCode
+
+
+def solve_rest_to_rest(constraints: list[Any], path: GeometricPath, grid: np.ndarray, *,
+                       solver_wrapper: str = "seidel") -> tuple[Any, Any]:
+    """One TOPP-RA solve of ``path`` on ``grid`` from rest to rest.
+
+    Parameters
+    ----------
+    constraints : list of toppra constraints
+        What the solve respects.
+    path : GeometricPath
+        The path to time.
+    grid : ndarray, shape (N,)
+        Grid points in ``s``.
+    solver_wrapper : str, default "seidel"
+        toppra solver wrapper.
+
+    Returns
+    -------
+    sd : ndarray, shape (N,) or None
+        toppra's path velocities at the grid points, 1/s (None when it failed).
+    code : ParameterizationReturnCode
+        toppra's return code (see :func:`return_codes`).
+    """
+    toppra = _toppra()[0]
+    instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
+                                       solver_wrapper=solver_wrapper,
+                                       parametrizer="ParametrizeConstAccel")
+    _, sd, _ = instance.compute_parameterization(0.0, 0.0)  # rest to rest
+    return sd, instance.problem_data.return_code
+
+
+def profile_from_velocities(grid: np.ndarray, sd: Any) -> PathProfile | str:
+    """The :class:`PathProfile` of toppra's grid velocities, or why they are unusable.
+
+    toppra reaches ``sd = 0`` at both ends up to round-off; the profile is rest to rest
+    exactly (negative round-off is clipped to 0 as well).
+
+    Parameters
+    ----------
+    grid : ndarray, shape (N,)
+        Grid points in ``s``.
+    sd : array_like, shape (N,)
+        Path velocities at the grid points, 1/s.
+
+    Returns
+    -------
+    PathProfile or str
+        The profile, or the reason (non-finite or otherwise invalid velocities).
+    """
+    sd = np.asarray(sd, dtype=np.float64)
+    if not np.isfinite(sd).all():
+        return "toppra returned non-finite path velocities"
+    sd = np.maximum(sd, 0.0)
+    sd[0] = sd[-1] = 0.0
+    try:
+        return PathProfile(grid, sd)
+    except ValidationError as exc:
+        return f"toppra's velocities are unusable: {exc}"

@@ -1,0 +1,203 @@
+"""The drop test of executed runs: interface demand, the drop rule, vacuum derating.
+
+After the swing of a batch is integrated, every run's interface is evaluated at the
+MoCap frames (:func:`drop_test`): the curvature of its edges, the loads of its cups and
+their demand/capacity ratios at the run's capacity factors and at the nominal vacuum,
+then the drop rule of :class:`~fosplan.testbed.interface.SuctionModel` (Eq. D1) decides
+whether and when the package left. :func:`derate` measures every run's margin as a
+real cell does, by repeating the transport at reduced supply vacuum and bisecting for
+the critical fraction v* at which it still holds (:mod:`fosplan.data.derating`). The
+swing does not depend on the vacuum, so the repeats are re-evaluations of the
+interface with the run's capacity factors scaled by v (``V = nominal x seal x factors
+x erosion``, so this is exactly running at v x the supply vacuum).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fosplan.core._checks import readonly
+from fosplan.data.derating import VacuumDerating, bisect_steps
+from fosplan.testbed.interface import (
+    CupLoads,
+    EdgeModel,
+    InterfaceState,
+    SuctionModel,
+    edge_curvature,
+)
+from fosplan.testbed.loads import ContentLoads
+from fosplan.testbed.package import PackageInstance
+
+__all__ = ["DropTest", "derate", "drop_test"]
+
+logger = logging.getLogger(__name__)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    out = np.array(a, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DropTest:
+    """The interface of C runs along their frames, and the drop rule's verdict (read-only).
+
+    Parameters
+    ----------
+    dt_s : float
+        Step of the series, s (one MoCap frame).
+    curvature : ndarray, shape (C, N, 4)
+        θ_j of every edge, rad (Eq. C3).
+    state : InterfaceState
+        Ratios and capacities at the runs' capacity factors, shape (C, N, n_cups).
+    cup : CupLoads
+        The vacuum-independent cup loads, shape (C, N, n_cups).
+    seal_quality : ndarray, shape (C,)
+        s of each package (1 for rigid boxes).
+    beyond : ndarray of bool, shape (C, N)
+        Steps past each run's last frame.
+    demand : ndarray, shape (C, N)
+        Overall demand/capacity ratio at the runs' capacity factors, 0 beyond the last
+        frame.
+    nominal_demand : ndarray, shape (C, N)
+        The same with the capacity factors set to 1.
+    first_drop : ndarray of int64, shape (C,)
+        Step at which each run drops (:meth:`SuctionModel.first_drop`), -1 where it holds.
+    held_demand : ndarray, shape (C,)
+        Largest level of ``nominal_demand`` held for a whole dwell window
+        (:meth:`SuctionModel.held_demand`).
+    dwell_steps : int
+        The dwell in steps (:meth:`SuctionModel.dwell_steps`).
+    """
+
+    dt_s: float
+    curvature: np.ndarray
+    state: InterfaceState
+    cup: CupLoads
+    seal_quality: np.ndarray
+    beyond: np.ndarray
+    demand: np.ndarray
+    nominal_demand: np.ndarray
+    first_drop: np.ndarray
+    held_demand: np.ndarray
+    dwell_steps: int
+
+    def drop_cause(self, c: int) -> str | None:
+        """Which limit of run ``c`` opened first in the dwell that ended in its drop.
+
+        Parameters
+        ----------
+        c : int
+            Run index, 0 <= c < C.
+
+        Returns
+        -------
+        str or None
+            ``"cup k"`` (1-based) or ``"friction"``, read at the first step of the
+            dwell window; None when the package held.
+        """
+        if self.first_drop[c] < 0:
+            return None
+        k0 = max(int(self.first_drop[c]) - self.dwell_steps, 0)
+        cup0, fr0 = self.state.cup_ratio[c, k0], self.state.friction_ratio[c, k0]
+        return "friction" if fr0 >= cup0.max() else f"cup {int(np.argmax(cup0)) + 1}"
+
+
+def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
+              loads: ContentLoads, factors: np.ndarray, n_frames: np.ndarray,
+              dt_s: float) -> DropTest:
+    """Evaluate the interface of C runs and apply the drop rule (Eq. C1-C3, W1-W5, V1-V4, D1).
+
+    Parameters
+    ----------
+    suction : SuctionModel
+        Capacity and drop rule of the cell.
+    instances : sequence of PackageInstance, length C
+        The packages on the gripper.
+    loads : ContentLoads
+        Their content loads at the frames, shape (C, N, 3).
+    factors : ndarray, shape (C, n_cups)
+        The runs' capacity factors at the full supply vacuum.
+    n_frames : ndarray of int, shape (C,)
+        Number of frames of each run (<= N); the steps after them do not count.
+    dt_s : float
+        Step of the loads, s.
+
+    Returns
+    -------
+    DropTest
+    """
+    edge = edge_curvature(EdgeModel.from_instances(instances), loads)
+    seal = np.array([1.0 if q.rigid else q.hidden.seal_quality for q in instances])
+    dirs = np.array([q.spec.edge_directions for q in instances])
+    # evaluate(...) at the run's factors and at 1, sharing the vacuum-free cup loads
+    cup = suction.cup_loads(loads, edge, dirs)
+    state = suction.ratios(cup, seal, factors)
+    demand = np.array(state.demand)
+    nominal = np.array(suction.ratios(cup, seal, np.ones_like(factors)).demand)
+    beyond = np.arange(demand.shape[1])[None, :] >= n_frames[:, None]
+    demand[beyond] = 0.0
+    nominal[beyond] = 0.0
+    return DropTest(
+        dt_s=dt_s, curvature=edge.curvature, state=state, cup=cup,
+        seal_quality=readonly(seal), beyond=_frozen(beyond), demand=readonly(demand),
+        nominal_demand=readonly(nominal), first_drop=_frozen(suction.first_drop(demand, dt_s)),
+        held_demand=readonly(suction.held_demand(nominal, dt_s)),
+        dwell_steps=suction.dwell_steps(dt_s))
+
+
+def derate(suction: SuctionModel, test: DropTest, factors: np.ndarray, lower: float,
+           upper: float, tol: float) -> list[VacuumDerating]:
+    """Vacuum derating of C runs, bisected together (the protocol of ``bisect_vacuum``).
+
+    Each trial at fractions v is ``SuctionModel.evaluate`` with the factors times v
+    (computed as ``ratios(cup, seal, factors * v)``, the same numbers) followed by
+    the drop rule ``first_drop``.
+
+    Parameters
+    ----------
+    suction : SuctionModel
+        Capacity and drop rule of the cell.
+    test : DropTest
+        The runs' drop test at the full supply vacuum (:func:`drop_test`).
+    factors : ndarray, shape (C, n_cups)
+        The runs' capacity factors at the full supply vacuum.
+    lower, upper, tol : float
+        Validated bisection settings, fractions of the supply vacuum
+        (:func:`~fosplan.data.derating.check_derate_settings`).
+
+    Returns
+    -------
+    list of VacuumDerating, length C
+    """
+    C = factors.shape[0]
+    cup, seal, beyond, dt = test.cup, test.seal_quality, test.beyond, test.dt_s
+
+    def holds(v: np.ndarray) -> np.ndarray:
+        d = np.array(suction.ratios(cup, seal, factors * v[:, None]).demand)
+        d[beyond] = 0.0
+        return suction.first_drop(d, dt) < 0
+
+    holds_hi = test.first_drop < 0 if upper == 1.0 else holds(np.full(C, upper))
+    holds_lo = holds(np.full(C, lower))
+    a, b = np.full(C, lower), np.full(C, upper)
+    if (holds_hi & ~holds_lo).any():
+        for _ in range(bisect_steps(lower, upper, tol)):
+            m = 0.5 * (a + b)
+            ok = holds(m)
+            a, b = np.where(ok, a, m), np.where(ok, m, b)
+    out = []
+    for c in range(C):
+        if not holds_hi[c]:
+            out.append(VacuumDerating(upper, "drops_at_full", lower, upper, tol))
+        elif holds_lo[c]:
+            out.append(VacuumDerating(lower, "holds_at_min", lower, upper, tol))
+        else:
+            out.append(VacuumDerating(float(0.5 * (a[c] + b[c])), "bracketed", lower,
+                                      upper, tol))
+    return out

@@ -1,0 +1,113 @@
+"""Loads of the swinging content on the gripper: its position and wrench (Eq. W1).
+
+Given the swing of a batch (:func:`fosplan.testbed.swing.simulate_swing`), the content's
+centre of mass, rod direction and the force and moment it applies to the gripper follow
+from the swing model (:func:`fosplan.testbed.pendulum.swing_dynamics` with the swing
+accelerations given); :mod:`fosplan.testbed.interface` distributes them on the cups.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fosplan.core._checks import readonly
+from fosplan.errors import ValidationError
+from fosplan.testbed.pendulum import SwingConstants, SwingParameters, ToolDrive, swing_dynamics
+
+if TYPE_CHECKING:
+    from fosplan.testbed.swing import SwingTrajectory
+
+__all__ = ["ContentLoads", "content_loads"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class ContentLoads:
+    """Content position and the wrench it applies to the gripper, tool axes.
+
+    Arrays have shape (B, N, 3) and are read-only.
+
+    Parameters
+    ----------
+    com_m : ndarray
+        Centre of mass of the content relative to the TCP, m.
+    rod : ndarray
+        Unit rod direction u (Eq. S1); ``u . v_j`` is the swing towards edge j.
+    force_n : ndarray
+        Force of the package on the gripper, ``m (g_T - A)``, N.
+    moment_nm : ndarray
+        Moment of the package on the gripper about the TCP origin, N·m (Eq. W1).
+    """
+
+    com_m: np.ndarray
+    rod: np.ndarray
+    force_n: np.ndarray
+    moment_nm: np.ndarray
+
+
+def _fine_drive(drive: ToolDrive, i: np.ndarray, per_sample: int) -> np.ndarray:
+    """Drive linearly interpolated at fine indices ``i``, shape (len(i), 12, B).
+
+    Fine index i lies at time i / (rate * per_sample), s; after the last sample the last
+    values hold. The 12 channels are gravity, linear acceleration, angular velocity and
+    angular acceleration in tool axes, x, y, z each.
+    """
+    k = i // per_sample
+    frac = (i % per_sample) / per_sample
+    last = drive.n_samples - 1
+    k0 = np.minimum(k, last)
+    k1 = np.minimum(k + 1, last)
+    frac = np.where(k >= last, 0.0, frac)
+    out = np.empty((i.size, 12, drive.batch_size))
+    for c, arr in enumerate((drive.gravity, drive.linear_acceleration, drive.angular_velocity,
+                             drive.angular_acceleration)):
+        y0 = arr[:, k0, :]  # (B, n, 3)
+        y1 = arr[:, k1, :]
+        val = y0 + (y1 - y0) * frac[None, :, None]
+        out[:, 3 * c : 3 * c + 3, :] = val.transpose(1, 2, 0)
+    return out
+
+
+def content_loads(params: SwingParameters, drive: ToolDrive,
+                  swing: SwingTrajectory) -> ContentLoads:
+    """Content position and the wrench on the gripper at every step (Eq. W1), vectorised.
+
+    Parameters
+    ----------
+    params : SwingParameters
+        The B pendulums.
+    drive : ToolDrive
+        The drive the swing was integrated with.
+    swing : SwingTrajectory
+        Output of :func:`~fosplan.testbed.swing.simulate_swing` with ``drive``; its step
+        must divide the drive's sample interval.
+
+    Returns
+    -------
+    ContentLoads
+        Shape (B, N, 3) at the N stored states of ``swing``.
+    """
+    per_sample = 1.0 / (swing.dt_s * drive.rate_hz)
+    if abs(per_sample - round(per_sample)) > 1e-6:
+        raise ValidationError(f"swing.dt_s = {swing.dt_s:g} s is not a whole fraction of the "
+                              f"drive's sample interval {1 / drive.rate_hz:g} s")
+    n = swing.n_steps
+    # drive at the stored states, time-major (N, 12, B) -> 12 arrays of (N, B)
+    fine = _fine_drive(drive, np.arange(n), max(round(per_sample), 1))
+    d = tuple(fine[:, c, :] for c in range(12))
+    P = SwingConstants(params)
+    q = swing.angle.transpose(1, 2, 0)       # (N, 2, B)
+    qd = swing.rate.transpose(1, 2, 0)
+    qdd = swing.acceleration.transpose(1, 2, 0)
+    r, u, f, mo = swing_dynamics(q[:, 0], q[:, 1], qd[:, 0], qd[:, 1], d, P,
+                                 qdd=(qdd[:, 0], qdd[:, 1]))
+
+    def stack(c: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        return readonly(np.stack(np.broadcast_arrays(*c), axis=-1).transpose(1, 0, 2))
+
+    return ContentLoads(stack(r), stack(u), stack(f), stack(mo))
