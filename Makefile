@@ -47,7 +47,7 @@ bench: $(STAMP)
 # One BLAS thread keeps the floating-point sums in a fixed order, so a rebuild
 # reproduces the predictions. DEFAULT_FOS_MODEL is the model that decides by default.
 DEFAULT_MODEL_OUT ?= src/fosplan/models/default
-DEFAULT_FOS_MODEL ?= paper
+DEFAULT_FOS_MODEL ?= margin
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 default-model: $(STAMP)
 	rm -rf build/default-model-data

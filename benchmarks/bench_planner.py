@@ -140,10 +140,8 @@ def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
         path = joint_path(robot, name).path
         for p, state in states.items():
             fos = predictor.for_planning(state)
-            res = plan(robot, path, fos, threshold=predictor.threshold)
-            times = time_call(lambda f=fos, q=path: plan(robot, q, f,
-                                                         threshold=predictor.threshold),
-                              repeats)
+            res = plan(robot, path, fos)
+            times = time_call(lambda f=fos, q=path: plan(robot, q, f), repeats)
             medians.append(float(np.median(times)))
             rows.append(row(f"planner: optimized {name} {p} (embedded model, GPR mean)", times,
                             duration_s=res.duration_s, min_fos=res.min_fos,
@@ -161,7 +159,7 @@ def _trained_model_rows(robot: Robot, repeats: int) -> list[dict[str, object]]:
             state = PackageState.from_observation(
                 package_pickups(cell, table_one()[p], 1, 2, p)[0].observation)
             t0 = time.perf_counter()
-            res = plan(robot, path, predictor.for_planning(state), threshold=predictor.threshold)
+            res = plan(robot, path, predictor.for_planning(state))
             once.append(time.perf_counter() - t0)
             if not res.refined_with:
                 unrefined.append(once[-1])

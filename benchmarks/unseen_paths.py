@@ -54,8 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             pick = cell.pickup(specs[name], np.random.default_rng([args.seed, k, i]))
             state = PackageState.from_observation(pick.observation)
             s0 = time.perf_counter()
-            res = plan(robot, path, predictor.for_planning(state),
-                       threshold=predictor.active_threshold)
+            res = plan(robot, path, predictor.for_planning(state))
             rows.append({"task": task.name, "package": name, "ok": res.ok,
                          "duration_s": res.duration_s if res.ok else None,
                          "reason": res.reason, "planning_s": time.perf_counter() - s0})

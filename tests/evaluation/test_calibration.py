@@ -34,7 +34,7 @@ from fosplan.testbed import (
     replay_curvature,
     table_one,
 )
-from fosplan.testbed.calibration import _replay_batch
+from fosplan.testbed.calibration import replay_batch
 
 MOCAP = find_mocap_dir(Path(__file__)) or Path(__file__).parent / "no-recordings"
 needs_data = pytest.mark.skipif(not (MOCAP / "HHMHM.npz").exists(),
@@ -146,7 +146,7 @@ def test_shipped_fit_on_a_test_run() -> None:
     # change, with g = 1 the change is the swing projection Δs_j = Δ arcsin(u · v_j).
     v = params.to_vector()
     rows = np.array([[*v[:3], 0.0, 0.0], [*v[:3], 0.0, 1.0]])
-    flat, unit = _replay_batch(p.data, rows, params.pivot_length_m)
+    flat, unit = replay_batch(p.data, rows, params.pivot_length_m)
     np.testing.assert_array_equal(flat - flat[:1], 0.0)
     ds = (unit - unit[:1])[p.mask]
     # The shipped c (~1e-11 rad/N) adds ~1e-10 rad: the shipped prediction is g Δs.

@@ -10,7 +10,7 @@ from fosplan.core import DEFAULT_EDGE_DIRECTIONS, TcpMotion
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.models.loads import Loads, package_loads
 
-G = 9.81
+G = 9.80665  # standard gravity, as the models use
 LEVEL = R.from_euler("x", 180, degrees=True)  # TCP z down: package held from above
 
 

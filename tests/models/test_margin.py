@@ -22,7 +22,7 @@ from fosplan.models.margin import (
 )
 
 C = DEFAULT_REFERENCE_FORCE_N
-G = 9.81
+G = 9.80665  # standard gravity, as the models use
 V_MIN = 0.3
 CAP = math.log(1.0 / V_MIN)  # log FOS of a package that holds at the lowest vacuum tried
 # The true model: intercept and weights in MARGIN_FEATURE_NAMES order (two are 0).

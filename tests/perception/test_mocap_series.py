@@ -113,7 +113,8 @@ def test_quasi_static_needs_a_calm_hold() -> None:
     # acceleration zero, roll at about 40 deg per second = 0.70 rad/s > 0.6 rad/s: not calm
     assert not mask.any()
     slow = quasi_static_mask(run, max_angular_speed=1.0, hold_s=0.25)
-    assert not slow[:59].any() and slow[59:].all()  # 60 calm frames make 0.25 s
+    # 240 Hz, calm from frame 0: frame 60 (t = 0.25 s) is the first calm for 0.25 s
+    assert not slow[:60].any() and slow[60:].all()
 
 
 def test_real_run_initial_curvature_is_repeatable_and_sagging(mocap_dir: Path) -> None:

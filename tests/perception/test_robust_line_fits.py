@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 from sklearn.linear_model import HuberRegressor
 
-from fosplan.perception import _robust
+from fosplan.perception import robust
 
 
 def _problems(rng: np.random.Generator, sizes: list[int]) -> tuple[np.ndarray, ...]:
@@ -41,13 +41,13 @@ def test_irls_reaches_the_huber_regressor_minimum(eps: float) -> None:
     rng = np.random.default_rng(31)
     sizes = [5, 8, 12, 30, 100, 400, 400, 1000]
     x, y, valid = _problems(rng, sizes)
-    fit = _robust.huber_line_fit(x, y, valid, epsilon=eps)
+    fit = robust.huber_line_fit(x, y, valid, epsilon=eps)
     assert fit.converged.all()
     for s, n in enumerate(sizes):
         xs, ys = x[s, :n], y[s, :n]
         b0, b1, sig = _sklearn_huber(xs, ys, eps)
-        ours = _robust.huber_objective(xs, ys, fit.intercept[s], fit.slope[s], fit.scale[s], eps)
-        ref = _robust.huber_objective(xs, ys, b0, b1, sig, eps)
+        ours = robust.huber_objective(xs, ys, fit.intercept[s], fit.slope[s], fit.scale[s], eps)
+        ref = robust.huber_objective(xs, ys, b0, b1, sig, eps)
         # Our minimum is at least as low as L-BFGS-B's (which stops at its gradient
         # tolerance) and the parameters agree to that tolerance.
         assert ours <= ref + 1e-12 * abs(ref)
@@ -59,12 +59,12 @@ def test_solution_is_stationary() -> None:
     # Central finite differences of the objective vanish at the returned minimum.
     rng = np.random.default_rng(32)
     x, y, valid = _problems(rng, [200])
-    fit = _robust.huber_line_fit(x, y, valid)
+    fit = robust.huber_line_fit(x, y, valid)
     xs, ys = x[0], y[0]
     p = np.array([fit.intercept[0], fit.slope[0], fit.scale[0]])
 
     def loss(q: np.ndarray) -> float:
-        return _robust.huber_objective(xs, ys, q[0], q[1], q[2], 1.35)
+        return robust.huber_objective(xs, ys, q[0], q[1], q[2], 1.35)
 
     for i, h in enumerate((1e-7, 1e-6, 1e-8)):
         d = np.zeros(3)
@@ -78,23 +78,23 @@ def test_padding_does_not_change_the_fit() -> None:
     rng = np.random.default_rng(33)
     sizes = [9, 50, 300]
     x, y, valid = _problems(rng, sizes)
-    together = _robust.huber_line_fit(x, y, valid)
+    together = robust.huber_line_fit(x, y, valid)
     for s, n in enumerate(sizes):
-        alone = _robust.huber_line_fit(x[s : s + 1, :n], y[s : s + 1, :n], valid[s : s + 1, :n])
+        alone = robust.huber_line_fit(x[s : s + 1, :n], y[s : s + 1, :n], valid[s : s + 1, :n])
         assert alone.slope[0] == pytest.approx(together.slope[s], rel=1e-12, abs=1e-14)
 
 
 def test_noise_free_line_is_exact() -> None:
     x = np.linspace(0.03, 0.2, 40)[None, :]
     y = 0.002 - 0.3 * x
-    fit = _robust.huber_line_fit(x, y, np.ones_like(x, dtype=bool))
+    fit = robust.huber_line_fit(x, y, np.ones_like(x, dtype=bool))
     assert fit.converged[0]
     assert fit.slope[0] == pytest.approx(-0.3, abs=1e-12)
 
 
 def test_consistency_factor() -> None:
     # t solves E[min(t^2 X^2, eps^2)] = 1: check by quadrature, then on data.
-    t = _robust.huber_consistency(1.35)
+    t = robust.huber_consistency(1.35)
     z = np.linspace(-12, 12, 400_001)
     pdf = np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi)
     integral = np.sum(np.minimum((t * z) ** 2, 1.35**2) * pdf) * (z[1] - z[0])
@@ -102,7 +102,7 @@ def test_consistency_factor() -> None:
     rng = np.random.default_rng(34)
     x = rng.uniform(0, 1, (1, 20_000))
     y = 0.5 * x + rng.normal(0, 2e-3, x.shape)
-    fit = _robust.huber_line_fit(x, y, np.ones_like(x, dtype=bool))
+    fit = robust.huber_line_fit(x, y, np.ones_like(x, dtype=bool))
     # t * sigma estimates the noise SD; its sampling error over 20 000 points is
     # ~0.6 %, so 3 % is generous but catches a missing factor (t = 1.47).
     assert t * fit.scale[0] == pytest.approx(2e-3, rel=0.03)
@@ -112,13 +112,13 @@ def test_consistency_factor_rejects_small_epsilon() -> None:
     from fosplan.errors import ValidationError
 
     with pytest.raises(ValidationError, match="epsilon = 1 must be > 1"):
-        _robust.huber_consistency(1.0)
+        robust.huber_consistency(1.0)
 
 
 def test_ols_matches_scipy_linregress() -> None:
     rng = np.random.default_rng(35)
     x, y, valid = _problems(rng, [6, 40, 200])
-    fit = _robust.ols_line_fit(x, y, valid)
+    fit = robust.ols_line_fit(x, y, valid)
     for s in range(3):
         ref = stats.linregress(x[s, valid[s]], y[s, valid[s]])
         assert fit.slope[s] == pytest.approx(ref.slope, rel=1e-12)
@@ -131,7 +131,7 @@ def test_ols_undefined_cases_are_nan() -> None:
     x = np.array([[0.1, 0.2, 0.0], [0.1, 0.1, 0.1]])
     y = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 2.0]])
     valid = np.array([[True, True, False], [True, True, True]])  # 2 points; no x spread
-    fit = _robust.ols_line_fit(x, y, valid)
+    fit = robust.ols_line_fit(x, y, valid)
     assert np.isnan(fit.slope).all() and np.isnan(fit.slope_stderr).all()
 
 
@@ -163,17 +163,17 @@ def test_small_noise_free_and_tied_strips_converge() -> None:
     y[::7] = 0.0
     y[::11, 0] += 0.1
     valid = np.arange(m)[None, :] < sizes[:, None]
-    fit = _robust.huber_line_fit(x, y, valid)
+    fit = robust.huber_line_fit(x, y, valid)
     assert fit.converged.all()
     for s in range(0, s_rows, 50):
         n = sizes[s]
         if fit.scale[s] < 1e-9:
             continue  # collapsed: L-BFGS-B cannot follow sigma to its bound
-        ours = _robust.huber_objective(
+        ours = robust.huber_objective(
             x[s, :n], y[s, :n], fit.intercept[s], fit.slope[s], fit.scale[s], 1.35
         )
         b0, b1, sig = _sklearn_huber(x[s, :n], y[s, :n], 1.35)
-        assert ours <= _robust.huber_objective(x[s, :n], y[s, :n], b0, b1, sig, 1.35) * (1 + 1e-9)
+        assert ours <= robust.huber_objective(x[s, :n], y[s, :n], b0, b1, sig, 1.35) * (1 + 1e-9)
 
 
 def test_marker_sized_frames_never_fail() -> None:

@@ -331,7 +331,7 @@ def test_joint_path_is_c2_and_offers_the_toppra_interface(
 def test_joint_path_validation() -> None:
     with pytest.raises(ValidationError, match="knots must run from 0 to 1"):
         JointPath([0.0, 0.5], np.zeros((2, 7)))
-    with pytest.raises(ValidationError, match=r"knots must increase strictly: s\[2\]"):
+    with pytest.raises(ValidationError, match=r"knots must be strictly increasing: s\[2\]"):
         JointPath([0.0, 0.5, 0.5, 1.0], np.zeros((4, 7)))
     with pytest.raises(ShapeError, match=r"q has shape \(3, 7\), expected \(2, N\)"):
         JointPath([0.0, 1.0], np.zeros((3, 7)))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fosplan.core import TcpMotion, Trajectory
+from fosplan.core.constants import GRAVITY_M_S2
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning import (
     STRATEGIES,
@@ -85,7 +86,7 @@ def test_acceleration_model_crosses_the_threshold_exactly_at_a_safe() -> None:
 
 def test_lateral_model_at_rest_follows_the_tilt() -> None:
     # Tilt the TCP by theta about its y axis: gravity in TCP axes gets the x component
-    # -9.81 sin(theta) (toward edge 3, direction -x), so l_3 = 9.81 sin(theta) and
+    # -g sin(theta) (toward edge 3, direction -x), so l_3 = g sin(theta) and
     # FOS_3 = fos_rest / (1 + (l_3 / l_scale)^2); the other edges carry no load
     # toward them (l <= 0) and keep fos_rest.
     theta = math.radians(30)
@@ -93,7 +94,7 @@ def test_lateral_model_at_rest_follows_the_tilt() -> None:
     R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) @ np.diag([1.0, -1.0, -1.0])  # face down
     fos = LateralLoadFOS(_StubRobot(np.zeros(3), R), 3.0, fos_rest=1.5)
     F = fos.at_rest(np.zeros(7))
-    lat = 9.81 * s
+    lat = GRAVITY_M_S2 * s
     expected = 1.5 / (1 + (lat / 3.0) ** 2)
     k = int(np.argmin(F))
     assert F[k] == pytest.approx(expected, rel=1e-12)
@@ -104,14 +105,14 @@ def test_lateral_model_at_rest_follows_the_tilt() -> None:
 def test_history_model_takes_the_running_maximum_over_its_window() -> None:
     # The FOS at a sample uses the largest |a_TCP| of the samples in the last
     # history_s seconds (both ends included), on uniform and on irregular times.
-    from fosplan.planning.fos import _causal_window_max
+    from fosplan.planning.fos import causal_window_max
 
     rng = np.random.default_rng(3)
     for t in (np.arange(60) * 0.004, np.cumsum(rng.uniform(0.001, 0.01, 60))):
         x = rng.normal(size=(t.shape[0], 2))
         ref = np.array([x[(t >= ti - 0.03 - 1e-12) & (t <= ti)].max(axis=0) for ti in t])
-        np.testing.assert_array_equal(_causal_window_max(t, x, 0.03), ref)
-        np.testing.assert_array_equal(_causal_window_max(t, x, 0.0), x)
+        np.testing.assert_array_equal(causal_window_max(t, x, 0.03), ref)
+        np.testing.assert_array_equal(causal_window_max(t, x, 0.0), x)
 
 
 @pytest.fixture(params=["acceleration", "acceleration-history", "lateral"], scope="module")
@@ -441,3 +442,36 @@ def test_the_final_check_refuses_what_a_refinement_got_wrong(robot: Robot,
     rushed = dataclasses.replace(res, profile=res.profile.time_scaled(0.8))
     assert planner._final_check(path, rushed, lim, safe, THRESHOLD).startswith(
         "the dense 1 kHz limit check exceeds a limit by a ratio")
+
+
+# ------------------------------------------------------------------ whose threshold
+
+
+class _WithThreshold:
+    """An FOS function that carries its own threshold (as a trained predictor does)."""
+
+    def __init__(self, inner: AccelerationFOS, threshold: object) -> None:
+        self.inner, self.threshold = inner, threshold
+
+    def __call__(self, t, q, qd, qdd):
+        return self.inner(t, q, qd, qdd)
+
+
+def test_the_planner_keeps_the_threshold_the_fos_function_carries(
+        robot: Robot, paths: dict[str, JointPath]) -> None:
+    # FOS = 1.5 / (1 + (|a| / a_scale)^2): safe at 1.06 up to a_safe, at 1.3 only slower
+    fos = AccelerationFOS.with_safe_limit(robot, 3.0)
+    carried = plan(robot, paths["tau5"], _WithThreshold(fos, 1.3), strategy="retime")
+    assert carried.ok and carried.threshold == 1.3
+    assert carried.min_fos >= 1.3 - 1e-9
+    paper = plan(robot, paths["tau5"], fos, strategy="retime")        # carries none
+    assert paper.threshold == THRESHOLD and paper.min_fos < 1.3
+    assert carried.duration_s > paper.duration_s
+    # an explicit threshold wins over the carried one
+    explicit = plan(robot, paths["tau5"], _WithThreshold(fos, 1.3), strategy="retime",
+                    threshold=THRESHOLD)
+    assert explicit.threshold == THRESHOLD
+    assert explicit.duration_s == pytest.approx(paper.duration_s, rel=1e-12)
+    for bad in (0.0, -1.0, float("nan"), "1.3"):
+        with pytest.raises(ValidationError, match="threshold"):
+            plan(robot, paths["tau5"], _WithThreshold(fos, bad), strategy="retime")

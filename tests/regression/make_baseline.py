@@ -23,7 +23,7 @@ from cases import behaviour
 
 def main() -> None:
     out = behaviour()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True,
                             text=True, check=False).stdout.strip()
     arrays = {k: np.asarray(v) for k, v in out.items()}
     arrays["_meta"] = np.array(json.dumps({"commit": commit}))

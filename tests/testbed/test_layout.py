@@ -14,7 +14,6 @@ MOVED = [
                               "TABLE_ONE_EDGE_DISTANCES_M", "TABLE_ONE_MASSES_KG", "rigid_box",
                               "table_one", "table_spec")),
     ("swing", "pendulum", ("SwingParameters", "ToolDrive", "swing_energy")),
-    ("swing", "loads", ("ContentLoads", "content_loads")),
     ("cell", "pickup", ("Pickup",)),
     ("cell", "execution", ("GRAVITY_BASE", "REST_TOLERANCE_RAD_S", "Execution", "RunTruth")),
 ]

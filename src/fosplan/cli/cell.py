@@ -154,11 +154,11 @@ def plan(
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
     predictor = predictor.with_options(threshold=threshold, conservative_z=z,
                                        fos_model=fos_model)
-    threshold = predictor.active_threshold
     state = PackageState.from_observation(obs)
     task = resolve_task(path)
+    # the predictor carries its threshold (its own, or --threshold); the planner reads it
     res = plan_transport(Robot(), task, predictor.for_planning(state), strategy=strategy,
-                         threshold=threshold, scale=scale)
+                         scale=scale)
     if res.trajectory is not None:
         res.trajectory.write(out)
     info = res.to_dict()
@@ -169,7 +169,7 @@ def plan(
         typer.echo(json.dumps(info))
     elif res.trajectory is not None:
         typer.echo(f"{task.name}, {obs.spec.name}: {info['duration_s']:.3f} s, minimum FOS "
-                   f"{info['min_fos']:.3f} (threshold {threshold:g}), planned in "
+                   f"{info['min_fos']:.3f} (threshold {res.threshold:g}), planned in "
                    f"{1e3 * info['planning_time_s']:.0f} ms ({strategy}); wrote {out}")
     else:
         typer.secho(f"infeasible: {info['reason']}", err=True, fg=typer.colors.YELLOW)

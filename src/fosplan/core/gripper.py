@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ValidationError
 
 __all__ = ["ATMOSPHERE_KPA", "PSI_TO_KPA", "GripperSpec"]

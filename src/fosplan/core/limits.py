@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosplan.core._checks import as_array
+from fosplan.core.checks import as_array
 from fosplan.errors import JointLimitError, ShapeError, ValidationError
 
 __all__ = ["JointLimits"]

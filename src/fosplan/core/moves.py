@@ -17,7 +17,7 @@ from typing import Final
 import numpy as np
 
 from fosplan.core import JointLimits, Trajectory
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["QUINTIC_PEAK_ACCELERATION", "QUINTIC_PEAK_SPEED", "joint_quintic", "quintic_duration"]

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ValidationError
 
 __all__ = ["DEFAULT_EDGE_DIRECTIONS", "PackageSpec"]

@@ -10,7 +10,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from fosplan.core._checks import as_array
+from fosplan.core.checks import as_array, check_increasing
 from fosplan.core.constants import N_EDGES
 from fosplan.core.io import atomic_write
 from fosplan.core.limits import JointLimits
@@ -72,13 +72,7 @@ class Trajectory:
         t = as_array("t", self.t, (None,), unit="s")
         if t.shape[0] < 2:
             raise ShapeError(f"t has {t.shape[0]} sample(s); a trajectory needs at least 2")
-        dt = np.diff(t)
-        if (dt <= 0).any():
-            k = int(np.argmax(dt <= 0))
-            raise ValidationError(
-                f"t must be strictly increasing: t[{k + 1}] = {t[k + 1]:.9g} s <= "
-                f"t[{k}] = {t[k]:.9g} s"
-            )
+        check_increasing("t", t, unit="s")
         n_t = t.shape[0]
         q = as_array("q", self.q, (n_t, None), unit="rad")
         n = q.shape[1]

@@ -22,7 +22,7 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.core.constants import N_EDGES
 from fosplan.data.derating import VacuumDerating
 from fosplan.errors import ShapeError, ValidationError
@@ -139,11 +139,8 @@ class Recording:
         n = t.shape[0]
         if n < 1:
             raise ShapeError("t holds no frame; a recording needs at least one")
+        check_increasing("t", t, unit="s")
         steps = np.diff(t)
-        if (steps <= 0).any():
-            k = int(np.argmax(steps <= 0))
-            raise ValidationError(f"t must be strictly increasing: t[{k + 1}] = {t[k + 1]:.9g} s "
-                                  f"<= t[{k}] = {t[k]:.9g} s")
         rate = check_positive("frame_rate_hz", self.frame_rate_hz, unit="Hz")
         if n > 1:
             step = float(np.median(steps))

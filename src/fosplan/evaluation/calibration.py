@@ -34,7 +34,7 @@ from fosplan.testbed.calibration import (
     REPLAY_BOUNDS,
     MocapReplayData,
     ReplayParameters,
-    _replay_batch,
+    replay_batch,
     replay_data,
 )
 
@@ -296,7 +296,7 @@ def calibrate_on_runs(run_paths: Sequence[str | os.PathLike[str]], *,
     def batch(X: np.ndarray) -> np.ndarray:
         # One batched replay per run of a point and its forward-difference steps.
         full_x = np.vstack([full(x) for x in X])
-        return np.concatenate([weights[n] * _residuals(runs[n], _replay_batch(
+        return np.concatenate([weights[n] * _residuals(runs[n], replay_batch(
             runs[n].data, full_x, L)) for n in train], axis=1)
 
     fd = ForwardDifferences(batch, hi, min_step=1e-4)
@@ -310,7 +310,7 @@ def calibrate_on_runs(run_paths: Sequence[str | os.PathLike[str]], *,
     for role, names in (("train", train), ("test", test)):
         for n in names:
             p = runs[n]
-            th = _replay_batch(p.data, best.to_vector()[None], L)[0]
+            th = replay_batch(p.data, best.to_vector()[None], L)[0]
             table.append(_run_table(p, role, th))
             pooled[role].append(_residuals(p, th))
             pooled["b" + role].append((p.theta - p.theta0)[p.mask])

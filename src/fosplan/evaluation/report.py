@@ -50,7 +50,7 @@ logger = logging.getLogger(__name__)
 #: Table III of the paper (percent of 627 evaluation experiments at threshold 1.06).
 PAPER_TABLE_III: Final = {"safe_and_survived": 53.9, "safe_but_dropped": 0.0,
                           "unsafe_but_survived": 24.7, "unsafe_and_dropped": 21.3,
-                          "f1": 0.81, "threshold": 1.06}
+                          "f1": 0.81, "threshold": PAPER_FOS_THRESHOLD}
 CELLS: Final = ("safe_and_survived", "safe_but_dropped", "unsafe_but_survived",
                 "unsafe_and_dropped")
 
@@ -83,7 +83,7 @@ def _figures(predictor: FOSPredictor, t5: dict[str, Any], out: Path, seed: int
     obs = cell.pickup(spec, np.random.default_rng([seed, 11])).observation
     state = PackageState.from_observation(obs)
     jp = joint_path(robot, load_task(pick["task"]))
-    res = plan(robot, jp.path, predictor.for_planning(state), threshold=predictor.active_threshold)
+    res = plan(robot, jp.path, predictor.for_planning(state))
     if res.trajectory is None:
         return files
     traj = res.trajectory

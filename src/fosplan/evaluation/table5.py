@@ -107,8 +107,7 @@ def _plan_group(job: tuple[str, list[PackageObservation], str],
     for obs in observations:
         state = PackageState.from_observation(obs)
         t0 = time.perf_counter()
-        res = plan(robot, path, predictor.for_planning(state), strategy=strategy,
-                   threshold=predictor.active_threshold)
+        res = plan(robot, path, predictor.for_planning(state), strategy=strategy)
         out.append(_Plan(res.trajectory, res.reason, res.min_fos if res.ok else None,
                          time.perf_counter() - t0, bool(res.refined_with)))
     return out

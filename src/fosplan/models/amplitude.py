@@ -28,7 +28,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.amplitude_inputs import (
     CONTROL_CHANNELS,

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fosplan.core import TcpMotion
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [

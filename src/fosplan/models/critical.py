@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [

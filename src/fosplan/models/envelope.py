@@ -13,7 +13,7 @@ import logging
 import numpy as np
 from scipy import signal
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["amplitude_envelope"]

@@ -30,7 +30,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_finite, check_positive, readonly
+from fosplan.core.checks import as_array, check_finite, check_positive, readonly
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
 from fosplan.models.estimator import (

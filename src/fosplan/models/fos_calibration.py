@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_positive, readonly
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.models.critical import N_FEATURES
 from fosplan.models.fos import FOS_MAX, FOSModel, check_features, int_seed

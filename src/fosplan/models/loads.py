@@ -9,14 +9,14 @@ and on the gripper axis v_a (axial load). Implemented here:
     L_l,j   = φ · v_j                  lateral load toward edge j, N     (Eq. 9)
     L_a     = φ · v_a,  v_a = TCP z    axial load, N                     (Eq. 9)
 
-``g`` is the gravity vector of the base frame (``(0, 0, -9.81)`` m/s^2, z up) and
+``g`` is the gravity vector of the base frame (``(0, 0, -9.80665)`` m/s^2, z up) and
 ``a_TCP`` the acceleration of the TCP point (:attr:`TcpMotion.linear_acceleration`).
 The package is treated as a point mass at the TCP: the centripetal and Euler terms
 ω × (ω × r) and ω̇ × r of the package's centre of mass offset r from the TCP are
 neglected, as in the paper, which uses only the TCP acceleration.
 
 Signs. The TCP z axis points out of the suction face, into the package, so a level
-package held from above at rest pulls along +z: L_a = +m·9.81 N, L_l = 0. L_l,j > 0
+package held from above at rest pulls along +z: L_a = +m·g N, L_l = 0. L_l,j > 0
 when the load pulls toward edge j (that edge hangs down or the TCP accelerates away
 from it); opposite edges carry opposite lateral loads.
 """
@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fosplan.core import DEFAULT_EDGE_DIRECTIONS, TcpMotion
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
+from fosplan.core.constants import GRAVITY_BASE
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["STANDARD_GRAVITY", "Loads", "package_loads"]
@@ -37,7 +38,8 @@ __all__ = ["STANDARD_GRAVITY", "Loads", "package_loads"]
 logger = logging.getLogger(__name__)
 
 #: Gravity vector of a z-up robot base frame, m/s^2.
-STANDARD_GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.81)
+#: Gravity in the base frame (z up), m/s^2: :data:`fosplan.core.constants.GRAVITY_BASE`.
+STANDARD_GRAVITY: tuple[float, float, float] = GRAVITY_BASE
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,7 +110,8 @@ def package_loads(
         Unit edge directions v_j in the TCP frame, in the TCP x-y plane
         (default: :data:`fosplan.core.DEFAULT_EDGE_DIRECTIONS`, +x, +y, -x, -y).
     gravity : ndarray, shape (3,)
-        Gravitational acceleration in the base frame, m/s^2 (default z up, 9.81).
+        Gravitational acceleration in the base frame, m/s^2 (default z up, standard
+        gravity 9.80665).
 
     Returns
     -------

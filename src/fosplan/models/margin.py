@@ -52,7 +52,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.critical import N_FEATURES
 from fosplan.models.estimator import (

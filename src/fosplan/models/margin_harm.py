@@ -14,7 +14,7 @@ k     name              φ_k                                              harmfu
 4     axial_load        log1p(max(L_a, 0) / C)                           L_a grows
 5     lateral_load      log1p(|L_l| / C)                                 |L_l| grows
 6     seal_axial        φ1 · φ4 (axial pull on an eroded seal)           θ̂ or L_a grows
-7     weight            log1p(m g / C), g = 9.81 m/s^2                   m grows
+7     weight            log1p(m g / C), g = 9.80665 m/s^2                 m grows
 8     peel_axial        φ2 · φ4                                          θ̂ or L_a grows
 9     packing           max(θ^s(0), 0) (0 without the fifth input)       θ^s(0) grows
 10    packing_axial     φ9 · φ4                                          θ^s(0) or L_a
@@ -37,7 +37,7 @@ from typing import Final
 
 import numpy as np
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.data.recording import N_EDGES
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.models.critical import N_FEATURES

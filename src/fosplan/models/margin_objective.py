@@ -23,7 +23,7 @@ from typing import Final, NamedTuple
 
 import numpy as np
 
-from fosplan.core._checks import check_finite, check_positive
+from fosplan.core.checks import check_finite, check_positive
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.models.margin_harm import N_MARGIN_FEATURES
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from fosplan import __version__
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_positive, readonly
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError

@@ -13,7 +13,7 @@ import logging
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_positive, readonly
 from fosplan.errors import ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
 from fosplan.models.fos import FOS_MAX, check_features

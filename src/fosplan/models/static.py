@@ -32,7 +32,7 @@ from typing import Any, Final
 import numpy as np
 from scipy import stats
 
-from fosplan.core._checks import as_array
+from fosplan.core.checks import as_array
 from fosplan.core.geometry import edge_tilt
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.estimator import ArtifactFiles, Estimator, check_fitted

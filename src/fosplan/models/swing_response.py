@@ -32,7 +32,7 @@ import numpy as np
 from scipy.signal import lfilter, ss2tf
 
 from fosplan.core import TcpMotion
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError
 from fosplan.models.loads import STANDARD_GRAVITY
 

@@ -26,7 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from fosplan.core import TcpMotion
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
+from fosplan.core.motion import (
+    QUASI_STATIC_HOLD_S,
+    QUASI_STATIC_MAX_ANGULAR_SPEED,
+    QUASI_STATIC_MAX_LINEAR_ACC,
+    quasi_static_frames,
+)
 from fosplan.data.recording import N_EDGES, Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.models.amplitude import (
@@ -50,21 +56,12 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-def quiet_frames(
-    t: np.ndarray,
-    tcp: TcpMotion,
-    *,
-    max_linear_acc: float = 0.3,
-    max_angular_speed: float = 0.6,
-    hold_s: float = 0.25,
-) -> np.ndarray:
-    """Frames where the package hangs in (near) static equilibrium.
-
-    A frame is quasi-static when the TCP's linear acceleration stays below
-    ``max_linear_acc`` (m/s^2) and its angular speed below ``max_angular_speed`` (rad/s)
-    throughout the preceding ``hold_s`` seconds (so that swing excited earlier has
-    decayed), the same rule as :func:`fosplan.perception.quasi_static_mask` for
-    MoCap runs.
+def quiet_frames(t: np.ndarray, tcp: TcpMotion, *,
+                 max_linear_acc: float = QUASI_STATIC_MAX_LINEAR_ACC,
+                 max_angular_speed: float = QUASI_STATIC_MAX_ANGULAR_SPEED,
+                 hold_s: float = QUASI_STATIC_HOLD_S) -> np.ndarray:
+    """Quasi-static frames of a recording (:func:`fosplan.core.motion.quasi_static_frames`,
+    thresholds in m/s^2, rad/s and s).
 
     Returns
     -------
@@ -73,13 +70,9 @@ def quiet_frames(
     tt = as_array("t", t, (None,), unit="s")
     if len(tcp) != tt.shape[0]:
         raise ShapeError(f"tcp has {len(tcp)} samples but t has {tt.shape[0]}")
-    calm = ((np.linalg.norm(tcp.linear_acceleration, axis=1) < max_linear_acc)
-            & (np.linalg.norm(tcp.angular_velocity, axis=1) < max_angular_speed))
-    # the calm run containing frame i starts just after the last non-calm frame <= i
-    idx = np.arange(tt.size)
-    last_bad = np.maximum.accumulate(np.where(calm, -1, idx))
-    run_start = tt[np.minimum(last_bad + 1, tt.size - 1)]
-    return calm & (tt - run_start >= hold_s)
+    return quasi_static_frames(tt, tcp.linear_acceleration, tcp.angular_velocity,
+                               max_linear_acc=max_linear_acc,
+                               max_angular_speed=max_angular_speed, hold_s=hold_s)
 
 
 def recording_tilt(recording: Recording) -> np.ndarray:

@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.perception import _robust
+from fosplan.perception import robust
 from fosplan.perception.grasp import N_EDGES, GraspFrame, StripGeometry, as_grasp_frame
 from fosplan.perception.results import CurvatureEstimate, EdgeCurvature, EdgeStatus
 
@@ -75,7 +75,7 @@ def line_fit_on_inliers(w: np.ndarray, h: np.ndarray, inliers: np.ndarray) -> Li
     LineFit
         NaN slope if fewer than 3 inliers or no spread in ``w``.
     """
-    f = _robust.ols_line_fit(w[None, :], h[None, :], inliers[None, :])
+    f = robust.ols_line_fit(w[None, :], h[None, :], inliers[None, :])
     return LineFit(float(f.slope[0]), float(f.slope_stderr[0]), float(f.intercept[0]), inliers)
 
 

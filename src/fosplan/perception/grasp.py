@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
 from fosplan.core.constants import N_EDGES
 from fosplan.errors import ShapeError, ValidationError
 

@@ -14,8 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
 from fosplan.core.geometry import edge_tilt
+from fosplan.core.motion import (
+    QUASI_STATIC_HOLD_S,
+    QUASI_STATIC_MAX_ANGULAR_SPEED,
+    QUASI_STATIC_MAX_LINEAR_ACC,
+    quasi_static_frames,
+)
 from fosplan.data.mocap import MocapRun
 from fosplan.errors import ValidationError
 from fosplan.perception.grasp import N_EDGES, GraspFrame, StripGeometry
@@ -237,35 +243,17 @@ def mocap_curvature_series(
     return series
 
 
-def quasi_static_mask(
-    run: MocapRun,
-    *,
-    max_linear_acc: float = 0.3,
-    max_angular_speed: float = 0.6,
-    hold_s: float = 0.25,
-) -> np.ndarray:
-    """Frames where the package hangs in (near) static equilibrium.
-
-    A frame is quasi-static when the tool's linear acceleration stays below
-    ``max_linear_acc`` (m/s^2) and its angular speed below ``max_angular_speed``
-    (rad/s) throughout the preceding ``hold_s`` seconds, so that swing excited
-    earlier has had time to decay. Slow, steady motion counts: a package carried at
-    constant velocity or rolled slowly hangs as at rest. (Angular *acceleration* is
-    not used: differentiated twice from marker poses it is dominated by noise, a
-    median of 3 rad/s^2 even in the slowest real runs.)
+def quasi_static_mask(run: MocapRun, *,
+                      max_linear_acc: float = QUASI_STATIC_MAX_LINEAR_ACC,
+                      max_angular_speed: float = QUASI_STATIC_MAX_ANGULAR_SPEED,
+                      hold_s: float = QUASI_STATIC_HOLD_S) -> np.ndarray:
+    """Quasi-static frames of a MoCap run (:func:`fosplan.core.motion.quasi_static_frames`,
+    the same rule as for testbed recordings; thresholds in m/s^2, rad/s and s).
 
     Returns
     -------
     ndarray of bool, shape (N,)
     """
-    lin = np.linalg.norm(run.tool_acc[:, :3], axis=1)
-    ang = np.linalg.norm(run.tool_vel[:, 3:], axis=1)
-    calm = (lin < max_linear_acc) & (ang < max_angular_speed)
-    n_hold = max(1, round(hold_s * run.frame_rate_hz))
-    # calm for the last n_hold frames: running count of consecutive calm frames
-    run_len = np.zeros(calm.size, dtype=int)
-    count = 0
-    for i, c in enumerate(calm):
-        count = count + 1 if c else 0
-        run_len[i] = count
-    return run_len >= n_hold
+    return quasi_static_frames(run.t, run.tool_acc[:, :3], run.tool_vel[:, 3:],
+                               max_linear_acc=max_linear_acc,
+                               max_angular_speed=max_angular_speed, hold_s=hold_s)

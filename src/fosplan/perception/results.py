@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from fosplan.core._checks import readonly
+from fosplan.core.checks import readonly
 from fosplan.errors import ValidationError
 from fosplan.perception.grasp import N_EDGES
 

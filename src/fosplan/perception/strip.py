@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fosplan.errors import ValidationError
-from fosplan.perception import _robust
+from fosplan.perception import robust
 from fosplan.perception.base import CurvatureEstimator, LineFit, line_fit_on_inliers
 
 __all__ = ["METHODS", "MIN_HUBER_POINTS", "RobustStripEstimator"]
@@ -49,7 +49,7 @@ class RobustStripEstimator(CurvatureEstimator):
       it estimates the noise scale itself, so there is no threshold in metres to
       tune. Inliers are the points within ``outlier_threshold`` robust standard
       deviations of the Huber line (scale made consistent for Gaussian noise by
-      :func:`fosplan.perception._robust.huber_consistency`; never narrower than
+      :func:`fosplan.perception.robust.huber_consistency`; never narrower than
       1 micrometre, so that noise-free synthetic data keep all points). Huber's
       scale is undetermined on 4 points or fewer, so strips that small (marker
       clouds with ``min_points < 5``) get least squares on all their points. With
@@ -181,7 +181,7 @@ class RobustStripEstimator(CurvatureEstimator):
         Never narrower than :data:`_BAND_FLOOR_M`: on (synthetic) noise-free data the
         scale tends to zero and solver round-off alone would reject points.
         """
-        t = _robust.huber_consistency(float(self.epsilon))
+        t = robust.huber_consistency(float(self.epsilon))
         return np.maximum(self.outlier_threshold * t * scale, _BAND_FLOOR_M)
 
     def _fit_huber_irls(self, samples: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[LineFit]:
@@ -199,12 +199,12 @@ class RobustStripEstimator(CurvatureEstimator):
             for r, i in enumerate(members):
                 w, h = samples[i]
                 ww[r, : w.size], hh[r, : w.size], valid[r, : w.size] = w, h, True
-            hub = _robust.huber_line_fit(
+            hub = robust.huber_line_fit(
                 ww, hh, valid, epsilon=float(self.epsilon), max_iter=int(self.max_iter)
             )
             resid = np.abs(hh - hub.intercept[:, None] - hub.slope[:, None] * ww)
             inl = valid & (resid <= self._inlier_band(hub.scale)[:, None])
-            ols = _robust.ols_line_fit(ww, hh, inl)
+            ols = robust.ols_line_fit(ww, hh, inl)
             if not hub.converged.all():
                 logger.debug(
                     "Huber IRLS did not converge on %d strips", int((~hub.converged).sum())

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning.task import TransportTask
 
@@ -176,13 +176,7 @@ class JointPath:
             raise ShapeError(f"s has {s.shape[0]} knot(s); a path needs at least 2")
         if abs(s[0]) > 1e-12 or abs(s[-1] - 1.0) > 1e-12:
             raise ValidationError(f"knots must run from 0 to 1, got [{s[0]:.9g}, {s[-1]:.9g}]")
-        ds = np.diff(s)
-        if (ds <= 0).any():
-            k = int(np.argmax(ds <= 0))
-            raise ValidationError(
-                f"knots must increase strictly: s[{k + 1}] = {s[k + 1]:.9g} <= s[{k}] = "
-                f"{s[k]:.9g}"
-            )
+        check_increasing("knots", s, symbol="s")
         s[0], s[-1] = 0.0, 1.0
         q = as_array("q", self.q, (s.shape[0], None), unit="rad")
         if self.cartesian is not None and not isinstance(self.cartesian, CartesianPath):

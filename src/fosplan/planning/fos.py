@@ -33,14 +33,15 @@ from __future__ import annotations
 
 import inspect
 import logging
+import numbers
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from fosplan.core import TcpMotion
-from fosplan.core._checks import check_positive
-from fosplan.core.constants import N_EDGES
+from fosplan.core.checks import check_positive
+from fosplan.core.constants import N_EDGES, PAPER_FOS_THRESHOLD
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "evaluate_fos",
     "history_of",
     "rest_fos",
+    "threshold_of",
 ]
 
 logger = logging.getLogger(__name__)
@@ -69,8 +71,9 @@ _REST_SPACING_S = 1.0
 class FOSFunction(Protocol):
     """A Factor-of-Safety predictor along a joint trajectory.
 
-    Implementations may also provide ``at_rest(q)`` (see :class:`RestFOSFunction`) and
-    a float attribute ``history_s`` (s); both are optional.
+    Implementations may also provide ``at_rest(q)`` (see :class:`RestFOSFunction`), a
+    float attribute ``history_s`` (s) and a float attribute ``threshold`` (the FOS the
+    plan must keep, read by :func:`threshold_of`); all are optional.
     """
 
     def __call__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
@@ -135,6 +138,26 @@ def history_of(fos: FOSFunction) -> float:
     if value is None:
         return DEFAULT_HISTORY_S
     return check_positive("history_s", value, unit="s", strict=False)
+
+
+def threshold_of(fos: FOSFunction) -> float:
+    """The threshold the FOS function carries (``fos.threshold``), or the paper's 1.06.
+
+    A trained predictor knows the threshold it was calibrated for; the planner reads it
+    from there, so the two cannot disagree.
+
+    Raises
+    ------
+    ValidationError
+        ``threshold`` is present but not a finite number > 0.
+    """
+    value = getattr(fos, "threshold", None)
+    if value is None:
+        return PAPER_FOS_THRESHOLD
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValidationError(f"the FOS function's threshold = {value!r} is not a number "
+                              "(dimensionless FOS)")
+    return check_positive("threshold", value, unit="(FOS)")
 
 
 def evaluate_fos(fos: FOSFunction, t: ArrayLike, q: ArrayLike, qd: ArrayLike,
@@ -235,7 +258,7 @@ def _takes_two(fn: object) -> bool:
     return True
 
 
-def _causal_window_max(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
+def causal_window_max(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
     """``max x[k]`` over samples with ``t[i] - window_s <= t[k] <= t[i]``, per sample i.
 
     ``x`` has shape (T,) or (T, J); the maximum is taken per column.

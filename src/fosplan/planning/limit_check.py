@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.core.limits import JointLimits
 from fosplan.planning.profile import GeometricPath, PathProfile, sample_profile
 

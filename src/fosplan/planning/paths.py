@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.errors import ValidationError
 from fosplan.planning.curves import DEFAULT_ROTATION_LENGTH_M, CartesianPath, JointPath
 from fosplan.planning.outcome import Outcome

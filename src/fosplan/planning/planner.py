@@ -61,12 +61,12 @@ from typing import Any
 
 import numpy as np
 
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
-from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos
+from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos, threshold_of
 from fosplan.planning.paths import JointPath, TransportTask, joint_path
 from fosplan.planning.retime import RefineStatus, RetimeResult, retime
 from fosplan.planning.sqp import SQPResult, sqp
@@ -209,7 +209,7 @@ def plan(
     fos: FOSFunction,
     *,
     strategy: str = "optimized",
-    threshold: float = DEFAULT_THRESHOLD,
+    threshold: float | None = None,
     scale: float | None = None,
     dt: float = DEFAULT_DT_S,
     retime_options: Mapping[str, Any] | None = None,
@@ -231,8 +231,10 @@ def plan(
         ``history_s``; :mod:`fosplan.planning.fos`).
     strategy : {"optimized", "retime", "sqp", "fast", "uniform"}, default "optimized"
         See the module docstring.
-    threshold : float, default 1.06
-        Smallest FOS allowed at any sample and edge (> 0).
+    threshold : float, optional
+        Smallest FOS allowed at any sample and edge (> 0). Default: the threshold the
+        FOS function carries (``fos.threshold``, e.g. a trained predictor's), else the
+        paper's 1.06.
     scale : float, optional
         Limit scale in (0, 1] of the "uniform" strategy (required there, not allowed
         with the others).
@@ -257,7 +259,8 @@ def plan(
     t_start = time.perf_counter()
     if strategy not in STRATEGIES:
         raise ValidationError(f"strategy = {strategy!r} is not one of {list(STRATEGIES)}")
-    threshold = check_positive("threshold", threshold, unit="(FOS)")
+    threshold = (threshold_of(fos) if threshold is None
+                 else check_positive("threshold", threshold, unit="(FOS)"))
     dt = check_positive("dt", dt, unit="s")
     if strategy == "uniform":
         if scale is None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fosplan.core import JointLimits, Trajectory
-from fosplan.core._checks import as_array
+from fosplan.core.checks import as_array
 from fosplan.core.moves import joint_quintic, quintic_duration
 from fosplan.errors import ValidationError
 

@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fosplan.core._checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import ShapeError, ValidationError
@@ -73,13 +73,8 @@ class PathProfile:
         s = as_array("gridpoints", self.gridpoints, (None,))
         if s.shape[0] < 2:
             raise ShapeError(f"gridpoints has {s.shape[0]} point(s), expected at least 2")
+        check_increasing("gridpoints", s, symbol="s")
         ds = np.diff(s)
-        if (ds <= 0).any():
-            k = int(np.argmax(ds <= 0))
-            raise ValidationError(
-                f"gridpoints must increase strictly: s[{k + 1}] = {s[k + 1]:.9g} <= "
-                f"s[{k}] = {s[k]:.9g}"
-            )
         sd = as_array("sd", self.sd, s.shape, unit="1/s")
         if (sd < 0).any():
             k = int(np.argmax(sd < 0))

@@ -15,10 +15,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fosplan.core import DEFAULT_EDGE_DIRECTIONS, TcpMotion
-from fosplan.core._checks import as_array, check_positive, readonly
-from fosplan.core.constants import N_EDGES, PAPER_FOS_THRESHOLD
+from fosplan.core.checks import as_array, check_positive, readonly
+from fosplan.core.constants import GRAVITY_BASE, N_EDGES, PAPER_FOS_THRESHOLD
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.planning.fos import TcpModel, _causal_window_max
+from fosplan.planning.fos import TcpModel, causal_window_max
 
 __all__ = ["AccelerationFOS", "LateralLoadFOS"]
 
@@ -113,7 +113,7 @@ class AccelerationFOS:
         """FOS (T, 4) at samples ``t`` (s) of ``q, qd, qdd`` (T, 7); see the class doc."""
         t, motion = _timed_motion(self.robot, t, q, qd, qdd)
         r = np.linalg.norm(motion.linear_acceleration, axis=1)
-        r = _causal_window_max(t, r, self.history_s)
+        r = causal_window_max(t, r, self.history_s)
         return np.repeat(self._fos(r)[:, None], N_EDGES, axis=1)
 
     def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
@@ -135,8 +135,8 @@ class LateralLoadFOS:
         FOS_j = fos_rest / (1 + (max(0, l_j) / l_scale)^2),
 
     so ``FOS_j >= F*`` ⇔ ``l_j <= l_safe(F*) = l_scale · sqrt(fos_rest / F* - 1)``. At
-    rest ``l_j = 9.81 m/s^2 · sin(tilt toward edge j)``: a package tilted further than
-    ``asin(l_safe / 9.81)`` cannot be held even at rest.
+    rest ``l_j = g · sin(tilt toward edge j)``: a package tilted further than
+    ``asin(l_safe / g)`` cannot be held even at rest.
 
     Parameters
     ----------
@@ -147,7 +147,7 @@ class LateralLoadFOS:
         FOS of a level package at rest.
     edge_directions : array_like, shape (4, 3), optional
         Unit vectors toward the edges in TCP axes (default ``DEFAULT_EDGE_DIRECTIONS``).
-    gravity : array_like, shape (3,), default (0, 0, -9.81)
+    gravity : array_like, shape (3,), default (0, 0, -9.80665)
         Gravity in the base frame, m/s^2.
     """
 
@@ -155,7 +155,7 @@ class LateralLoadFOS:
 
     def __init__(self, robot: TcpModel, l_scale: float, *, fos_rest: float = 1.5,
                  edge_directions: ArrayLike | None = None,
-                 gravity: ArrayLike = (0.0, 0.0, -9.81)) -> None:
+                 gravity: ArrayLike = GRAVITY_BASE) -> None:
         if not callable(getattr(robot, "tcp_motion", None)):
             raise ValidationError(f"robot = {robot!r} has no tcp_motion(q, qd, qdd)")
         self.robot = robot

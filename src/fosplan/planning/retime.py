@@ -63,7 +63,7 @@ import time
 
 import numpy as np
 
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory

@@ -74,7 +74,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
 from fosplan.core.io import atomic_write
 from fosplan.errors import FileFormatError, ShapeError, ValidationError
 

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ShapeError, ValidationError

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from fosplan.core._checks import readonly
+from fosplan.core.checks import readonly
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = ["IKResult", "IKStatus", "solve_ik"]

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fosplan.core._checks import as_array, check_finite, check_positive
+from fosplan.core.checks import as_array, check_finite, check_positive
 from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
 from fosplan.errors import FileFormatError, ShapeError, ValidationError

@@ -22,7 +22,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
 from fosplan.core.numerics import ForwardDifferences
 from fosplan.data.mocap import MocapRun
 from fosplan.errors import ValidationError
@@ -424,7 +424,7 @@ def replay_data(run: MocapRun) -> MocapReplayData:
     return MocapReplayData(swing, readonly(spacing))
 
 
-def _replay_batch(data: MocapReplayData, X: np.ndarray, pivot_length_m: float) -> np.ndarray:
+def replay_batch(data: MocapReplayData, X: np.ndarray, pivot_length_m: float) -> np.ndarray:
     """Testbed curvature θ_j for rows X = (ρ, f/f_max, ζ, c_sag, g), shape (B, N, 4), rad."""
     from fosplan.testbed.interface import EdgeModel, edge_curvature
     from fosplan.testbed.loads import content_loads
@@ -482,4 +482,4 @@ def replay_curvature(run: MocapRun | MocapReplayData, params: ReplayParameters) 
     if not isinstance(params, ReplayParameters):
         raise ValidationError(f"params must be ReplayParameters, got {type(params).__name__}")
     data = run if isinstance(run, MocapReplayData) else replay_data(run)
-    return readonly(_replay_batch(data, params.to_vector()[None], params.pivot_length_m)[0])
+    return readonly(replay_batch(data, params.to_vector()[None], params.pivot_length_m)[0])

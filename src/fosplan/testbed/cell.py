@@ -34,7 +34,7 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core import GripperSpec, PackageSpec, Trajectory
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.data.derating import (
     DEFAULT_DERATE_BOUNDS,
     DEFAULT_DERATE_TOL,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fosplan.core._checks import readonly
+from fosplan.core.checks import readonly
 from fosplan.data.derating import VacuumDerating, bisect_steps
 from fosplan.testbed.interface import (
     CupLoads,

@@ -19,12 +19,12 @@ from typing import Final
 import numpy as np
 
 from fosplan.core import TcpMotion, Trajectory
+from fosplan.core.constants import GRAVITY_BASE as CORE_GRAVITY_BASE
 from fosplan.data.recording import Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.robot import Robot
 from fosplan.testbed.pendulum import ToolDrive
 from fosplan.testbed.pickup import Pickup
-from fosplan.testbed.sag import GRAVITY_M_S2
 
 __all__ = [
     "GRAVITY_BASE",
@@ -42,7 +42,7 @@ logger = logging.getLogger(__name__)
 #: a transport starts and ends at rest.
 REST_TOLERANCE_RAD_S: Final = 1e-3
 #: Gravity in the robot base frame (z up), m/s^2.
-GRAVITY_BASE: Final = np.array([0.0, 0.0, -GRAVITY_M_S2])
+GRAVITY_BASE: Final = np.array(CORE_GRAVITY_BASE)
 
 
 @dataclass(frozen=True, eq=False)

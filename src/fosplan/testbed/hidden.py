@@ -24,7 +24,7 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core import PackageSpec
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ValidationError
 
 __all__ = [

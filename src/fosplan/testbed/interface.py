@@ -33,7 +33,7 @@ from typing import Final
 import numpy as np
 
 from fosplan.core import GripperSpec
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.testbed.loads import ContentLoads
 from fosplan.testbed.package import PackageInstance

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fosplan.core._checks import readonly
+from fosplan.core.checks import readonly
 from fosplan.errors import ValidationError
 from fosplan.testbed.pendulum import SwingConstants, SwingParameters, ToolDrive, swing_dynamics
 

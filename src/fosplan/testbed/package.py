@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from fosplan.core import GripperSpec, PackageSpec
-from fosplan.core._checks import readonly
+from fosplan.core.checks import readonly
 from fosplan.errors import ValidationError
 from fosplan.testbed.catalogue import (
     CONTENT_DENSITY_KG_M3,

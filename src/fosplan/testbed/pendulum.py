@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fosplan.core._checks import as_array
+from fosplan.core.checks import as_array
 from fosplan.errors import ShapeError, ValidationError
 
 if TYPE_CHECKING:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fosplan.core import PackageSpec
-from fosplan.core._checks import check_positive, readonly
+from fosplan.core.checks import check_positive, readonly
 from fosplan.data.recording import PackageObservation
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.testbed.package import PackageInstance

@@ -15,6 +15,8 @@ from typing import Final
 
 import numpy as np
 
+from fosplan.core.constants import GRAVITY_M_S2
+
 __all__ = [
     "GRAVITY_M_S2",
     "PRB_GAMMA",
@@ -23,9 +25,6 @@ __all__ = [
     "load_number",
     "sag_angle",
 ]
-
-#: Standard gravity, m/s^2 (CGPM 1901, exact by definition).
-GRAVITY_M_S2: Final = 9.80665
 
 #: Pseudo-rigid-body characteristic radius factor of a cantilever with an end force
 #: (L. L. Howell, "Compliant Mechanisms", Wiley 2001, Sec. 5.1: gamma = 0.85).

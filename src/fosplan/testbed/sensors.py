@@ -13,7 +13,7 @@ from typing import Final
 
 import numpy as np
 
-from fosplan.core._checks import check_positive
+from fosplan.core.checks import check_positive
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.testbed.package import PackageInstance
 

@@ -4,7 +4,7 @@ The content swings as the damped pendulum of :mod:`fosplan.testbed.pendulum` (Eq
 S1-S5 of ``docs/testbed.md``, "Swing"), driven by the tool's motion
 (:class:`ToolDrive`). :func:`simulate_swing` integrates a batch of B experiments,
 :func:`static_equilibrium` gives the swing at rest; the loads that a swing applies to
-the gripper are :func:`content_loads` (:mod:`fosplan.testbed.loads`).
+the gripper are :func:`fosplan.testbed.loads.content_loads`.
 
 Integration: the explicit midpoint rule (RK2) at ``dt = 1/1200 s`` (five steps per
 240 Hz MoCap frame), vectorised over a batch of B experiments: one numpy step advances
@@ -13,8 +13,7 @@ this Lagrangian is not separable (M depends on b) and at 1.2 kHz it drifts by 0.
 the swing energy in 10 s, the midpoint rule by about 1e-5 and RK4 by 1e-10.
 
 The model's inputs and equations (:class:`SwingParameters`, :class:`ToolDrive`,
-:func:`swing_energy`) and the content loads (:class:`ContentLoads`,
-:func:`content_loads`) are re-exported here.
+:func:`swing_energy`) are re-exported here.
 """
 
 from __future__ import annotations
@@ -25,9 +24,8 @@ from typing import Final
 
 import numpy as np
 
-from fosplan.core._checks import as_array, readonly
+from fosplan.core.checks import as_array, readonly
 from fosplan.errors import ShapeError, ValidationError
-from fosplan.testbed.loads import ContentLoads, content_loads
 from fosplan.testbed.pendulum import (
     SwingConstants,
     SwingParameters,
@@ -40,11 +38,9 @@ from fosplan.testbed.pendulum import (
 __all__ = [
     "DEFAULT_SUBSTEPS",
     "METHODS",
-    "ContentLoads",
     "SwingParameters",
     "SwingTrajectory",
     "ToolDrive",
-    "content_loads",
     "simulate_swing",
     "static_equilibrium",
     "swing_energy",

@@ -17,7 +17,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core._checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [

@@ -1,4 +1,6 @@
-"""Validation helpers shared by the value types (internal)."""
+"""Input checks shared by every layer: arrays of a given shape and unit, finite and
+positive numbers, read-only views. Each failure is a ValidationError or ShapeError
+that names the value, the bound and the unit."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import numpy as np
 
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["as_array", "check_finite", "check_positive", "readonly"]
+__all__ = ["as_array", "check_finite", "check_increasing", "check_positive", "readonly"]
 
 
 def readonly(a: np.ndarray) -> np.ndarray:
@@ -59,3 +61,20 @@ def check_positive(field: str, value: float, *, unit: str, strict: bool = True) 
             f"{field} = {v:g} {unit} must be {'>' if strict else '>='} 0 {unit}"
         )
     return v
+
+
+def check_increasing(name: str, values: np.ndarray, *, unit: str = "",
+                     symbol: str | None = None) -> None:
+    """Refuse ``values`` (shape (N,)) unless it increases strictly.
+
+    The message names the first offending pair, e.g. ``t must be strictly increasing:
+    t[3] = 0.5 s <= t[2] = 0.5 s``; ``symbol`` is the letter used for the entries
+    (default ``name``) and ``unit`` is appended to each value.
+    """
+    steps = np.diff(values)
+    if (steps <= 0).any():
+        k = int(np.argmax(steps <= 0))
+        sym, u = symbol or name, f" {unit}" if unit else ""
+        raise ValidationError(
+            f"{name} must be strictly increasing: {sym}[{k + 1}] = {values[k + 1]:.9g}{u} "
+            f"<= {sym}[{k}] = {values[k]:.9g}{u}")
