@@ -218,15 +218,41 @@ def _tent_truth(est: Any, d: Data) -> None:
     np.testing.assert_allclose(res.theta, EDGE_ANGLES, rtol=0, atol=1e-9)
 
 
+#: Quadratic surface h = c · [1, x, y, x², xy, y²] (m) for the surface-fit estimator.
+SURFACE_C = np.array([0.0, -0.05, 0.08, -0.6, 0.3, 0.4])
+
+
+def _surface_data(rng: np.random.Generator) -> Data:
+    xy = rng.uniform(-0.2, 0.2, (600, 2))
+    x, y = xy.T
+    h = SURFACE_C @ np.stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    return {"points": np.column_stack([xy, h]), "grasp": GraspFrame(center=np.zeros(3)),
+            "strips": StripGeometry(d_c=D_C, d_f=D_F)}
+
+
+def _surface_truth(est: Any, d: Data) -> None:
+    # Along edge j the profile is h(w v_j) = a_j w² + b_j w + c0; the least-squares line
+    # over [d_c, d_f] has the tangent slope at the midpoint, k_j = b_j + a_j (d_c + d_f),
+    # and θ_j = arctan(−k_j) (Eq. 1 on the exact surface).
+    c = SURFACE_C
+    a = np.array([c[3], c[5], c[3], c[5]])
+    b = np.array([c[1], c[2], -c[1], -c[2]])
+    want = np.arctan(-(b + a * (D_C + D_F)))
+    res = est.estimate(d["points"], d["grasp"], d["strips"])
+    assert res.all_ok
+    np.testing.assert_allclose(res.theta, want, rtol=0, atol=1e-9)
+
+
 def _perception_classes() -> list[type]:
-    """Concrete curvature estimators among the public names of fosplan.perception."""
-    out = []
-    for name in fosplan.perception.__all__:
-        obj = getattr(fosplan.perception, name)
-        if inspect.isclass(obj) and callable(getattr(obj, "estimate", None)) \
-                and not inspect.isabstract(obj):
-            out.append(obj)
-    return out
+    """Every concrete curvature estimator defined in fosplan.perception's modules."""
+    found = set()
+    for info in pkgutil.iter_modules(fosplan.perception.__path__, "fosplan.perception."):
+        mod = importlib.import_module(info.name)
+        for _, obj in inspect.getmembers(mod, inspect.isclass):
+            if obj.__module__ == mod.__name__ and callable(getattr(obj, "estimate", None)) \
+                    and not inspect.isabstract(obj):
+                found.add(obj)
+    return sorted(found, key=lambda c: c.__name__)
 
 
 def _perception_cases() -> list[Case]:
@@ -235,14 +261,17 @@ def _perception_cases() -> list[Case]:
         variants: dict[str, dict[str, Any]] = {"": {}}
         if "method" in inspect.signature(cls).parameters:
             variants = {f"-{m}": {"method": m} for m in METHODS}
+        surface = cls.__name__ == "SurfaceFitEstimator"
         for suffix, kwargs in variants.items():
+            if surface:
+                kwargs = {**kwargs, "min_reach_fraction": 0.0}
             cases.append(Case(
                 name=cls.__name__ + suffix,
                 make=lambda cls=cls, kwargs=kwargs: cls(**kwargs),
-                data=_tent_data,
+                data=_surface_data if surface else _tent_data,
                 predict=lambda e, d: e.estimate(d["points"], d["grasp"], d["strips"]).theta,
                 shape=lambda d: (4,),
-                truth=_tent_truth,
+                truth=_surface_truth if surface else _tent_truth,
             ))
     return cases
 
