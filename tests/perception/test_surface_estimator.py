@@ -65,3 +65,17 @@ def test_base_class_input_handling() -> None:
         est.estimate(np.zeros((4, 2)), GRASP, STRIPS)
     with pytest.raises(ValidationError, match="min_points = 6 must be >= 7"):
         SurfaceFitEstimator(min_points=6).estimate(cloud, GRASP, STRIPS)
+
+
+def test_points_on_one_line_fail_the_fit_rather_than_count_as_too_few() -> None:
+    # 200 points along +x only: plenty beyond the cup, but y, xy and y^2 vanish, so the
+    # quadratic surface is singular; edge 1 is FIT_FAILED, the empty sectors EMPTY_STRIP
+    x = np.linspace(0.06, 0.24, 200)
+    cloud = np.column_stack([x, np.zeros_like(x), -0.1 * x])
+    est = SurfaceFitEstimator(min_reach_fraction=0.0).estimate(
+        cloud, GraspFrame(center=np.zeros(3)), StripGeometry(d_c=0.05, d_f=0.25))
+    assert est.edges[0].status is EdgeStatus.FIT_FAILED
+    assert [e.status for e in est.edges[1:]] == [EdgeStatus.EMPTY_STRIP] * 3
+    few = SurfaceFitEstimator(min_points=500).estimate(
+        cloud, GraspFrame(center=np.zeros(3)), StripGeometry(d_c=0.05, d_f=0.25))
+    assert few.edges[0].status is EdgeStatus.TOO_FEW_POINTS

@@ -155,9 +155,10 @@ class SurfaceFitEstimator(CurvatureEstimator):
         list of CurvatureEstimate
             One per frame. An edge is EMPTY_STRIP without points in its sector,
             TOO_FEW_POINTS when the surface fit has fewer than ``min_points`` points
-            beyond the cup or failed, or the sector has fewer than
-            ``min_edge_points``, and DEGENERATE when the sector does not reach
-            ``min_reach_fraction`` of the way to ``d_f``.
+            beyond the cup or the sector has fewer than ``min_edge_points``,
+            FIT_FAILED when there are enough points but the surface cannot be fitted
+            (they do not span the plane, e.g. all on one line), and DEGENERATE when
+            the sector does not reach ``min_reach_fraction`` of the way to ``d_f``.
         """
         dirs = strips.directions[:, :2]  # (4, 2)
         d_c, d_f = strips.d_c, strips.d_f
@@ -178,7 +179,8 @@ class SurfaceFitEstimator(CurvatureEstimator):
             across = np.abs(xy @ np.c_[-dirs[:, 1], dirs[:, 0]].T)
             in_sector = (along > 0) & (across <= along) & (r[:, None] >= d_c)
             n_sec = in_sector.sum(axis=0)
-            fit = self._fit(xy[beyond], h[beyond]) if beyond.sum() >= self.min_points else None
+            enough = int(beyond.sum()) >= self.min_points
+            fit = self._fit(xy[beyond], h[beyond]) if enough else None
             edges = []
             for j in range(N_EDGES):
                 e = j + 1
@@ -186,8 +188,9 @@ class SurfaceFitEstimator(CurvatureEstimator):
                     edges.append(EdgeCurvature.failed(e, EdgeStatus.EMPTY_STRIP, 0))
                     continue
                 if fit is None or n_sec[j] < self.min_edge_points:
-                    status = EdgeStatus.TOO_FEW_POINTS if fit is None or n_sec[j] < \
-                        self.min_edge_points else EdgeStatus.FIT_FAILED
+                    # enough points but a singular surface (e.g. all on one line)
+                    status = (EdgeStatus.FIT_FAILED if enough and n_sec[j] >= self.min_edge_points
+                              else EdgeStatus.TOO_FEW_POINTS)
                     edges.append(EdgeCurvature.failed(e, status, int(n_sec[j])))
                     continue
                 reach = float(r[in_sector[:, j]].max())
