@@ -2,7 +2,9 @@
 
 Invalid input raises one of these; an *infeasible* problem (a pose out of reach, a
 package that cannot be held) is a typed result, never an exception. Messages name
-the field, the offending value, the bound and the unit.
+the field, the offending value, the bound and the unit; where it is known, the field
+is also carried as the attribute :attr:`FosplanError.field` (the command line reports
+it in its JSON errors, ``docs/cli.md``).
 """
 
 from __future__ import annotations
@@ -21,11 +23,32 @@ __all__ = [
 
 
 class FosplanError(Exception):
-    """Base class of every error fosplan raises on purpose."""
+    """Base class of every error fosplan raises on purpose.
+
+    Attributes
+    ----------
+    field : str or None
+        The argument, option or file field the error is about (``"--repeats"``,
+        ``"d_c[edge 2]"``), or None when it is not known.
+    """
+
+    field: str | None = None
 
 
 class ValidationError(FosplanError, ValueError):
-    """A value is outside its valid domain (NaN, negative, out of bounds, unsorted)."""
+    """A value is outside its valid domain (NaN, negative, out of bounds, unsorted).
+
+    Parameters
+    ----------
+    *args
+        The message (and any further arguments of :class:`Exception`).
+    field : str or None, optional, keyword-only
+        The argument or option the value belongs to, kept as :attr:`field`.
+    """
+
+    def __init__(self, *args: object, field: str | None = None) -> None:
+        super().__init__(*args)
+        self.field = field
 
     @classmethod
     def out_of_range(
@@ -41,7 +64,8 @@ class ValidationError(FosplanError, ValueError):
         u = f" {unit}" if unit else ""
         lo = "-inf" if lower is None else f"{lower:g}"
         hi = "inf" if upper is None else f"{upper:g}"
-        return cls(f"{field} = {value:g}{u} is outside the valid range [{lo}, {hi}]{u}")
+        return cls(f"{field} = {value:g}{u} is outside the valid range [{lo}, {hi}]{u}",
+                   field=field)
 
 
 class ShapeError(ValidationError):
@@ -50,7 +74,7 @@ class ShapeError(ValidationError):
     @classmethod
     def expected(cls, field: str, got: tuple[int, ...], want: str) -> ShapeError:
         """Build ``field has shape got, expected want``."""
-        return cls(f"{field} has shape {tuple(got)}, expected {want}")
+        return cls(f"{field} has shape {tuple(got)}, expected {want}", field=field)
 
 
 class JointLimitError(ValidationError):

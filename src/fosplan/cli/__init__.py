@@ -3,8 +3,12 @@
 Only this package configures logging handlers and prints; the library logs.
 
 - :mod:`fosplan.cli.root`: the application, its root options (``--version``,
-  ``--verbose``) and the order of its commands.
-- :mod:`fosplan.cli.common`: the one error mapping (:func:`~fosplan.cli.common.reports_errors`)
+  ``--verbose``, ``--debug``), the order of its commands and :func:`main`, the
+  console script.
+- :mod:`fosplan.cli.common`: the exit codes (0 ok, 1 infeasible, 2 invalid input, 3
+  internal error; ``docs/cli.md``), the one error mapping
+  (:func:`~fosplan.cli.common.reports_errors` for the commands,
+  :func:`~fosplan.cli.common.run_cli` behind :func:`main` for usage and internal errors)
   and the option types and checks the commands share.
 - :mod:`fosplan.cli.cell`: the robot and the virtual cell (``robot``, ``pickup``,
   ``plan``, ``execute``).

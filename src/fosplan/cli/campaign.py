@@ -20,7 +20,10 @@ from fosplan.cli.common import (
     check_prior,
     decision_z,
     reports_errors,
+    resolve_workers,
+    seed_option,
     stage_spinner,
+    stderr_console,
 )
 from fosplan.errors import ValidationError
 
@@ -33,7 +36,7 @@ logger = logging.getLogger(__name__)
 def simulate(
     campaign: Annotated[str, typer.Option(help="Experiment campaign: training or evaluation.")],
     out: Annotated[Path, typer.Option(help="Dataset folder to write (must not exist).")],
-    seed: Annotated[int, typer.Option(help="Root seed of every random stream.")] = 0,
+    seed: Annotated[int, seed_option("Root seed of every random stream.")] = 0,
     workers: Annotated[
         int | None, typer.Option(help="Local worker processes (default: CPU count).")
     ] = None,
@@ -61,12 +64,17 @@ def simulate(
     from fosplan.testbed.campaign import CAMPAIGNS, run_campaign
 
     if campaign not in CAMPAIGNS:
-        raise ValidationError(f"--campaign {campaign!r}: choose one of {', '.join(CAMPAIGNS)}")
+        raise ValidationError(f"--campaign {campaign!r}: choose one of {', '.join(CAMPAIGNS)}",
+                              field="--campaign")
     check_prior(prior)
     check_output_folder(out, overwrite)
+    workers = resolve_workers(workers)
+    if scheduler is not None:
+        _check_scheduler(scheduler)
     t0 = time.perf_counter()
     with Progress("[progress.description]{task.description}", BarColumn(),
-                  MofNCompleteColumn(), TimeElapsedColumn(), transient=as_json) as bar:
+                  MofNCompleteColumn(), TimeElapsedColumn(), transient=as_json,
+                  console=stderr_console()) as bar:
         task = bar.add_task(f"{campaign} campaign", total=None)
 
         def progress(done: int, total: int) -> None:
@@ -90,13 +98,39 @@ def simulate(
                    f"written to {out} in {elapsed:.1f} s")
 
 
+def _check_scheduler(address: str) -> None:
+    """Check ``--scheduler``: a Dask address with a host and a port, before any work.
+
+    Parameters
+    ----------
+    address : str
+        The option's value, e.g. ``tcp://10.0.0.5:8786``.
+
+    Raises
+    ------
+    ValidationError
+        If Dask cannot read a host and a port (0 to 65535) from ``address``.
+    """
+    from distributed.comm import get_address_host_port
+
+    try:
+        _, port = get_address_host_port(address)
+        problem = None if 0 <= int(port) <= 65535 else f"port {port} is outside [0, 65535]"
+    except (ValueError, TypeError) as exc:
+        problem = str(exc)
+    if problem is not None:
+        raise ValidationError(f"--scheduler {address!r} is not the address of a Dask "
+                              f"scheduler ({problem}); e.g. tcp://10.0.0.5:8786",
+                              field="--scheduler")
+
+
 @reports_errors(ValueError)
 def train(
     data: Annotated[Path, typer.Option(help="Dataset folder of recorded experiments "
                                             "('fosplan simulate' or a real cell's, converted).")],
     out: Annotated[Path, typer.Option(help="Model folder to write (artifact + report.json).")],
-    seed: Annotated[int, typer.Option(help="Seeds the hold-out split, subsampling and the "
-                                           "Bayesian optimisation.")] = 0,
+    seed: Annotated[int, seed_option("Seeds the hold-out split, subsampling and the "
+                                     "Bayesian optimisation.")] = 0,
     evaluation: Annotated[Path | None, typer.Option(
         help="A second dataset, never used in fitting, scored as the paper's Table III."
     )] = None,
@@ -121,6 +155,10 @@ def train(
     check_output_folder(out, overwrite)
     check_fos_model(fos_model)
     z = decision_z(decision)
+    if evaluation is not None and not evaluation.is_dir():
+        # read after the fit: a missing folder would cost the whole training first
+        raise ValidationError(f"--evaluation {evaluation} is not a dataset folder",
+                              field="--evaluation")
     with stage_spinner(f"reading {data}") as stage:
         report = train_model(data, out, seed=seed, conservative_z=z, fos_model=fos_model,
                              evaluation=evaluation, overwrite=overwrite, progress=stage)

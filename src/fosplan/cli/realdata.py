@@ -13,15 +13,33 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from fosplan.cli.common import JsonOption, reports_errors, stderr_console
-from fosplan.errors import ValidationError
+from fosplan.cli.common import (
+    JsonOption,
+    check_output_file,
+    reports_errors,
+    seed_option,
+    stderr_console,
+)
+from fosplan.errors import FosplanError, ValidationError
 
 if TYPE_CHECKING:
-    from fosplan.evaluation.amplitude import AmplitudeEvaluation
+    import numpy as np
 
-__all__ = ["amplitude", "calibrate", "curvature", "model1"]
+    from fosplan.data.mocap import MocapRun
+    from fosplan.evaluation.amplitude import AmplitudeEvaluation
+    from fosplan.perception import CurvatureEstimate
+
+__all__ = ["MAX_ABS_YAW_DEG", "amplitude", "calibrate", "curvature", "model1"]
 
 logger = logging.getLogger(__name__)
+
+#: Largest ``|--yaw|``, deg: one turn either way (the library's bound,
+#: :data:`fosplan.perception.grasp.MAX_ABS_YAW_RAD`, in the option's unit).
+MAX_ABS_YAW_DEG = 360.0
+
+#: A cloud wider than this, m, is taken for one in millimetres in the message of a
+#: cloud with no estimable edge: no package on a suction cup spans 20 m.
+MM_CLOUD_SPAN_M = 20.0
 
 
 @reports_errors()
@@ -35,8 +53,8 @@ def curvature(
     ] = None,
     dc: Annotated[float, typer.Option(help="Grasp centre to the outer cup lip, m.")] = 0.05,
     df: Annotated[float, typer.Option(help="Grasp centre to the package edge, m.")] = 0.25,
-    yaw: Annotated[float, typer.Option(help="Rotation of the edges +x,+y,-x,-y about z, deg.")]
-    = 0.0,
+    yaw: Annotated[float, typer.Option(
+        help="Rotation of the edges +x,+y,-x,-y about z, deg, within ±360.")] = 0.0,
     half_width: Annotated[float, typer.Option(help="Strip half-width across an edge, m.")]
     = 0.015,
     mocap: Annotated[
@@ -51,7 +69,10 @@ def curvature(
     if (cloud is None) == (mocap is None):
         raise ValidationError("give either a point cloud file or --mocap RUN.npz, not both")
     if plot is not None and mocap is None:
-        raise ValidationError("--plot draws a MoCap time series; use it with --mocap")
+        raise ValidationError("--plot draws a MoCap time series; use it with --mocap",
+                              field="--plot")
+    if plot is not None:
+        check_output_file(plot, "--plot", suffixes=(".png",))
     if cloud is not None:
         _cloud_curvature(cloud, grasp, dc=dc, df=df, yaw_deg=yaw, half_width=half_width,
                          as_json=as_json)
@@ -84,15 +105,60 @@ def _cloud_curvature(cloud: Path, grasp: tuple[float, float, float] | None, *, d
     from fosplan.perception import estimate_curvature
 
     if grasp is None:
-        raise ValidationError("--grasp X Y Z is required with a point cloud")
-    est = estimate_curvature(read_point_cloud(cloud), np.array(grasp), d_c=dc, d_f=df,
+        raise ValidationError("--grasp X Y Z is required with a point cloud", field="--grasp")
+    if not abs(yaw_deg) <= MAX_ABS_YAW_DEG:
+        raise ValidationError.out_of_range("--yaw", yaw_deg, lower=-MAX_ABS_YAW_DEG,
+                                           upper=MAX_ABS_YAW_DEG, unit="deg")
+    points = read_point_cloud(cloud)
+    est = estimate_curvature(points, np.array(grasp), d_c=dc, d_f=df,
                              yaw_rad=np.deg2rad(yaw_deg), half_width=half_width)
+    if not any(e.ok for e in est.edges):
+        raise ValidationError(_no_edge_message(cloud, points, np.array(grasp), est, df=df))
     if as_json:
         typer.echo(json.dumps(est.to_dict()))
         return
     for e in est.edges:
         value = f"{e.theta_rad:+.4f} ± {e.stderr_rad:.4f} rad" if e.ok else "-"
         typer.echo(f"θ{e.edge}: {value:>24}  {e.n_points:5d} points  {e.status.value}")
+
+
+def _no_edge_message(cloud: Path, points: np.ndarray, grasp: np.ndarray,
+                     est: CurvatureEstimate, *, df: float) -> str:
+    """Why no edge of a cloud could be estimated, with the likeliest cause first.
+
+    Parameters
+    ----------
+    cloud : Path
+        The cloud's file, for the message.
+    points : ndarray, shape (N, 3)
+        The cloud, m (as read).
+    grasp : ndarray, shape (3,)
+        ``--grasp``, m.
+    est : CurvatureEstimate
+        The estimate, no edge OK.
+    df : float
+        ``--df``, m.
+
+    Returns
+    -------
+    str
+    """
+    import numpy as np
+
+    statuses = ", ".join(sorted({e.status.value for e in est.edges}))
+    span = float(np.max(np.ptp(points, axis=0))) if points.size else 0.0
+    near = (float(np.min(np.hypot(*(points[:, :2] - grasp[:2]).T))) if points.size
+            else float("inf"))
+    head = f"{cloud}: no edge curvature could be estimated ({statuses})"
+    if span > MM_CLOUD_SPAN_M:
+        return (f"{head}; the cloud spans {span:g} units: is it in millimetres? Clouds are "
+                "read in metres (scale it by 0.001, and --grasp, --dc, --df with it)")
+    if near > df:
+        return (f"{head}; the nearest point lies {near:g} m (horizontally) from --grasp, "
+                f"beyond --df = {df:g} m: is the grasp centre in the cloud's frame and in "
+                "metres?")
+    return (f"{head}; check --grasp, --dc, --df, --yaw and --half-width against the cloud "
+            "(metres, z up)")
 
 
 def _mocap_curvature(mocap: Path, plot: Path | None, *, as_json: bool) -> None:
@@ -114,6 +180,9 @@ def _mocap_curvature(mocap: Path, plot: Path | None, *, as_json: bool) -> None:
 
     run = read_mocap_run(mocap)
     series = mocap_curvature_series(run)
+    if not series.ok.any():
+        raise ValidationError(f"{mocap}: no edge curvature could be estimated in any of the "
+                              f"{run.n_frames} frames (too few markers around the cup?)")
     theta0, spread = series.initial()
     if plot is not None:
         from fosplan.evaluation.figures import plot_curvature_series
@@ -144,9 +213,20 @@ def model1(
     as_json: JsonOption = False,
 ) -> None:
     """Fit Model 1 (κ of Eq. 2-3) on the quasi-static frames of MoCap recordings."""
+    from fosplan.data.mocap import list_mocap_runs, read_mocap_run
     from fosplan.evaluation.realdata import model1_on_runs
 
-    report = model1_on_runs(mocap_dir).to_dict()
+    runs = [read_mocap_run(p) for p in list_mocap_runs(mocap_dir)]
+    _check_quasi_static(mocap_dir, runs)
+    try:
+        report = model1_on_runs(runs).to_dict()
+    except ValueError as exc:
+        if isinstance(exc, FosplanError) or _has_model1_samples(runs):
+            raise
+        raise ValidationError(
+            f"--mocap-dir {mocap_dir}: no quasi-static frame of the {len(runs)} runs has an "
+            "estimable edge curvature (too few markers around the cup?), so Model 1 has no "
+            "sample to fit", field="--mocap-dir") from None
     if as_json:
         typer.echo(json.dumps(report, indent=2))
         return
@@ -161,6 +241,59 @@ def model1(
         f"κ = {report['kappa_world_referenced']:.4f} (paper: {report['paper']['kappa']}, RMSE "
         f"{report['paper']['rmse_rad']} rad)"
     )
+
+
+def _check_quasi_static(mocap_dir: Path, runs: list[MocapRun]) -> None:
+    """Refuse recordings without a quasi-static frame, on which Model 1 has no sample.
+
+    Parameters
+    ----------
+    mocap_dir : Path
+        The folder, for the message.
+    runs : list of MocapRun
+        Its recordings.
+
+    Raises
+    ------
+    ValidationError
+        If no frame of any run is quasi-static (:func:`fosplan.core.motion.quasi_static_frames`).
+    """
+    from fosplan.core.motion import (
+        QUASI_STATIC_HOLD_S,
+        QUASI_STATIC_MAX_ANGULAR_SPEED,
+        QUASI_STATIC_MAX_LINEAR_ACC,
+    )
+    from fosplan.perception.mocap import quasi_static_mask
+
+    if any(quasi_static_mask(run).any() for run in runs):
+        return
+    longest = max(float(run.t[-1] - run.t[0]) if run.n_frames else 0.0 for run in runs)
+    raise ValidationError(
+        f"--mocap-dir {mocap_dir}: none of the {len(runs)} runs has a quasi-static frame "
+        f"(TCP acceleration < {QUASI_STATIC_MAX_LINEAR_ACC:g} m/s^2 and angular speed < "
+        f"{QUASI_STATIC_MAX_ANGULAR_SPEED:g} rad/s held for {QUASI_STATIC_HOLD_S:g} s; the "
+        f"longest run lasts {longest:.3g} s), so Model 1 has no sample to fit",
+        field="--mocap-dir")
+
+
+def _has_model1_samples(runs: list[MocapRun]) -> bool:
+    """Whether some quasi-static frame of ``runs`` has an estimated edge curvature.
+
+    Parameters
+    ----------
+    runs : list of MocapRun
+
+    Returns
+    -------
+    bool
+        False when Model 1 has no sample: every (run, edge) lacks a frame that is both
+        quasi-static and estimated (:func:`fosplan.evaluation.realdata.model1_on_runs`
+        fits on exactly those).
+    """
+    from fosplan.perception.mocap import mocap_curvature_series, quasi_static_mask
+
+    return any((quasi_static_mask(run)[:, None] & mocap_curvature_series(run).ok).any()
+               for run in runs)
 
 
 def _error_cell(e: dict) -> str:
@@ -182,7 +315,7 @@ def amplitude(
     plot_run: Annotated[str | None, typer.Option(
         help="Run (or experiment id) to plot; default: the held-out run with the largest "
              "TCP acceleration.")] = None,
-    seed: Annotated[int, typer.Option(help="Seeds the split, subsampling and bootstrap.")] = 0,
+    seed: Annotated[int, seed_option("Seeds the split, subsampling and bootstrap.")] = 0,
     as_json: JsonOption = False,
 ) -> None:
     """Fit Models 1-2 and report Model 2's envelope errors (MSE rad^2, MAE rad) vs baselines."""
@@ -192,8 +325,8 @@ def amplitude(
         raise ValidationError("give exactly one of --train (MoCap recordings) and --dataset")
     if dataset is not None and test is not None:
         raise ValidationError("--test goes with --train; a --dataset is split by experiment")
-    if plot is not None and plot.suffix.lower() != ".png":
-        raise ValidationError(f"--plot {plot}: the figure is written as PNG (name it *.png)")
+    if plot is not None:
+        check_output_file(plot, "--plot", suffixes=(".png",))
     ev = _evaluate_amplitude(train, test, dataset, seed=seed)
     report = ev.to_dict()
     if plot is not None:
@@ -331,6 +464,8 @@ def calibrate(
     from fosplan.data.mocap import list_mocap_runs
     from fosplan.evaluation.calibration import calibrate_on_runs, regenerate_command
 
+    if out is not None:
+        check_output_file(out, "--out")
     report = calibrate_on_runs(list_mocap_runs(mocap_dir)).to_dict()
     report["command"] = regenerate_command(mocap_dir, out) if out is not None else None
     if out is not None:

@@ -14,17 +14,20 @@ from typing import Annotated
 import typer
 
 from fosplan.cli.common import (
+    MAX_REPEATS,
     JsonOption,
     PriorOption,
+    check_folder_path,
     check_fos_model,
+    check_output_file,
     check_prior,
     check_repeats,
     reports_errors,
     resolve_workers,
+    seed_option,
     stage_spinner,
     stderr_console,
 )
-from fosplan.errors import ValidationError
 
 __all__ = ["demo", "evaluate", "testbed_check"]
 
@@ -35,9 +38,10 @@ logger = logging.getLogger(__name__)
 def evaluate(
     model: Annotated[Path, typer.Option(help="Model folder written by 'fosplan train'.")],
     out: Annotated[Path, typer.Option(help="Folder for evaluation.json and report.md.")],
-    seed: Annotated[int, typer.Option(help="Seeds the evaluation campaign and executions; "
-                                           "use another than the training seed.")] = 1,
-    repeats: Annotated[int, typer.Option(help="Executions per trajectory (Tables IV-V).")] = 10,
+    seed: Annotated[int, seed_option("Seeds the evaluation campaign and executions; use "
+                                     "another than the training seed.")] = 1,
+    repeats: Annotated[int, typer.Option(
+        help=f"Executions per trajectory (Tables IV-V), 1 to {MAX_REPEATS}.")] = 10,
     quick: Annotated[bool, typer.Option(help="Reduced tables for a first look.")] = False,
     workers: Annotated[int | None, typer.Option(
         help="Processes for the Table V planning (default: the CPU count).")] = None,
@@ -56,6 +60,7 @@ def evaluate(
     if fos_model is not None:
         check_fos_model(fos_model)
     workers = resolve_workers(workers)
+    check_folder_path(out, "--out")
     with stage_spinner("loading the model") as stage:
         res = evaluate_model(model, out, seed=seed, repeats=repeats, quick=quick,
                              workers=workers, fos_model=fos_model, stage=stage)
@@ -75,7 +80,7 @@ def demo(
     mocap_dir: Annotated[
         Path | None, typer.Option(help="Real MoCap recordings; found beside the repo if omitted.")
     ] = None,
-    seed: Annotated[int, typer.Option(help="Training seed; the evaluation uses seed + 1.")] = 0,
+    seed: Annotated[int, seed_option("Training seed; the evaluation uses seed + 1.")] = 0,
     workers: Annotated[int | None, typer.Option(
         help="Processes for the simulation and the Table V planning (default: the CPU "
              "count).")] = None,
@@ -87,6 +92,7 @@ def demo(
     from fosplan.evaluation.demo import run_demo
 
     workers = resolve_workers(workers)
+    check_folder_path(out, "--out")
     console = stderr_console()
     console.print(
         "[bold]fosplan demo[/bold]: " + (
@@ -111,10 +117,10 @@ def demo(
 
 @reports_errors()
 def testbed_check(
-    seed: Annotated[int, typer.Option(help="Seeds every pickup and execution.")] = 1,
+    seed: Annotated[int, seed_option("Seeds every pickup and execution.")] = 1,
     prior: PriorOption = "paper",
     repeats: Annotated[int, typer.Option(
-        help="Pickups per package and path (the paper: 10).")] = 10,
+        help=f"Pickups per package and path (the paper: 10), 1 to {MAX_REPEATS}.")] = 10,
     plot: Annotated[Path | None, typer.Option(
         help="PNG of drops and true margin against the uniform scaling, per path.")] = None,
     as_json: JsonOption = False,
@@ -130,8 +136,8 @@ def testbed_check(
 
     check_prior(prior)
     check_repeats(repeats)
-    if plot is not None and plot.suffix.lower() != ".png":
-        raise ValidationError(f"--plot {plot}: write a .png file")
+    if plot is not None:
+        check_output_file(plot, "--plot", suffixes=(".png",))
     res = check(prior=prior, seed=seed, repeats=repeats,
                 progress=lambda msg: None if as_json else typer.echo(msg, err=True))
     if plot is not None:

@@ -1,14 +1,22 @@
-"""The ``fosplan`` application: its root options and its commands, in help order."""
+"""The ``fosplan`` application: its root options and its commands, in help order.
+
+:func:`main` is the console script: it runs :data:`app` through
+:func:`fosplan.cli.common.run_cli`, which maps every way a command can end to the exit
+codes of ``docs/cli.md`` (0 ok, 1 infeasible, 2 invalid input, 3 internal error).
+"""
 
 from __future__ import annotations
 
 import logging
-from typing import Annotated
+import sys
+from collections.abc import Sequence
+from typing import Annotated, NoReturn
 
 import typer
 
 from fosplan import __version__
 from fosplan.cli import campaign, cell, realdata, reporting
+from fosplan.cli.common import DEBUG_ENV, run_cli
 
 __all__ = ["app", "main"]
 
@@ -42,7 +50,11 @@ def _root(
     verbose: Annotated[
         int, typer.Option("--verbose", "-v", count=True, help="More log output (-vv: debug).")
     ] = 0,
+    debug: Annotated[bool, typer.Option(
+        "--debug", help=f"On an internal error (exit code 3) print its traceback instead of "
+                        f"saving it to a file (also: {DEBUG_ENV}=1).")] = False,
 ) -> None:
+    del debug  # read by run_cli, which maps the errors
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
@@ -68,6 +80,17 @@ for _name, _command in COMMANDS:
     app.command(_name)(_command)
 
 
-def main() -> None:
-    """Entry point of the ``fosplan`` console script."""
-    app()
+def main(argv: Sequence[str] | None = None) -> NoReturn:
+    """Entry point of the ``fosplan`` console script: run a command and exit.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Raises
+    ------
+    SystemExit
+        Always, with the exit code of :func:`fosplan.cli.common.run_cli`.
+    """
+    sys.exit(run_cli(typer.main.get_command(app), argv, prog_name="fosplan"))

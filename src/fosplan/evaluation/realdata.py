@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from fosplan.data.mocap import MocapRun, list_mocap_runs, read_mocap_run
+from fosplan.errors import ValidationError
 from fosplan.models.static import StaticCurvatureModel
 from fosplan.perception.grasp import N_EDGES
 from fosplan.perception.mocap import CurvatureSeries, mocap_curvature_series, quasi_static_mask
@@ -102,6 +103,11 @@ def model1_on_runs(
             "max_quasi_static_tilt_rad": float(np.abs(series.tilt[qs]).max()) if qs.any() else 0.0,
             "model1_samples": used,
         })
+    if not th0s:
+        raise ValidationError(
+            f"none of the {len(per_run)} runs has a quasi-static frame with an estimable edge "
+            "curvature (TCP acceleration < 0.3 m/s^2 and angular speed < 0.6 rad/s for "
+            "0.25 s), so Model 1 has no sample to fit", field="runs")
     th0, tilt, theta = (np.concatenate(x) for x in (th0s, tilts, thetas))
     model = StaticCurvatureModel(random_state=random_state).fit(
         th0, tilt, theta, groups=np.concatenate(groups)

@@ -26,7 +26,8 @@ from fosplan.core.checks import as_array, readonly
 from fosplan.core.constants import N_EDGES
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["DEFAULT_HALF_WIDTH", "N_EDGES", "GraspFrame", "StripGeometry", "as_grasp_frame"]
+__all__ = ["DEFAULT_HALF_WIDTH", "MAX_ABS_YAW_RAD", "N_EDGES", "GraspFrame", "StripGeometry",
+           "as_grasp_frame"]
 
 logger = logging.getLogger(__name__)
 
@@ -34,6 +35,12 @@ logger = logging.getLogger(__name__)
 #: 30 mm wide band: wide enough for a few hundred depth pixels at 1 m range, narrow
 #: enough that the twist of the package across the band stays small.
 DEFAULT_HALF_WIDTH = 0.015
+
+#: Largest accepted ``|yaw_rad|`` of the edge directions, rad: one full turn either way.
+#: A yaw beyond it is a unit or sign slip (degrees passed as radians), and far beyond
+#: it ``cos`` and ``sin`` lose their significant digits (beyond about 4e16 rad,
+#: 2**55, adjacent doubles lie more than 2π apart), so the edge directions are noise.
+MAX_ABS_YAW_RAD = 2.0 * math.pi
 
 
 def _identity() -> np.ndarray:
@@ -204,7 +211,8 @@ class StripGeometry:
         Distance from the grasp centre to the package edge along ``v_j``, m; must
         exceed ``d_c`` on every edge. A scalar applies to every edge.
     yaw_rad : float, default 0
-        Rotation of the four edge directions about the grasp z axis, rad.
+        Rotation of the four edge directions about the grasp z axis, rad, within
+        ±:data:`MAX_ABS_YAW_RAD` (one turn).
     half_width : float, default :data:`DEFAULT_HALF_WIDTH`
         Half-width of each strip across its direction, m (> 0); unused for sectors.
     sector_half_angle_rad : float, optional
@@ -245,7 +253,10 @@ class StripGeometry:
                 f"yaw_rad = {self.yaw_rad!r} and half_width = {self.half_width!r} must be numbers"
             ) from None
         if not math.isfinite(yaw):
-            raise ValidationError(f"yaw_rad = {yaw:g} rad is not finite")
+            raise ValidationError(f"yaw_rad = {yaw:g} rad is not finite", field="yaw_rad")
+        if abs(yaw) > MAX_ABS_YAW_RAD:
+            raise ValidationError.out_of_range("yaw_rad", yaw, lower=-MAX_ABS_YAW_RAD,
+                                               upper=MAX_ABS_YAW_RAD, unit="rad")
         if not (math.isfinite(hw) and hw > 0):
             raise ValidationError(f"half_width = {hw:g} m must be > 0 m")
         object.__setattr__(self, "d_c", d_c)

@@ -562,7 +562,7 @@ def run_campaign(
     """
     if int(seed) != seed or seed < 0:
         raise ValidationError(f"seed = {seed!r} must be a non-negative integer")
-    workers = os.cpu_count() or 1 if workers is None else int(workers)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise ValidationError(f"workers = {workers} must be >= 1")
     first = build_campaign(name, paths=paths, generated=generated)
