@@ -149,9 +149,6 @@ def test_a_failed_trajectory_write_keeps_the_old_file(tmp_path: Path,
 # ------------------------------------------------------------------ pickup folder
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: a pickup folder is written file by "
-                   "file, so a failure after the observation leaves the new observation "
-                   "beside the old testbed instance")
 def test_a_failed_pickup_write_keeps_the_old_folder(tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     cell, spec = VirtualCell(), table_one()["P12"]
@@ -165,3 +162,22 @@ def test_a_failed_pickup_write_keeps_the_old_folder(tmp_path: Path,
     monkeypatch.undo()
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     read_pickup(out)
+    assert _debris(tmp_path) == []
+
+
+@pytest.mark.parametrize("call", [1, 2])
+def test_a_failed_pickup_swap_keeps_the_old_folder(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch,
+                                                   call: int) -> None:
+    cell, spec = VirtualCell(), table_one()["P12"]
+    out = tmp_path / "pickup"
+    write_pickup(out, cell.pickup(spec, np.random.default_rng(1)), seed=1)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # call 1 moves the old folder aside, call 2 renames the new one in
+    monkeypatch.setattr(Path, "rename", _fail_on_call(call, Path.rename))
+    with pytest.raises(Boom):
+        write_pickup(out, cell.pickup(spec, np.random.default_rng(2)), seed=2)
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert read_pickup(out).mass_estimate_kg > 0
+    assert _debris(tmp_path) == []

@@ -12,6 +12,7 @@ from fosplan.data.artifact import (
     ARRAYS_FILE,
     ARTIFACT_VERSION,
     MANIFEST_FILE,
+    manifest_digest,
     read_artifact,
     write_artifact,
 )
@@ -128,17 +129,45 @@ def test_unparseable_and_foreign_manifest(artifact: Path) -> None:
         read_artifact(artifact, "demo-kind")
 
 
+def _rewrite(m: Path, manifest: dict) -> None:
+    """Write an edited manifest with a matching digest (as a careful forger would)."""
+    manifest["sha256"] = manifest_digest(manifest)
+    m.write_text(json.dumps(manifest))
+
+
 def test_shapes_that_differ_from_the_manifest(artifact: Path) -> None:
     m = artifact / MANIFEST_FILE
     manifest = json.loads(m.read_text())
     manifest["arrays"]["weights"]["shape"] = [4, 5]
-    m.write_text(json.dumps(manifest))
+    _rewrite(m, manifest)
     with pytest.raises(ArtifactError, match=r"'weights' has shape \(5, 4\) .* shape \(4, 5\)"):
         read_artifact(artifact, "demo-kind")
     manifest["arrays"] = {"weights": {"shape": [5, 4], "dtype": "<f8"}}
-    m.write_text(json.dumps(manifest))
+    _rewrite(m, manifest)
     with pytest.raises(ArtifactError, match="the manifest lists"):
         read_artifact(artifact, "demo-kind")
+
+
+def test_edited_parameters_are_detected(artifact: Path) -> None:
+    m = artifact / MANIFEST_FILE
+    manifest = json.loads(m.read_text())
+    assert manifest["sha256"] == manifest_digest(manifest)
+    manifest["params"]["k"] = 1e6
+    m.write_text(json.dumps(manifest, indent=4))
+    with pytest.raises(ArtifactError, match=r"model.json: sha256 .* of the manifest does not "
+                       r"match .*parameters edited"):
+        read_artifact(artifact, "demo-kind")
+    del manifest["sha256"]
+    m.write_text(json.dumps(manifest))
+    with pytest.raises(ArtifactError, match="lacks 'sha256'"):
+        read_artifact(artifact, "demo-kind")
+
+
+def test_the_digest_ignores_layout_only(artifact: Path) -> None:
+    m = artifact / MANIFEST_FILE
+    manifest = json.loads(m.read_text())
+    m.write_text(json.dumps(manifest, indent=None, sort_keys=False))
+    assert read_artifact(artifact, "demo-kind")[0] == PARAMS
 
 
 def test_inconsistent_fos_params_are_an_artifact_error(model: FOSModel) -> None:

@@ -7,8 +7,12 @@
   critical vacuum fraction) and the bisection protocol (:func:`bisect_vacuum`).
 - :mod:`fosplan.data.dataset`: recordings as a versioned Parquet dataset folder.
 - :mod:`fosplan.data.artifact`: versioned model artifacts (JSON + NPZ, never pickle).
+- :mod:`fosplan.data.observation`: ``observation.json``, what a cell knows after pickup.
+- :mod:`fosplan.data.schemas`: the strict schemas of the JSON input files.
+- :mod:`fosplan.data.npz`: bounded reading of ``.npz`` archives.
 
-File formats are described in ``docs/data-format.md``.
+File formats and the limits every reader enforces are described in
+``docs/data-format.md``.
 """
 
 from __future__ import annotations

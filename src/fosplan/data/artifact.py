@@ -3,8 +3,16 @@
 An artifact is a folder::
 
     DIR/model.json   manifest: format, kind, format_version, fosplan version,
-                     params (JSON), sha256 of arrays.npz, name/shape/dtype of every array
+                     params (JSON), sha256 of arrays.npz, name/shape/dtype of every array,
+                     and the sha256 of the whole artifact
     DIR/arrays.npz   the arrays (numpy ``savez``; read with ``allow_pickle=False``)
+
+The manifest's ``sha256`` is the digest of its canonical form without that field
+(:func:`manifest_digest`): it covers the parameters, the array list and
+``arrays_sha256``, hence the arrays too, so neither a parameter edited in ``model.json``
+nor an altered ``arrays.npz`` goes unnoticed. (A digest detects corruption and careless
+edits, not a forger, who can recompute it; the models also check every parameter's
+range when they load.)
 
 :func:`write_artifact` builds both files in a temporary folder beside ``DIR`` and
 renames it into place, so a failed or interrupted write never leaves a half-written
@@ -12,7 +20,10 @@ artifact (an existing artifact is replaced only once the new one is complete).
 :func:`read_artifact` checks the manifest against the file before anything is used:
 a foreign kind, another format version, an altered or truncated NPZ or arrays whose
 shapes differ from the manifest raise :class:`fosplan.errors.ArtifactError`.
-Only numeric and boolean arrays are stored; object arrays are refused.
+Only numeric and boolean arrays are stored; object arrays are refused. Both files are
+read bounded (:data:`~fosplan.core.io.MAX_MANIFEST_BYTES`,
+:data:`~fosplan.data.npz.MAX_NPZ_BYTES`), and the archive's members are checked before
+any is decompressed (:func:`fosplan.data.npz.load_npz`).
 """
 
 from __future__ import annotations
@@ -24,15 +35,21 @@ import logging
 import os
 import re
 import shutil
-import tempfile
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core.io import replace_dir
+from fosplan.core.io import (
+    MAX_MANIFEST_BYTES,
+    make_temp_dir,
+    parse_json,
+    read_bounded_bytes,
+    remove_stale_temp_dirs,
+    replace_dir,
+)
+from fosplan.data.npz import MAX_NPZ_BYTES, load_npz
 from fosplan.errors import ArtifactError, ValidationError
 
 __all__ = [
@@ -40,6 +57,8 @@ __all__ = [
     "ARTIFACT_FORMAT",
     "ARTIFACT_VERSION",
     "MANIFEST_FILE",
+    "ManifestDigestError",
+    "manifest_digest",
     "read_artifact",
     "write_artifact",
 ]
@@ -57,6 +76,44 @@ ARRAYS_FILE: Final = "arrays.npz"
 _KIND = re.compile(r"^[a-z][a-z0-9_.-]{0,63}$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,127}$")
 _DTYPE_KINDS = "biuf"  # bool, signed, unsigned, float
+
+
+class ManifestDigestError(ArtifactError):
+    """``model.json`` differs from its recorded ``sha256``: edited or corrupted.
+
+    The artifact is refused. The parameters and arrays read anyway (the arrays passed
+    their own digest) are kept in :attr:`params` and :attr:`arrays`, only so that a
+    loader can say *which* value is invalid (``kappa = 1e+06 ...``) besides the digest.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], problem: str, params: dict[str, Any],
+                 arrays: dict[str, np.ndarray]) -> None:
+        super().__init__(path, problem)
+        self.params = params
+        self.arrays = arrays
+
+
+def manifest_digest(manifest: Mapping[str, Any]) -> str:
+    """The sha256 of an artifact: of its manifest's canonical JSON, ``sha256`` left out.
+
+    Canonical: keys sorted, no whitespace, ASCII, floats as Python writes them (the
+    shortest repr that reads back bit for bit), so the digest does not depend on how the
+    file is indented.
+
+    Parameters
+    ----------
+    manifest : mapping
+        The parsed ``model.json``.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    body = {k: v for k, v in manifest.items() if k != "sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
 def _check_kind(kind: object) -> str:
@@ -149,12 +206,18 @@ def write_artifact(
         "arrays_sha256": hashlib.sha256(payload).hexdigest(),
     }
     try:
+        manifest["sha256"] = manifest_digest(manifest)
         text = json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"params are not JSON-ready (finite numbers, str keys): {exc}") \
             from None
+    if len(text) > MAX_MANIFEST_BYTES or len(payload) > MAX_NPZ_BYTES:
+        raise ValidationError(f"the artifact ({len(text)} bytes of manifest, {len(payload)} of "
+                              f"arrays) exceeds what read_artifact accepts ({MAX_MANIFEST_BYTES}"
+                              f" and {MAX_NPZ_BYTES} bytes)")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    remove_stale_temp_dirs(out)
+    tmp = make_temp_dir(out)
     try:
         for name, data in ((ARRAYS_FILE, payload), (MANIFEST_FILE, text.encode("utf-8"))):
             with open(tmp / name, "wb") as stream:
@@ -194,55 +257,59 @@ def read_artifact(
     ArtifactError
         Missing folder or file, unparseable or foreign manifest, another kind or
         format version, an NPZ whose sha256 differs from the manifest (altered or
-        corrupt), or arrays that differ from the manifest's names, shapes or dtypes.
+        corrupt), a manifest whose ``sha256`` differs (parameters edited), a file that
+        is not regular or too large, or arrays that differ from the manifest's names,
+        shapes or dtypes.
     """
     kind = _check_kind(kind)
     d = Path(directory)
     if not d.is_dir():
         raise ArtifactError(d, "no such artifact folder")
     mpath, apath = d / MANIFEST_FILE, d / ARRAYS_FILE
+    if not mpath.exists():
+        raise ArtifactError(mpath, "missing: not a fosplan artifact folder")
+    text = read_bounded_bytes(mpath, MAX_MANIFEST_BYTES, "model manifest", error=ArtifactError)
     try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ArtifactError(mpath, "missing: not a fosplan artifact folder") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ArtifactError(mpath, f"unparseable manifest: {exc}") from None
+        manifest = parse_json(text, mpath, error=ArtifactError)
+    except ArtifactError as exc:
+        raise ArtifactError(mpath, f"unparseable manifest: {exc.problem}") from None
     if not isinstance(manifest, dict) or manifest.get("format") != ARTIFACT_FORMAT:
         raise ArtifactError(mpath, f"is not a {ARTIFACT_FORMAT} manifest")
     found_kind = manifest.get("kind")
     if found_kind != kind:
-        raise ArtifactError(mpath, f"holds a {found_kind!r} artifact, expected {kind!r}")
+        raise ArtifactError(mpath, f"holds a {str(found_kind)[:80]!r} artifact, expected "
+                            f"{kind!r}")
     version = manifest.get("format_version")
-    if version != ARTIFACT_VERSION:
+    if isinstance(version, bool) or version != ARTIFACT_VERSION:
         raise ArtifactError(
-            mpath, f"format version {version!r} (written by fosplan "
-            f"{manifest.get('fosplan_version', '?')}) is not supported; this fosplan reads "
-            f"format version {ARTIFACT_VERSION}"
+            mpath, f"format version {str(version)[:20]} (written by fosplan "
+            f"{str(manifest.get('fosplan_version', '?'))[:20]}) is not supported; this "
+            f"fosplan reads format version {ARTIFACT_VERSION}"
         )
     params, spec, digest = (manifest.get(k) for k in ("params", "arrays", "arrays_sha256"))
     if not isinstance(params, dict) or not isinstance(spec, dict) or not isinstance(digest, str):
         raise ArtifactError(mpath, "lacks 'params', 'arrays' or 'arrays_sha256'")
-    try:
-        payload = apath.read_bytes()
-    except FileNotFoundError:
+    whole = manifest.get("sha256")
+    if not isinstance(whole, str):
+        raise ArtifactError(mpath, "lacks 'sha256', the digest of the whole artifact (written "
+                            "before parameters were covered by it): save the model again")
+    whole_actual = manifest_digest(manifest)
+    if not apath.exists():
         raise ArtifactError(apath, f"missing: the manifest {MANIFEST_FILE} lists "
-                            f"{len(spec)} arrays") from None
-    except OSError as exc:
-        raise ArtifactError(apath, f"unreadable: {exc}") from None
+                            f"{len(spec)} arrays")
+    payload = read_bounded_bytes(apath, MAX_NPZ_BYTES, "model arrays", allow_empty=True,
+                                 error=ArtifactError)
     actual = hashlib.sha256(payload).hexdigest()
     if actual != digest:
         raise ArtifactError(
             apath, f"sha256 {actual[:16]}... does not match the manifest's {digest[:16]}... "
             f"({len(payload)} bytes): the file was altered, truncated or corrupted"
         )
-    try:
-        with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
-            arrays = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ArtifactError(apath, f"is not a readable NPZ: {exc}") from None
+    arrays = load_npz(payload, apath, error=ArtifactError)
     if set(arrays) != set(spec):
         raise ArtifactError(
-            apath, f"holds arrays {sorted(arrays)}, the manifest lists {sorted(spec)}"
+            apath, f"holds arrays {sorted(arrays)[:20]}, the manifest lists "
+            f"{sorted(spec)[:20]}"
         )
     for name, a in arrays.items():
         want = spec[name] if isinstance(spec[name], dict) else {}
@@ -253,5 +320,10 @@ def read_artifact(
                 apath, f"array {name!r} has shape {a.shape} and dtype {a.dtype.str}, the "
                 f"manifest says shape {shape} and dtype {dtype}"
             )
+    if whole_actual != whole:
+        raise ManifestDigestError(
+            mpath, f"sha256 {whole_actual[:16]}... of the manifest does not match its "
+            f"recorded {whole[:16]}...: model.json was altered (parameters edited?) or "
+            "corrupted", params, arrays)
     logger.debug("read %s artifact from %s (%d arrays)", kind, d, len(arrays))
     return params, arrays

@@ -20,7 +20,6 @@ import json
 import logging
 import os
 import shutil
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,13 +31,21 @@ import pyarrow.parquet as pq
 from scipy.spatial.transform import Rotation
 
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
-from fosplan.core.io import replace_dir
+from fosplan.core.io import (
+    MAX_MANIFEST_BYTES,
+    make_temp_dir,
+    open_regular_file,
+    parse_json,
+    read_json_file,
+    remove_stale_temp_dirs,
+    replace_dir,
+)
 from fosplan.data.derating import VacuumDerating
 from fosplan.data.recording import N_EDGES, PackageObservation, Recording
 from fosplan.errors import FileFormatError, ValidationError
 
-__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "READABLE_VERSIONS", "Dataset", "read_dataset",
-           "write_dataset"]
+__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "MAX_TABLE_BYTES", "READABLE_VERSIONS",
+           "Dataset", "read_dataset", "write_dataset"]
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +56,9 @@ DATASET_VERSION = 2
 #: Versions read: a version-1 dataset reads with ``Recording.derating = None``.
 READABLE_VERSIONS = (1, 2)
 TABLES = ("experiments", "frames", "trajectories", "clouds")
+#: Largest Parquet table of a dataset, bytes: 4 GiB. The training campaign's frames
+#: table (1316 experiments at 240 Hz) is about 0.1 GB.
+MAX_TABLE_BYTES = 4 << 30
 
 _VEC = ("x", "y", "z")
 FRAME_COLUMNS = (
@@ -239,7 +249,8 @@ def write_dataset(
         "n_clouds": len(seen_cloud),
         "metadata": metadata or {},
     }
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    remove_stale_temp_dirs(out)
+    tmp = make_temp_dir(out)
     try:
         for name, df in tables.items():
             table = pa.Table.from_pandas(df, preserve_index=False)
@@ -309,20 +320,39 @@ class Dataset:
         return self._clouds.iloc[idx][["x_m", "y_m", "z_m"]].to_numpy()
 
     def recording(self, i: int | str) -> Recording:
-        """Rebuild experiment ``i`` (row number or experiment id) as a :class:`Recording`."""
+        """Rebuild experiment ``i`` (row number or experiment id) as a :class:`Recording`.
+
+        Raises
+        ------
+        ValidationError
+            No such experiment.
+        FileFormatError
+            Its stored values do not make a valid recording (naming the experiment).
+        """
         if isinstance(i, str):
             rows = np.flatnonzero(self.experiments["experiment_id"].to_numpy() == i)
             if rows.size == 0:
                 raise ValidationError(f"no experiment {i!r} in {self.path}")
             i = int(rows[0])
         row = self.experiments.iloc[int(i)]
+        where = self.path / "experiments.parquet"
+        try:
+            return self._recording(row)
+        except FileFormatError:
+            raise
+        except (ValidationError, ValueError, TypeError, KeyError) as exc:
+            raise FileFormatError(where, f"experiment {str(row['experiment_id'])[:80]!r}: "
+                                  f"{exc}") from None
+
+    def _recording(self, row: pd.Series) -> Recording:
+        where = self.path / "experiments.parquet"
         spec = PackageSpec(
             name=row["package_name"], mass_kg=row["mass_kg"],
             envelope_m=[row["envelope_length_m"], row["envelope_width_m"]],
             content_m=[row["content_length_m"], row["content_width_m"], row["content_height_m"]],
             edge_distances_m=[row[f"edge_distance{j + 1}_m"] for j in range(N_EDGES)],
             grasp_point_m=[row["grasp_x_m"], row["grasp_y_m"]],
-            edge_directions=np.array(json.loads(row["edge_directions_json"])),
+            edge_directions=np.array(parse_json(str(row["edge_directions_json"]), where)),
         )
         cid = row["cloud_id"]
         cloud = self.point_cloud(cid) if isinstance(cid, str) and cid in self._cloud_index \
@@ -340,15 +370,18 @@ class Dataset:
         try:
             derating = _derating(row)
         except ValidationError as exc:
-            raise FileFormatError(self.path / "experiments.parquet", f"experiment "
-                                  f"{row['experiment_id']!r}: bad derating: {exc}") from None
+            raise FileFormatError(where, f"experiment {row['experiment_id']!r}: bad derating: "
+                                  f"{exc}") from None
+        metadata = parse_json(str(row["metadata_json"]), where)
+        if not isinstance(metadata, dict):
+            raise ValidationError("metadata_json is not a JSON object")
         return Recording(
             t=f["t_s"].to_numpy(), curvature=th, tcp=tcp,
             trajectory=self.trajectory(row["trajectory_id"]),
             dropped=bool(row["dropped"]), drop_time_s=None if np.isnan(drop) else drop,
             observation=obs, wrench=None if np.isnan(wrench).all() else wrench,
             frame_rate_hz=float(row["frame_rate_hz"]), experiment_id=row["experiment_id"],
-            metadata=json.loads(row["metadata_json"]), derating=derating,
+            metadata=metadata, derating=derating,
         )
 
     def recordings(self, rows: Sequence[int] | None = None) -> Iterator[Recording]:
@@ -358,19 +391,24 @@ class Dataset:
 
 
 def _read_table(path: Path, required: Sequence[str]) -> pd.DataFrame:
-    if not path.is_file():
+    if not path.exists():
         raise FileFormatError(path, "missing: not a complete fosplan dataset")
-    try:
-        table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as exc:
-        raise FileFormatError(path, f"not a readable Parquet file (truncated?): {exc}") from None
+    with open_regular_file(path, MAX_TABLE_BYTES, "Parquet") as fh:
+        try:
+            table = pq.read_table(fh)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise FileFormatError(path, f"not a readable Parquet file (truncated?): "
+                                  f"{str(exc)[:200]}") from None
     meta = table.schema.metadata or {}
     if meta.get(b"fosplan_format") != DATASET_FORMAT.encode():
         raise FileFormatError(path, f"is not a table of a {DATASET_FORMAT} (foreign file)")
     missing = [c for c in required if c not in table.column_names]
     if missing:
         raise FileFormatError(path, f"lacks columns {missing}")
-    return table.to_pandas()
+    try:
+        return table.to_pandas()
+    except (pa.ArrowException, ValueError, TypeError) as exc:
+        raise FileFormatError(path, f"columns cannot be read: {str(exc)[:200]}") from None
 
 
 def read_dataset(directory: str | os.PathLike[str]) -> Dataset:
@@ -388,17 +426,14 @@ def read_dataset(directory: str | os.PathLike[str]) -> Dataset:
     if not d.is_dir():
         raise FileFormatError(d, "is not a folder")
     hpath = d / "dataset.json"
-    try:
-        header = json.loads(hpath.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(hpath, "missing: not a fosplan dataset folder") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise FileFormatError(hpath, f"unreadable: {exc}") from None
+    if not hpath.exists():
+        raise FileFormatError(hpath, "missing: not a fosplan dataset folder")
+    header = read_json_file(hpath, max_bytes=MAX_MANIFEST_BYTES, what="dataset header")
     if not isinstance(header, dict) or header.get("format") != DATASET_FORMAT:
         raise FileFormatError(hpath, f"is not a {DATASET_FORMAT} header")
     version = header.get("version")
     if isinstance(version, bool) or version not in READABLE_VERSIONS:
-        raise FileFormatError(hpath, f"format version {version!r}; this fosplan reads "
+        raise FileFormatError(hpath, f"format version {str(version)[:20]}; this fosplan reads "
                               f"versions {', '.join(map(str, READABLE_VERSIONS))}")
     columns = EXPERIMENT_COLUMNS + (DERATING_COLUMNS if version >= 2 else [])
     tables = {
@@ -407,16 +442,28 @@ def read_dataset(directory: str | os.PathLike[str]) -> Dataset:
         "trajectories": _read_table(d / "trajectories.parquet", ["trajectory_id", "t_s"]),
         "clouds": _read_table(d / "clouds.parquet", ["cloud_id", "x_m", "y_m", "z_m"]),
     }
+    try:
+        _check_consistency(d, header, tables)
+        return Dataset(d, header, tables)
+    except (ValueError, TypeError, KeyError) as exc:
+        if isinstance(exc, FileFormatError):
+            raise
+        raise FileFormatError(d, f"inconsistent tables: {str(exc)[:200]}") from None
+
+
+def _check_consistency(d: Path, header: dict, tables: dict[str, pd.DataFrame]) -> None:
+    """Counts of the header and the tables agree; every trajectory referred to exists."""
     exp = tables["experiments"]
-    if len(exp) != header.get("n_experiments"):
+    n_exp = header.get("n_experiments")
+    if isinstance(n_exp, bool) or len(exp) != n_exp:
         raise FileFormatError(d / "experiments.parquet", f"holds {len(exp)} experiments, the "
-                              f"header says {header.get('n_experiments')}")
+                              f"header says {str(n_exp)[:20]}")
     counts = tables["frames"].groupby("experiment_id").size()
     for eid, n in zip(exp["experiment_id"], exp["n_frames"], strict=True):
         if int(counts.get(eid, 0)) != int(n):
-            raise FileFormatError(d / "frames.parquet", f"experiment {eid!r} has "
+            raise FileFormatError(d / "frames.parquet", f"experiment {str(eid)[:80]!r} has "
                                   f"{int(counts.get(eid, 0))} frames, expected {int(n)}")
     missing = set(exp["trajectory_id"]) - set(tables["trajectories"]["trajectory_id"])
     if missing:
-        raise FileFormatError(d / "trajectories.parquet", f"lacks trajectories {sorted(missing)}")
-    return Dataset(d, header, tables)
+        raise FileFormatError(d / "trajectories.parquet",
+                              f"lacks trajectories {sorted(map(str, missing))[:5]}")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -24,10 +25,23 @@ import numpy as np
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
 from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.core.constants import N_EDGES
+from fosplan.core.package import MAX_PACKAGE_MASS_KG, check_bounds, check_real
 from fosplan.data.derating import VacuumDerating
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["FRAME_RATE_TOL", "N_EDGES", "POINT_CLOUD_FRAMES", "PackageObservation", "Recording"]
+__all__ = [
+    "FRAME_RATE_TOL",
+    "MASS_MISMATCH_REFUSE_FACTOR",
+    "MASS_MISMATCH_SLACK_KG",
+    "MASS_MISMATCH_WARN_FACTOR",
+    "MIN_MASS_ESTIMATE_KG",
+    "N_EDGES",
+    "POINT_CLOUD_FRAMES",
+    "MassMismatchWarning",
+    "PackageObservation",
+    "Recording",
+    "mass_mismatch_factor",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -35,6 +49,44 @@ logger = logging.getLogger(__name__)
 FRAME_RATE_TOL: Final = 0.01
 #: Names of the frames a point cloud may be given in.
 POINT_CLOUD_FRAMES: Final = ("tcp", "base", "camera")
+#: Smallest mass estimate, kg: 1 g. A joint-torque payload estimate below it is noise
+#: (its offsets are of order 10 g), not a package.
+MIN_MASS_ESTIMATE_KG: Final = 0.001
+#: Slack added to both masses before they are compared, kg: 50 g, five times the
+#: offset (about 10 g) of a joint-torque payload estimate, so that light packages are
+#: not flagged for an error the sensor always makes.
+MASS_MISMATCH_SLACK_KG: Final = 0.05
+#: Mismatch factor above which the estimate and the label are flagged with a
+#: :class:`MassMismatchWarning`: 1.25 (the estimate's relative error is 2-3 %, so 25 %
+#: means a mislabelled package or a bad weighing).
+MASS_MISMATCH_WARN_FACTOR: Final = 1.25
+#: Mismatch factor above which the observation is refused: 2 (the planner would size
+#: the loads on a mass off by a factor of two or more).
+MASS_MISMATCH_REFUSE_FACTOR: Final = 2.0
+
+
+class MassMismatchWarning(UserWarning):
+    """The robot's mass estimate and the package's mass label disagree noticeably."""
+
+
+def mass_mismatch_factor(label_kg: float, estimate_kg: float) -> float:
+    """How far a mass estimate is from the label, as a factor >= 1.
+
+    ``max(a, b) / min(a, b)`` with ``a = label + s``, ``b = estimate + s`` and
+    ``s =`` :data:`MASS_MISMATCH_SLACK_KG`.
+
+    Parameters
+    ----------
+    label_kg, estimate_kg : float
+        The package's mass label and the estimate after pickup, kg (> 0).
+
+    Returns
+    -------
+    float
+        1 when they agree.
+    """
+    a, b = label_kg + MASS_MISMATCH_SLACK_KG, estimate_kg + MASS_MISMATCH_SLACK_KG
+    return max(a, b) / min(a, b)
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,7 +98,10 @@ class PackageObservation:
     spec : PackageSpec
         Observable description (mass label, size, grasp, edges).
     mass_estimate_kg : float
-        Mass estimated by the robot after pickup, kg (> 0).
+        Mass estimated by the robot after pickup, kg, in [:data:`MIN_MASS_ESTIMATE_KG`,
+        7 kg]. It may differ from ``spec.mass_kg`` by a factor (see
+        :func:`mass_mismatch_factor`) of up to :data:`MASS_MISMATCH_REFUSE_FACTOR`; beyond
+        :data:`MASS_MISMATCH_WARN_FACTOR` a :class:`MassMismatchWarning` is issued.
     point_cloud : ndarray, shape (N, 3), optional
         Depth points of the envelope top at pickup, m, in ``point_cloud_frame``; NaN
         rows (pixels without a return) are allowed. Read-only.
@@ -66,8 +121,24 @@ class PackageObservation:
     def __post_init__(self) -> None:
         if not isinstance(self.spec, PackageSpec):
             raise ValidationError(f"spec must be a PackageSpec, got {type(self.spec).__name__}")
-        object.__setattr__(self, "mass_estimate_kg",
-                           check_positive("mass_estimate_kg", self.mass_estimate_kg, unit="kg"))
+        m = check_real("mass_estimate_kg", self.mass_estimate_kg, unit="kg")
+        if m <= 0:
+            raise ValidationError(f"mass_estimate_kg = {m:g} kg must be > 0 kg")
+        check_bounds("mass_estimate_kg", m, MIN_MASS_ESTIMATE_KG, MAX_PACKAGE_MASS_KG,
+                     unit="kg", reason="a mass the KUKA LBR iiwa 7 R800 can lift and weigh")
+        factor = mass_mismatch_factor(self.spec.mass_kg, m)
+        where = (f"mass_estimate_kg = {m:g} kg and the mass_kg = {self.spec.mass_kg:g} kg of "
+                 f"package {self.spec.name!r} differ by a factor {factor:.3g} (both plus "
+                 f"{MASS_MISMATCH_SLACK_KG:g} kg)")
+        if factor > MASS_MISMATCH_REFUSE_FACTOR:
+            err = ValidationError(f"{where}, more than {MASS_MISMATCH_REFUSE_FACTOR:g}: "
+                                  "re-weigh the package or correct its mass label")
+            err.field = "mass_estimate_kg"
+            raise err
+        if factor > MASS_MISMATCH_WARN_FACTOR:
+            warnings.warn(f"{where}, more than {MASS_MISMATCH_WARN_FACTOR:g}; the models use "
+                          "the estimate", MassMismatchWarning, stacklevel=3)
+        object.__setattr__(self, "mass_estimate_kg", m)
         if self.point_cloud is not None:
             pc = np.asarray(self.point_cloud, dtype=np.float64)
             if pc.ndim != 2 or pc.shape[1] != 3:

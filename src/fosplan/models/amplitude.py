@@ -22,6 +22,7 @@ They are re-exported here.
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from collections.abc import Sequence
 from typing import Any, Final
@@ -41,7 +42,13 @@ from fosplan.models.amplitude_inputs import (
 )
 from fosplan.models.amplitude_library import LibrarySpec, compile_active_terms
 from fosplan.models.envelope import amplitude_envelope
-from fosplan.models.estimator import ArtifactFiles, Estimator, artifact_fields, check_fitted
+from fosplan.models.estimator import (
+    ArtifactFiles,
+    Estimator,
+    artifact_fields,
+    artifact_number,
+    check_fitted,
+)
 
 __all__ = [
     "AMPLITUDE_ARTIFACT_KIND",
@@ -59,6 +66,10 @@ logger = logging.getLogger(__name__)
 
 #: ``kind`` of a saved :class:`AmplitudeModel` artifact (:mod:`fosplan.data.artifact`).
 AMPLITUDE_ARTIFACT_KIND: Final = "amplitude-model"
+#: Most package features (X columns) and input columns (X and U) of a loaded Model 2:
+#: 16 and 1024 (the shipped model has 3 and 98; the library is rebuilt from them on load).
+_MAX_X_FEATURES: Final = 16
+_MAX_INPUTS: Final = 1024
 
 
 class AmplitudeModel(Estimator, ArtifactFiles):
@@ -445,14 +456,43 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         Raises
         ------
         ArtifactError
-            When a field is missing or the rebuilt library differs from the stored one.
+            When a field is missing, mistyped or outside its range (constructor
+            parameters as ``fit`` checks them; ``threshold``, ``rmse_rad`` and
+            ``amplitude_max_rad`` in [0, π] rad; at most 16 package features and 1024
+            inputs), or the rebuilt library differs from the stored one.
         """
         where = "<AmplitudeModel artifact>"
         with artifact_fields(where, params, "AmplitudeModel"):
+            if not isinstance(params["init"], dict):
+                raise ArtifactError(where, "init must be an object of constructor parameters")
             model = cls(**dict(params["init"]))
             model._validate_params()
-            n_x, n_u = int(params["n_features_x"]), int(params["n_features_u"])
-            names = [str(v) for v in params["feature_names"]]
+            n_x = artifact_number(where, params, "n_features_x", lower=1,
+                                  upper=_MAX_X_FEATURES, integer=True)
+            n_u = artifact_number(where, params, "n_features_u", lower=1,
+                                  upper=_MAX_INPUTS - n_x, integer=True)
+            if not isinstance(params["feature_names"], list) or not all(
+                    isinstance(v, str) for v in params["feature_names"]):
+                raise ArtifactError(where, "feature_names must be a list of strings")
+            names = list(params["feature_names"])
+            # An envelope of an edge angle, and errors of one, lie in [0, π] rad.
+            threshold = artifact_number(where, params, "threshold", lower=0.0, upper=math.pi,
+                                        unit="rad")
+            rmse = artifact_number(where, params, "rmse_rad", lower=0.0, upper=math.pi,
+                                   unit="rad")
+            a_max = artifact_number(where, params, "amplitude_max_rad", lower=0.0,
+                                    upper=math.pi, unit="rad")
+            n_samples = artifact_number(where, params, "n_samples", lower=1, integer=True)
+            vm = params.get("validation_mse")
+            if vm is not None:
+                if not isinstance(vm, list):
+                    raise ArtifactError(where, "validation_mse must be a list of [threshold, "
+                                        "mse] pairs or null")
+                pairs = [(artifact_number(where, {"t": t}, "t", lower=0.0,
+                                          name="validation_mse threshold", unit="rad"),
+                          artifact_number(where, {"m": m}, "m", lower=0.0, upper=math.pi**2,
+                                          name="validation_mse", unit="rad^2"))
+                         for t, m in vm]
             coef = np.asarray(arrays["coef"], dtype=np.float64)
             cols = np.asarray(arrays["cols"], dtype=np.int64)
             box = (np.asarray(arrays["input_min"], dtype=np.float64),
@@ -475,12 +515,11 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         model.feature_names_ = names
         model.coef_ = coef
         model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
-        model.threshold_ = float(params["threshold"])
-        model.rmse_ = float(params["rmse_rad"])
-        model.amplitude_max_ = float(params["amplitude_max_rad"])
-        model.n_samples_ = int(params["n_samples"])
-        vm = params.get("validation_mse")
-        model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in vm}
+        model.threshold_ = float(threshold)
+        model.rmse_ = float(rmse)
+        model.amplitude_max_ = float(a_max)
+        model.n_samples_ = n_samples
+        model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in pairs}
         probe = np.random.default_rng(0).uniform(-1, 1, size=(16, n_x + n_u))
         model._compile_active(inputs, probe)
         return model

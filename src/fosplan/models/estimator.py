@@ -12,13 +12,16 @@
   an ``_artifact_kind`` its ``save`` / ``load`` of a versioned artifact folder
   (:mod:`fosplan.data.artifact`).
 * :func:`artifact_fields`, :func:`check_artifact_model`,
-  :func:`artifact_float_arrays`, :func:`check_artifact_params` and
-  :func:`json_params` are the checks and conversions that every ``from_artifact`` /
-  ``to_artifact`` shares.
+  :func:`artifact_float_arrays`, :func:`artifact_number`, :func:`check_artifact_params`
+  and :func:`json_params` are the checks and conversions that every ``from_artifact`` /
+  ``to_artifact`` shares: a loaded model's every parameter is strictly typed and inside
+  its physical or numerical range, so an edited ``model.json`` (``kappa`` 1e6, a
+  negative ``amplitude_max_rad``) is refused rather than planned with.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -36,6 +39,8 @@ __all__ = [
     "Estimator",
     "artifact_fields",
     "artifact_float_arrays",
+    "artifact_number",
+    "artifact_part",
     "check_artifact_model",
     "check_artifact_params",
     "check_fitted",
@@ -144,16 +149,30 @@ class ArtifactFiles:
         Raises
         ------
         ArtifactError
-            Missing files, another kind or format version, altered arrays or
+            Missing files, another kind or format version, altered arrays, an edited
+            manifest (naming the invalid parameter when one is out of its range) or
             malformed parameters; the message names ``directory``.
         """
-        from fosplan.data.artifact import read_artifact
+        from fosplan.data.artifact import ManifestDigestError, read_artifact
 
-        params, arrays = read_artifact(directory, cls._artifact_kind)
+        try:
+            params, arrays = read_artifact(directory, cls._artifact_kind)
+        except ManifestDigestError as exc:
+            # refused either way; name the invalid value too when there is one
+            try:
+                cls.from_artifact(exc.params, exc.arrays)
+            except ArtifactError as inner:
+                err = ArtifactError(exc.path, f"{exc.problem}; besides, {inner.problem} "
+                                    f"({inner.path})")
+                err.field = inner.field
+                raise err from None
+            raise
         try:
             return cls.from_artifact(params, arrays)
         except ArtifactError as exc:
-            raise ArtifactError(directory, exc.problem) from None
+            err = ArtifactError(directory, exc.problem)
+            err.field = exc.field
+            raise err from None
 
 
 @contextmanager
@@ -180,6 +199,8 @@ def artifact_fields(where: str, params: Mapping[str, Any], model: str,
     try:
         check_artifact_model(where, params, model, features)
         yield
+    except ArtifactError:
+        raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ArtifactError(where, f"malformed {model} params: {exc!r}") from None
 
@@ -277,6 +298,85 @@ def artifact_float_arrays(where: str, arrays: Mapping[str, np.ndarray],
             raise ArtifactError(where, f"array {name!r} holds NaN or infinity")
         got[name] = a
     return got
+
+
+def artifact_number(where: str, params: Mapping[str, Any], key: str, *,
+                    lower: float | None = None, upper: float | None = None, unit: str = "",
+                    integer: bool = False, open_lower: bool = False,
+                    name: str | None = None) -> Any:
+    """``params[key]``, checked to be a number of the right type inside its range.
+
+    Parameters
+    ----------
+    where : str
+        What the error message names, e.g. ``"<AmplitudeModel artifact>"``.
+    params : mapping
+        The artifact's JSON parameters.
+    key : str
+        The parameter.
+    lower, upper : float, optional
+        The valid range, inclusive (``lower`` exclusive when ``open_lower``).
+    unit : str
+        Unit of the parameter, for the message.
+    integer : bool, default False
+        Require an integer (JSON ``3``, not ``3.0``); otherwise any finite number.
+    open_lower : bool, default False
+        Exclude ``lower`` itself.
+    name : str, optional
+        Name in the message (default ``key``).
+
+    Returns
+    -------
+    int or float
+
+    Raises
+    ------
+    ArtifactError
+        A missing key, a string, boolean or non-finite value, a float where an integer
+        belongs, or a value outside the range (``amplitude_max_rad = -1 rad is outside
+        the valid range [0, 3.14159] rad``).
+    """
+    label = name or key
+
+    def refuse(problem: str) -> ArtifactError:
+        err = ArtifactError(where, problem)
+        err.field = label
+        return err
+
+    if key not in params:
+        raise refuse(f"lacks parameter {label!r}")
+    v = params[key]
+    u = f" {unit}" if unit else ""
+    kinds = (int,) if integer else (int, float)
+    if isinstance(v, bool) or not isinstance(v, kinds) or (
+            isinstance(v, float) and not math.isfinite(v)):
+        want = "an integer" if integer else "a finite number"
+        raise refuse(f"{label} = {repr(v)[:40]} is not {want}{u}")
+    too_low = lower is not None and (v <= lower if open_lower else v < lower)
+    if too_low or (upper is not None and v > upper):
+        lo = "-inf" if lower is None else f"{lower:g}"
+        hi = "inf" if upper is None else f"{upper:g}"
+        raise refuse(f"{label} = {v:g}{u} is outside the valid range "
+                     f"{'(' if open_lower else '['}{lo}, {hi}]{u}")
+    return v
+
+
+def artifact_part(arrays: Mapping[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
+    """The arrays of one model inside a combined artifact: those named ``prefix + name``.
+
+    Parameters
+    ----------
+    arrays : mapping of str to ndarray
+        The combined artifact's arrays (e.g. ``m2_coef``, ``m3_L``).
+    prefix : str
+        The model's prefix (e.g. ``"m2_"``).
+
+    Returns
+    -------
+    dict of str to ndarray
+        By name without the prefix.
+    """
+    return {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
 
 
 def json_params(params: Mapping[str, Any]) -> dict[str, Any]:

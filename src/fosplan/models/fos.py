@@ -24,7 +24,6 @@ Where the paper is vague, the choices are documented in ``docs/fos.md``.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Mapping
 from typing import Any, Final
 
@@ -38,6 +37,7 @@ from fosplan.models.estimator import (
     Estimator,
     artifact_fields,
     artifact_float_arrays,
+    artifact_number,
     check_artifact_params,
     check_fitted,
     json_params,
@@ -71,6 +71,13 @@ _LENGTH_BOUNDS: Final = (1e-2, 1e3)
 # and then calls some runs far past the failure boundary safe (docs/fos.md).
 _RQ_ALPHA_BOUNDS: Final = (0.5, 1e3)
 _NOISE_BOUNDS: Final = (1e-6, 1.0)
+# Range of every kernel hyperparameter of a loaded model: the inputs are standardized,
+# so a scale, length or noise outside [1e-6, 1e6] makes a degenerate kernel (the
+# optimizer's own bounds above lie inside).
+_LOADED_HYPER_RANGE: Final = (1e-6, 1e6)
+# Most training points of a loaded model: L is n x n float64, 200 MB at 5000, within the
+# 256 MiB that an artifact's arrays may take (fosplan.data.npz).
+_MAX_LOADED_TRAIN: Final = 5000
 # Diagonal added to K in the Cholesky factorization (sklearn's ``alpha``), FOS^2.
 _JITTER: Final = 1e-10
 # Query rows per block in predict: keeps the (rows, n_train) kernel block in cache.
@@ -460,23 +467,38 @@ class FOSModel(Estimator, ArtifactFiles):
         ArtifactError
             When the parameters describe another model or other features, a field or
             array is missing or malformed, an array has another shape than ``n_train``
-            implies, or a kernel hyperparameter is not finite and > 0.
+            implies, a constructor parameter is invalid, a kernel hyperparameter is
+            outside [1e-6, 1e6], ``n_train`` is outside [2, max_train], a feature scale
+            is not > 0 or ``L`` has a diagonal entry <= 0.
         """
         where = "<FOSModel artifact>"
         with artifact_fields(where, params, "FOSModel", FEATURE_NAMES):
             kern = params["kernel"]
-            hyper = {k: float(kern[k]) for k in ("constant_value", "length_scale",
-                                                 "rq_alpha", "noise_level")}
+            if not isinstance(kern, dict) or not isinstance(params["init"], dict):
+                raise ArtifactError(where, "kernel and init must be objects")
+            lo, hi = _LOADED_HYPER_RANGE
+            hyper = {k: float(artifact_number(where, kern, k, lower=lo, upper=hi,
+                                              name=f"kernel.{k}"))
+                     for k in ("constant_value", "length_scale", "rq_alpha", "noise_level")}
             init = dict(params["init"])
-            lml = float(params["log_marginal_likelihood"])
-            n = int(params["n_train"])
+            lml = float(artifact_number(where, params, "log_marginal_likelihood"))
+            n = artifact_number(where, params, "n_train", lower=2, upper=_MAX_LOADED_TRAIN,
+                                integer=True)
         check_artifact_params(where, "FOSModel", init, cls._get_param_names())
+        model = cls(**init)
+        try:
+            model._validate_params()
+        except ValidationError as exc:
+            raise ArtifactError(where, f"invalid FOSModel parameters: {exc}") from None
+        if n > model.max_train:
+            raise ArtifactError(where, f"n_train = {n} exceeds max_train = {model.max_train}")
         got = artifact_float_arrays(where, arrays, {
             "x_mean": (N_FEATURES,), "x_scale": (N_FEATURES,), "X_train": (n, N_FEATURES),
             "y_train": (n,), "alpha": (n,), "L": (n, n)})
-        if any(not (math.isfinite(v) and v > 0) for v in hyper.values()):
-            raise ArtifactError(where, f"kernel hyperparameters {hyper} must be finite and > 0")
-        model = cls(**init)
+        if (got["x_scale"] <= 0).any():
+            raise ArtifactError(where, f"x_scale = {got['x_scale'].tolist()} must be > 0")
+        if (np.diag(got["L"]) <= 0).any():
+            raise ArtifactError(where, "L is not a Cholesky factor: its diagonal must be > 0")
         model._set_fitted(
             x_mean=got["x_mean"], x_scale=got["x_scale"], X_train=got["X_train"],
             y_train=got["y_train"], alpha=got["alpha"], L=got["L"],

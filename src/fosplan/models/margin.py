@@ -60,6 +60,7 @@ from fosplan.models.estimator import (
     Estimator,
     artifact_fields,
     artifact_float_arrays,
+    artifact_number,
     check_artifact_params,
     check_fitted,
     json_params,
@@ -418,20 +419,24 @@ class MarginModel(Estimator, ArtifactFiles):
         ------
         ArtifactError
             When the parameters describe another model or other features, a field or
-            array is missing or malformed, the intercept is not finite, a weight is
-            negative (the model would not be monotone) or a parameter is invalid.
+            array is missing or malformed, the intercept is outside [-50, 50] (log FOS),
+            the softness outside (0, 1e6], a count negative, a weight negative (the
+            model would not be monotone) or a parameter is invalid.
         """
         where = "<MarginModel artifact>"
         with artifact_fields(where, params, "MarginModel", MARGIN_FEATURE_NAMES):
+            if not isinstance(params["init"], dict):
+                raise ArtifactError(where, "init must be an object of constructor parameters")
             init = dict(params["init"])
-            intercept = float(params["intercept"])
-            n = int(params["n_train"])
-            objective = float(params["objective"])
-            softness = float(params["softness"])
-            n_iter = int(params["n_iter"])
+            # b is a log FOS: |b| > 50 would be a factor of 5e21.
+            intercept = float(artifact_number(where, params, "intercept", lower=-50.0,
+                                              upper=50.0, unit="(log FOS)"))
+            n = artifact_number(where, params, "n_train", lower=1, integer=True)
+            objective = float(artifact_number(where, params, "objective"))
+            softness = float(artifact_number(where, params, "softness", lower=0.0,
+                                             upper=1e6, open_lower=True, unit="(1/log FOS)"))
+            n_iter = artifact_number(where, params, "n_iter", lower=0, integer=True)
         check_artifact_params(where, "MarginModel", init, cls._get_param_names())
-        if not math.isfinite(intercept):
-            raise ArtifactError(where, f"intercept = {intercept} is not finite")
         got = artifact_float_arrays(where, arrays, {"coef": (N_MARGIN_FEATURES,),
                                                     "train_residual": (n,)})
         if (got["coef"] < 0).any():

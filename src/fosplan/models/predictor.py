@@ -41,7 +41,7 @@ from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel, control_features, package_features
 from fosplan.models.critical import waypoint_features
-from fosplan.models.estimator import ArtifactFiles
+from fosplan.models.estimator import ArtifactFiles, artifact_number, artifact_part
 from fosplan.models.fos import FOSModel
 from fosplan.models.loads import package_loads
 from fosplan.models.margin import MarginModel
@@ -483,32 +483,32 @@ class FOSPredictor(ArtifactFiles):
         Raises
         ------
         ArtifactError
-            Malformed fields, or a model's own artifact error.
+            Malformed fields, a model's own artifact error, or an option out of range (FOS
+            thresholds (0, 10], offset and z [0, 10], n_waypoints [1, 50], step_s (0, 1] s).
         """
+        w, num, fos = "<FOSPredictor artifact>", artifact_number, {"upper": 10.0, "lower": 0.0}
         try:
-            a2 = {k[3:]: v for k, v in arrays.items() if k.startswith("m2_")}
-            a3 = {k[3:]: v for k, v in arrays.items() if k.startswith("m3_")}
-            margin, offset, mthr = None, 0.0, 1.0
+            margin, offset, mthr, z = None, 0.0, 1.0, params.get("conservative_z")
             if params.get("margin") is not None:
-                a4 = {k[3:]: v for k, v in arrays.items() if k.startswith("m4_")}
-                margin = MarginModel.from_artifact(params["margin"]["model"], a4)
-                offset = float(params["margin"]["offset"])
-                mthr = float(params["margin"]["threshold"])
+                mp = params["margin"]
+                margin = MarginModel.from_artifact(mp["model"], artifact_part(arrays, "m4_"))
+                offset = float(num(w, mp, "offset", **fos))
+                mthr = float(num(w, mp, "threshold", **fos, open_lower=True))
             return cls(StaticCurvatureModel.from_artifact(params["model1"], {}),
-                       AmplitudeModel.from_artifact(params["model2"], a2),
-                       FOSModel.from_artifact(params["model3"], a3),
-                       threshold=float(params["threshold"]),
-                       conservative_z=(None if params.get("conservative_z") is None
-                                       else float(params["conservative_z"])),
-                       n_waypoints=int(params["n_waypoints"]), step_s=float(params["step_s"]),
+                       AmplitudeModel.from_artifact(params["model2"], artifact_part(arrays, "m2_")),
+                       FOSModel.from_artifact(params["model3"], artifact_part(arrays, "m3_")),
+                       threshold=float(num(w, params, "threshold", **fos, open_lower=True)),
+                       conservative_z=None if z is None else float(
+                           num(w, params, "conservative_z", **fos)),
+                       n_waypoints=num(w, params, "n_waypoints", lower=1, upper=50, integer=True),
+                       step_s=float(num(w, params, "step_s", lower=0, upper=1, open_lower=True)),
                        report=dict(params.get("report") or {}), margin=margin,
                        margin_offset=offset, margin_threshold=mthr,
                        fos_model=str(params.get("fos_model", "paper")))
         except ArtifactError:
             raise
         except (KeyError, TypeError, ValueError) as exc:
-            raise ArtifactError("<FOSPredictor artifact>",
-                                f"malformed predictor parameters: {exc!r}") from None
+            raise ArtifactError(w, f"malformed predictor parameters: {exc!r}") from None
 
     def with_options(self, *, threshold: float | None = None,
                      conservative_z: float | str | None = "keep",

@@ -27,6 +27,7 @@ here).
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any, Final
 
 import numpy as np
@@ -35,14 +36,20 @@ from scipy import stats
 from fosplan.core.checks import as_array
 from fosplan.core.geometry import edge_tilt
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
-from fosplan.models.estimator import ArtifactFiles, Estimator, check_fitted
+from fosplan.models.estimator import ArtifactFiles, Estimator, artifact_number, check_fitted
 
-__all__ = ["STATIC_ARTIFACT_KIND", "StaticCurvatureModel", "edge_tilt"]
+__all__ = ["KAPPA_RANGE", "STATIC_ARTIFACT_KIND", "StaticCurvatureModel", "edge_tilt"]
 
 logger = logging.getLogger(__name__)
 
 #: ``kind`` of a saved :class:`StaticCurvatureModel` artifact (:mod:`fosplan.data.artifact`).
 STATIC_ARTIFACT_KIND: Final = "static-curvature-model"
+#: κ a loaded Model 1 may have, rad of curvature per rad of tilt: [-1, 2]. A tilt that
+#: lowers an edge increases its sag (κ > 0); a limp overhang that keeps hanging plumb
+#: follows the tilt fully (κ = 1). The margins leave room for fitting noise on stiff
+#: packages (κ near 0) and for an overhang that swings past plumb; a κ outside is no
+#: package's.
+KAPPA_RANGE: Final = (-1.0, 2.0)
 
 
 class StaticCurvatureModel(Estimator, ArtifactFiles):
@@ -216,21 +223,34 @@ class StaticCurvatureModel(Estimator, ArtifactFiles):
         Raises
         ------
         ArtifactError
-            When a field is missing or malformed, or κ is not finite.
+            When a field is missing, mistyped or out of its range: κ in
+            :data:`KAPPA_RANGE`, its interval finite and ordered, the RMSE in [0, π] rad,
+            at least one sample, the confidence in (0, 1).
         """
-        try:
-            model = cls(confidence=float(d["confidence"]))
-            model.kappa_ = float(d["kappa"])
-            model.kappa_ci_ = (float(d["kappa_ci"][0]), float(d["kappa_ci"][1]))
-            model.rmse_ = float(d["rmse_rad"])
-            model.n_samples_ = int(d["n_samples"])
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise ArtifactError("<StaticCurvatureModel artifact>",
-                                f"malformed Model 1 parameters: {exc!r}") from None
-        if not np.isfinite(model.kappa_):
-            raise ArtifactError("<StaticCurvatureModel artifact>", "kappa is not finite")
+        where = "<StaticCurvatureModel artifact>"
+        if not isinstance(d, dict):
+            raise ArtifactError(where, f"Model 1 parameters must be an object, got "
+                                f"{type(d).__name__}")
+        lo, hi = KAPPA_RANGE
+        confidence = artifact_number(where, d, "confidence", lower=0.0, upper=1.0,
+                                     open_lower=True)
+        if confidence >= 1:
+            raise ArtifactError(where, f"confidence = {confidence:g} is outside (0, 1)")
+        kappa = artifact_number(where, d, "kappa", lower=lo, upper=hi, unit="rad/rad")
+        ci = d.get("kappa_ci")
+        if not isinstance(ci, list) or len(ci) != 2:
+            raise ArtifactError(where, f"kappa_ci = {str(ci)[:60]} must be two numbers (rad/rad)")
+        ci_pair = {"kappa_ci[0]": ci[0], "kappa_ci[1]": ci[1]}
+        c0, c1 = (artifact_number(where, ci_pair, k, unit="rad/rad") for k in ci_pair)
+        if c0 > c1:
+            raise ArtifactError(where, f"kappa_ci = [{c0:g}, {c1:g}] is not ordered")
+        model = cls(confidence=float(confidence))
+        model.kappa_ = float(kappa)
+        model.kappa_ci_ = (float(c0), float(c1))
+        model.rmse_ = float(artifact_number(where, d, "rmse_rad", lower=0.0, upper=math.pi,
+                                            unit="rad"))
+        model.n_samples_ = artifact_number(where, d, "n_samples", lower=1, integer=True)
         return model
-
 
     def to_artifact(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """Artifact parameters (:meth:`to_dict`) and arrays (none) of the fitted model.

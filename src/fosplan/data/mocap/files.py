@@ -4,23 +4,27 @@ A run named ``NAME`` is ``NAME.npz`` (the arrays) beside ``NAME.json`` (the meta
 :func:`read_mocap_run` loads and validates one; :func:`list_mocap_runs` and
 :func:`iter_mocap_runs` walk a directory of runs; :func:`default_mocap_dir` and
 :func:`find_mocap_dir` locate the real recordings.
+
+Both files are read bounded: regular files only, the archive at most
+:data:`~fosplan.data.npz.MAX_NPZ_BYTES` with its members checked before they are
+decompressed (:func:`fosplan.data.npz.load_npz`), the metadata at most
+:data:`~fosplan.core.io.MAX_JSON_BYTES` of strict JSON.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import os
-import zipfile
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.io import check_regular_file, read_bounded_bytes, read_json_file
 from fosplan.data.mocap.run import MocapRun
 from fosplan.data.mocap.schema import ARRAY_KEYS, check_run_arrays, check_run_metadata
+from fosplan.data.npz import MAX_NPZ_BYTES, load_npz
 from fosplan.errors import FileFormatError, ValidationError
 
 __all__ = [
@@ -61,80 +65,26 @@ def _run_paths(p: Path) -> tuple[str, Path, Path]:
                 f"no such file (the {role} of run {base.name!r}; NAME.npz and NAME.json "
                 "must sit side by side)",
             )
-        if not f.is_file():
-            raise FileFormatError(f, "is not a regular file")
-        if f.stat().st_size == 0:
+        if check_regular_file(f, f"MoCap {role}").st_size == 0:
             raise FileFormatError(f, "file is empty (0 bytes)")
     return base.name, npz, js
 
 
-# What numpy.load and the zip reader raise on a damaged archive.
-_NPZ_ERRORS: Final = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError)
-
-
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
     """Load the required arrays of ``path`` (no pickles) or raise FileFormatError."""
-    # The file is opened here, not by numpy.load, so that it is closed on every path:
-    # numpy.load leaks its handle when the zip directory cannot be read.
-    try:
-        with path.open("rb") as f:
-            zip_magic = f.read(4) == b"PK\x03\x04"
-            f.seek(0)
-            try:
-                archive = np.load(f, allow_pickle=False)
-            except _NPZ_ERRORS as exc:
-                what = (
-                    "truncated or corrupt .npz archive"
-                    if zip_magic
-                    else "not a readable .npz archive"
-                )
-                raise FileFormatError(path, f"{what} ({exc})") from exc
-            if not isinstance(archive, np.lib.npyio.NpzFile):
-                raise FileFormatError(path, "is a single .npy array, expected an .npz archive")
-            with archive:
-                return _read_members(path, archive)
-    except OSError as exc:
-        raise FileFormatError(path, f"cannot be read ({exc.strerror or exc})") from exc
-
-
-def _read_members(path: Path, archive: np.lib.npyio.NpzFile) -> dict[str, np.ndarray]:
-    """The arrays of :data:`ARRAY_KEYS` from an open archive, checked to be numeric."""
-    missing = [k for k in ARRAY_KEYS if k not in archive.files]
-    if missing:
-        raise FileFormatError(
-            path,
-            f"lacks array{'s' if len(missing) > 1 else ''} "
-            f"{', '.join(repr(k) for k in missing)} (found: "
-            f"{', '.join(archive.files) or 'none'})",
-        )
-    out: dict[str, np.ndarray] = {}
+    arrays = load_npz(read_bounded_bytes(path, MAX_NPZ_BYTES, "MoCap arrays"), path,
+                      load=ARRAY_KEYS, required=ARRAY_KEYS)
     for key in ARRAY_KEYS:
-        try:
-            a = archive[key]
-        except _NPZ_ERRORS as exc:
-            raise FileFormatError(path, f"array {key!r} cannot be read ({exc})") from exc
-        if key != "marker_offsets" and a.dtype.kind not in "fiu":
+        if key != "marker_offsets" and arrays[key].dtype.kind not in "fiu":
             raise FileFormatError(
-                path, f"array {key!r} has dtype {a.dtype}, expected a numeric type"
+                path, f"array {key!r} has dtype {arrays[key].dtype}, expected a numeric type"
             )
-        out[key] = a
-    return out
+    return arrays
 
 
 def _load_json(path: Path) -> Any:
-    """Parse ``path`` as UTF-8 JSON or raise FileFormatError."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(path, f"is not UTF-8 text ({exc.reason})") from exc
-    except OSError as exc:
-        raise FileFormatError(path, f"cannot be read ({exc.strerror or exc})") from exc
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(
-            path, f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
-        ) from exc
+    """Parse ``path`` as strict UTF-8 JSON or raise FileFormatError."""
+    return read_json_file(path, what="MoCap metadata")
 
 
 def read_mocap_run(path: str | os.PathLike[str]) -> MocapRun:
