@@ -60,10 +60,10 @@ class Case:
 
 
 # ------------------------------------------------------------------ building blocks
-def _package(tmp: Path, name: str = "pkg.json", **changes: object) -> Path:
+def _package(tmp: Path, filename: str = "pkg.json", **changes: object) -> Path:
     spec = dict(P19)
     spec.update(changes)
-    p = tmp / name
+    p = tmp / filename
     p.write_text(json.dumps(spec))
     return p
 
