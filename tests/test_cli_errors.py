@@ -304,13 +304,6 @@ def test_bad_seeds_are_usage_errors(tmp_path: Path, command: list[str], seed: st
 @pytest.mark.parametrize("command", [["pickup", "--package", "PKG", "--out", "OUT"],
                                      ["execute", "--pickup", "OUT", "--trajectory", "PKG"]])
 def test_bad_seeds_of_the_cell_commands(tmp_path: Path, command: list[str]) -> None:
-    import typing
-
-    from fosplan.cli import cell
-
-    hint = typing.get_type_hints(getattr(cell, command[0]), include_extras=True)["seed"]
-    if not any(getattr(m, "min", None) == 0 for m in getattr(hint, "__metadata__", ())):
-        pytest.xfail(f"cli/cell.py: {command[0]} --seed does not use common.seed_option yet")
     args = [str(tmp_path / a) if a in ("OUT", "PKG") else a for a in command]
     assert_clean_error(invoke([*args, "--seed", "-1"]), "--seed")
 

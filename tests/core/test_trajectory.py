@@ -187,3 +187,65 @@ def test_tcp_motion_delegates_to_robot() -> None:
 
     assert _traj().tcp_motion(FakeRobot()) == "motion"
     assert calls["shape"] == ((5, 7), (5, 7), (5, 7))
+
+
+@settings(max_examples=40, deadline=None)
+@given(traj=trajectories(), order=st.sampled_from([0, 1, 2]))
+def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int) -> None:
+    # ground truth: the interpolant sampled 2001 times on every interval (the extremum
+    # of a polynomial of degree <= 5 lies within 1e-6 of the interval of a sample there,
+    # so the dense maximum is below the exact one by a relative ~1e-6 at most)
+    lo, t_lo, hi, t_hi = traj.extrema(order)
+    t = np.unique(np.concatenate([np.linspace(a, b, 2001)
+                                  for a, b in zip(traj.t[:-1], traj.t[1:], strict=True)]))
+    dense = traj.sample(t)[order]
+    scale = 1.0 + np.abs(dense).max(axis=0)
+    assert (hi >= dense.max(axis=0) - 1e-9 * scale).all()
+    assert (lo <= dense.min(axis=0) + 1e-9 * scale).all()
+    assert (hi <= dense.max(axis=0) + 1e-4 * scale).all()
+    assert (lo >= dense.min(axis=0) - 1e-4 * scale).all()
+    # the values are attained at the times given
+    cols = np.arange(traj.n_joints)
+    np.testing.assert_allclose(traj.sample(t_hi)[order][cols, cols], hi, rtol=1e-9,
+                               atol=1e-9 * scale.max())
+    np.testing.assert_allclose(traj.sample(t_lo)[order][cols, cols], lo, rtol=1e-9,
+                               atol=1e-9 * scale.max())
+
+
+def test_extrema_of_a_quintic_are_exact() -> None:
+    # q(t) = t^3 (1 - t)^2 on [0, 1], one interval: velocity 3t^2 - 8t^3 + 5t^4 has its
+    # interior maximum at t = (12 - sqrt(24)) / 20, the position its maximum at 3/5
+    p = np.polynomial.Polynomial([0, 0, 0, 1, -2, 1])
+    t = np.array([0.0, 1.0])
+    traj = Trajectory(t, p(t)[:, None], p.deriv(1)(t)[:, None], p.deriv(2)(t)[:, None])
+    _, _, q_hi, t_q = traj.extrema(0)
+    assert t_q[0] == pytest.approx(0.6) and q_hi[0] == pytest.approx(p(0.6), rel=1e-12)
+    _, _, v_hi, t_v = traj.extrema(1)
+    t_star = (12 - np.sqrt(24)) / 20
+    assert t_v[0] == pytest.approx(t_star, rel=1e-9)
+    assert v_hi[0] == pytest.approx(p.deriv(1)(t_star), rel=1e-12)
+    with pytest.raises(ValidationError, match="order = 3 must be 0, 1 or 2"):
+        traj.extrema(3)
+
+
+def test_readers_cap_the_size_of_a_trajectory(tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    import fosplan.core.trajectory as trajectory_module
+
+    long = _traj(n_t=12)
+    for ext in (".csv", ".json"):
+        long.write(tmp_path / f"long{ext}")
+        monkeypatch.setattr(trajectory_module, "MAX_TRAJECTORY_SAMPLES", 10)
+        with pytest.raises(FileFormatError, match=r"(more than 10 samples|12 samples)"):
+            Trajectory.read(tmp_path / f"long{ext}")
+        monkeypatch.undo()
+    slow = Trajectory(np.array([0.0, 601.0]), np.zeros((2, 7)), np.zeros((2, 7)),
+                      np.zeros((2, 7)))
+    for ext in (".csv", ".json"):
+        slow.write(tmp_path / f"slow{ext}")
+        with pytest.raises(FileFormatError, match=r"lasts t\[-1\] - t\[0\] = 601 s, more than "
+                                                  r"the 600 s"):
+            Trajectory.read(tmp_path / f"slow{ext}")
+    monkeypatch.setattr(trajectory_module, "MAX_TRAJECTORY_FILE_BYTES", 100)
+    with pytest.raises(FileFormatError, match="bytes, more than the 100 bytes"):
+        Trajectory.read(tmp_path / "long.csv")

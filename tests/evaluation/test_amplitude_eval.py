@@ -108,7 +108,7 @@ def test_amplitude_command_errors(tmp_path: Path) -> None:
     result = runner.invoke(app, ["amplitude"])
     assert result.exit_code == 2 and "exactly one of --train" in result.output
     result = runner.invoke(app, ["amplitude", "--train", str(tmp_path), "--plot", "x.svg"])
-    assert result.exit_code == 2 and "PNG" in result.output
+    assert result.exit_code == 2 and ".png" in result.output
     result = runner.invoke(app, ["amplitude", "--train", str(tmp_path / "missing")])
     assert result.exit_code == 2 and "missing" in result.output
 

@@ -162,6 +162,28 @@ def test_direct_construction_is_validated() -> None:
         TransportTask("t", [[0.5, 0, 0.3], [0.5, 0.1, 300]], R)
 
 
+def test_the_number_of_waypoints_is_capped(tmp_path: Path) -> None:
+    # a 1000-waypoint task took 110 s and 3.5 GB to plan: MAX_WAYPOINTS is the bound,
+    # named in the message with the count, in the file reader and in the constructor
+    from fosplan.planning.task import MAX_TASK_FILE_BYTES, MAX_WAYPOINTS
+
+    n = MAX_WAYPOINTS + 1
+    wps = [{"position_m": [0.5, -0.2 + 0.4 * k / n, 0.3], "rpy_deg": [180.0, 0.0, 0.0]}
+           for k in range(n)]
+    (tmp_path / "many.json").write_text(json.dumps({"name": "many", "waypoints": wps}))
+    with pytest.raises(FileFormatError, match=rf"many.json: waypoints has {n} entries; a "
+                                              rf"task has at most {MAX_WAYPOINTS}"):
+        TransportTask.read(tmp_path / "many.json")
+    fine = TransportTask.from_dict({"name": "fine", "waypoints": wps[:MAX_WAYPOINTS]})
+    assert fine.n_waypoints == MAX_WAYPOINTS
+    with pytest.raises(ValidationError, match=f"{n} waypoints; a task has at most"):
+        TransportTask("t", np.array([w["position_m"] for w in wps]),
+                      np.repeat(np.diag([1.0, -1.0, -1.0])[None], n, axis=0))
+    (tmp_path / "huge.json").write_text(" " * (MAX_TASK_FILE_BYTES + 1))
+    with pytest.raises(FileFormatError, match="bytes, more than the"):
+        TransportTask.read(tmp_path / "huge.json")
+
+
 # ------------------------------------------------------------------ shipped tasks
 
 

@@ -110,8 +110,6 @@ def test_every_ok_plan_meets_the_threshold_and_the_limits(robot: Robot, paths: d
     assert checked >= 3 * len(paths)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: the interpolant between the 4 ms "
-                   "samples of a TOPP-RA law exceeds the acceleration limit by up to 20 %")
 def test_the_interpolant_meets_the_acceleration_limit(robot: Robot, paths: dict) -> None:
     fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=THRESHOLD)
     worst = 0.0

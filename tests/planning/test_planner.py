@@ -284,6 +284,22 @@ def test_result_serialises_to_strict_json(robot: Robot, paths: dict) -> None:
     assert json.loads(json.dumps(bad.to_dict()))["duration_s"] is None
 
 
+def test_the_json_names_edges_1_to_4_as_every_message_does(robot: Robot,
+                                                           paths: dict) -> None:
+    # min_fos_at keeps the 0-based column of trajectory.fos; the JSON and the messages
+    # name the edge 1-4
+    res = plan(robot, paths["tau1"], AccelerationFOS.with_safe_limit(robot, 2.5),
+               strategy="fast")
+    _, column = res.min_fos_at
+    F = np.asarray(res.trajectory.fos)
+    assert F[:, column].min() == res.min_fos
+    d = res.to_dict()
+    assert d["min_fos_edge"] == column + 1 and 1 <= d["min_fos_edge"] <= 4
+    assert f"on edge {column + 1}" in res.reason
+    infeasible = plan(robot, paths["tau1"], AccelerationFOS(robot, 2.0, fos_rest=0.9))
+    assert infeasible.to_dict()["min_fos_edge"] is None
+
+
 # ------------------------------------------------------------------ plan: invalid input
 
 
@@ -442,6 +458,19 @@ def test_the_final_check_refuses_what_a_refinement_got_wrong(robot: Robot,
     rushed = dataclasses.replace(res, profile=res.profile.time_scaled(0.8))
     assert planner._final_check(path, rushed, lim, safe, THRESHOLD).startswith(
         "the dense 1 kHz limit check exceeds a limit by a ratio")
+    # samples of the unsmoothed time-optimal law: within the limits, but the motion the
+    # robot runs through them overshoots where the path acceleration jumps between two
+    # samples (3 % on tau1)
+    from fosplan.planning import sample_profile, time_optimal
+
+    law = time_optimal(path, lim).profile
+    raw = sample_profile(path, law, np.append(np.arange(0.0, law.duration, 0.004),
+                                              law.duration))
+    jumpy = dataclasses.replace(res, profile=law, trajectory=Trajectory(raw.t, raw.q, raw.qd,
+                                                                        raw.qdd))
+    why = planner._final_check(path, jumpy, lim, safe, THRESHOLD)
+    assert why.startswith("the executed motion fails the execution check: ")
+    assert "acceleration reaches" in why
 
 
 # ------------------------------------------------------------------ whose threshold

@@ -22,6 +22,7 @@ from fosplan.planning import (
     time_optimal,
 )
 from fosplan.planning.cuts import ray_root as _ray_root
+from fosplan.planning.limit_check import SMOOTHING_PERIODS
 from fosplan.robot import Robot
 
 THRESHOLD = 1.06
@@ -103,7 +104,8 @@ def test_straight_line_reaches_the_pure_acceleration_bound(robot: Robot,
     # the joint-limited TCP speed on tau1 (about 1.03 m/s at mid-path, where joint 1 is
     # fastest), and 1 m/s^2 is far below the joint acceleration limits, so T_min is
     # reachable. Expected within 1 %: the rounding of the duration to 4 ms (0.22 %),
-    # the cut margin of 0.002 FOS and the 501-point TOPP-RA grid.
+    # the 8 ms smoothing window of the samples (0.45 %), the cut margin of 0.002 FOS and
+    # the 501-point TOPP-RA grid.
     a_safe = 1.0
     L = load_task("tau1").straight_distance_m
     fos = AccelerationFOS.with_safe_limit(robot, a_safe, threshold=THRESHOLD)
@@ -126,14 +128,16 @@ def test_straight_line_matches_the_exact_constrained_optimum(robot: Robot,
     # At 2.5 and 4 m/s^2 the joint limits bind too, so T_min = 2 sqrt(L / a_safe) is
     # only a lower bound (1.13 s and 0.89 s): the exact optimum T* comes from toppra
     # with |sdd| <= a_safe / L added (1.164 s and 1.051 s). retime only sees the FOS
-    # at its 4 ms samples; expected within 1 % of T* (rounding to 4 ms: 0.4 %).
+    # at its 4 ms samples; expected within 1 % of T* (rounding to 4 ms: 0.4 %) plus the
+    # smoothing window of the samples (8 ms).
     L = load_task("tau1").straight_distance_m
     fos = AccelerationFOS.with_safe_limit(robot, a_safe, threshold=THRESHOLD)
     res = retime(paths["tau1"], robot.limits, fos, initial=fast["tau1"])
     assert res.success, res.reason
     t_star = _path_acceleration_optimum(paths["tau1"], robot, a_safe / L)
     assert 2.0 * math.sqrt(L / a_safe) < t_star
-    assert t_star * (1 - 2e-3) <= res.duration_s <= t_star * 1.01
+    window = SMOOTHING_PERIODS * fast["tau1"].dt
+    assert t_star * (1 - 2e-3) <= res.duration_s <= t_star * 1.01 + window
     assert _tcp_acc(robot, paths["tau1"], res.profile, 2000.0).max() <= a_safe * (1 + 1e-3)
 
 

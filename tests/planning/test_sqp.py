@@ -20,7 +20,9 @@ from fosplan.planning import (
     sqp,
     time_optimal,
 )
+from fosplan.planning.limit_check import PLANNER_TOLERANCE, SMOOTHING_PERIODS
 from fosplan.robot import Robot
+from fosplan.robot.executable import check_executable
 
 THRESHOLD = 1.06
 A_SAFE = 2.5  # m/s^2: the FOS constraint binds on every task (fast peaks 4.6-6.0 m/s^2)
@@ -104,27 +106,25 @@ def test_sqp_result_is_valid(robot: Robot, fos: AccelerationFOS, paths: dict[str
 
 
 @pytest.mark.parametrize("name", ["tau1", "tau5"])
-def test_sqp_samples_are_one_piecewise_quadratic_motion(solved: dict, robot: Robot,
-                                                        name: str) -> None:
-    # Between samples the acceleration is constant (GOMP's transcription), so
-    # q_{k+1} = q_k + dt qd_k + dt^2/2 qdd_k and qd_{k+1} = qd_k + dt qdd_k exactly: the
-    # samples are the whole motion, velocities between them are linear (bounded by the
-    # sampled ones) and accelerations constant, so the limit check at the samples is a
-    # check of the continuous motion (positions between knots are checked inside).
+def test_sqp_samples_are_the_knot_motion_smoothed(solved: dict, robot: Robot,
+                                                  name: str) -> None:
+    # The knots' accelerations are constant between knots (GOMP's transcription) and
+    # jump at them; the output samples are that motion averaged over the smoothing
+    # window w (sqp_problem.KnotGrid.smoothed_samples), so their accelerations are
+    # means of the knots' and their velocities and positions those of the same motion:
+    # the stored derivatives agree with the positions (execution check, consistency)
+    # and the motion the robot runs between the samples (their quintic interpolant)
+    # stays within the planner's 0.1 % of the limits.
     res, _ = solved[name]
     traj = res.trajectory
-    dt = np.diff(traj.t)[:, None]
-    np.testing.assert_allclose(traj.q[1:], traj.q[:-1] + dt * traj.qd[:-1]
-                               + 0.5 * dt**2 * traj.qdd[:-1], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(traj.qd[1:], traj.qd[:-1] + dt * traj.qdd[:-1],
-                               rtol=0, atol=1e-10)
+    report = check_executable(traj, robot.limits, tolerance=PLANNER_TOLERANCE)
+    assert report.executable, report.problems
+    assert report.velocity_gap_ratio.max() <= 1.0
     # ... and the TCP acceleration of that motion on a dense sample (1 kHz) stays within
     # 1 % of a_safe (the FOS is constrained at the 4 ms samples only).
-    k = np.repeat(np.arange(len(traj) - 1), 4)
-    tau = np.tile(np.arange(4) * 0.001, len(traj) - 1)[:, None]
-    q = traj.q[k] + tau * traj.qd[k] + 0.5 * tau**2 * traj.qdd[k]
-    qd = traj.qd[k] + tau * traj.qdd[k]
-    acc = np.linalg.norm(robot.tcp_motion(q, qd, traj.qdd[k]).linear_acceleration, axis=1)
+    t = np.linspace(0.0, traj.duration, int(traj.duration * 1000) + 1)
+    q, qd, qdd = traj.sample(t)
+    acc = np.linalg.norm(robot.tcp_motion(q, qd, qdd).linear_acceleration, axis=1)
     assert acc.max() <= A_SAFE * 1.01
 
 
@@ -147,7 +147,9 @@ def test_sqp_duration_against_the_bounds(robot: Robot, fos: AccelerationFOS,
     # motion is shorter than T_min = 2 sqrt(L / a_safe) = 1.131 s (the SQP may leave
     # the path by 0.01 rad, which does not shorten the line). The joint limits bind
     # too, so the optimum along the path is 1.164 s (test_retime); the SQP's horizon
-    # is a multiple of h (32 ms here), expected within 3 % of retime's.
+    # is a multiple of h (32 ms here), expected within 3 % of retime's. The output
+    # lasts the horizon plus the smoothing window (8 ms), a whole number of 4 ms
+    # periods (more when the executed motion needed a slow-down).
     L = load_task("tau1").straight_distance_m
     t_min = 2.0 * math.sqrt(L / A_SAFE)
     for name in ("tau1", "tau5"):
@@ -159,7 +161,10 @@ def test_sqp_duration_against_the_bounds(robot: Robot, fos: AccelerationFOS,
         assert res.duration_s < res.initial_stretch * fast[name].profile.duration
         h = res.knot_step_s
         assert h == pytest.approx(0.032)
-        assert res.duration_s == pytest.approx(round(res.duration_s / h) * h)
+        dt, window = fast[name].dt, SMOOTHING_PERIODS * fast[name].dt
+        assert res.duration_s == pytest.approx(round(res.duration_s / dt) * dt)
+        best = min(hz.duration_s for hz in res.horizons if hz.success)
+        assert best + window <= res.duration_s + 1e-9
         assert [hz.success for hz in res.horizons].count(True) >= 2
     assert solved["tau1"][0].duration_s >= t_min
 

@@ -22,6 +22,7 @@ from fosplan.planning import (
     time_optimal,
     uniform,
 )
+from fosplan.planning.limit_check import DEFAULT_PHASE_STEPS, SMOOTHING_PERIODS
 from fosplan.robot import Robot
 
 TASKS = ("tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
@@ -114,9 +115,12 @@ def test_rest_to_rest_at_the_task_poses_and_fixed_rate(
     assert traj.duration == pytest.approx(round(traj.duration / DT) * DT, abs=1e-12)
     # s runs monotonically from 0 to 1
     assert sample.s[0] == 0.0 and sample.s[-1] == 1.0 and (np.diff(sample.s) > 0).all()
-    # duration: toppra's, slowed by at most the rounding to dt (no repair needed at 501
+    # duration: toppra's plus the smoothing window, slowed by at most the rounding to dt
+    # and the search of the roundings for an executable one (no repair needed at 501
     # grid points, where toppra's excess between grid points is ~1e-6)
-    assert res.toppra_duration_s <= traj.duration < res.toppra_duration_s * 1.0001 + DT
+    window = SMOOTHING_PERIODS * DT
+    assert res.toppra_duration_s + window <= traj.duration
+    assert traj.duration < res.toppra_duration_s * 1.0001 + window + DEFAULT_PHASE_STEPS * DT
 
 
 def test_time_law_is_toppras_const_accel_parametrizer(
@@ -198,9 +202,13 @@ def test_straight_joint_line_matches_the_closed_form(delta: np.ndarray) -> None:
     assert res.success
     # toppra on 501 points: the switching instants fall between grid points, O(1/N^2)
     # error in time (measured 4e-6 relative); 1e-4 relative is tight enough to catch a
-    # wrong limit or a missing rest at either end.
+    # wrong limit or a missing rest at either end. The samples follow the law smoothed
+    # over SMOOTHING_PERIODS samples (2 ms here), which lasts that much longer, rounded
+    # up to whole periods and searched over at most DEFAULT_PHASE_STEPS more.
     assert res.toppra_duration_s == pytest.approx(exact, rel=1e-4)
-    assert exact <= res.duration_s <= exact * (1 + 1e-4) + 1e-3
+    window = SMOOTHING_PERIODS * 1e-3
+    assert exact + window <= res.duration_s
+    assert res.duration_s <= exact * (1 + 1e-4) + window + DEFAULT_PHASE_STEPS * 1e-3
 
 
 def test_uniform_scaling_of_a_velocity_bound_line() -> None:

@@ -116,3 +116,38 @@ def test_invalid_trajectories_are_rejected(cell: VirtualCell, specs: dict[str, P
         cell.execute_batch([pick, pick], [tr], 0)
     with pytest.raises(ValidationError, match="substeps"):
         VirtualCell(cell.robot, substeps=2)
+
+
+def test_the_cell_refuses_what_the_robot_cannot_execute(cell: VirtualCell,
+                                                        specs: dict[str, PackageSpec],
+                                                        move) -> None:
+    # two samples 1 ms apart, 2 rad apart on joint 1, at rest: the samples are within
+    # the limits, the motion between them is not (3750 rad/s)
+    pick = cell.pickup(specs["P1"], 0)
+    q = np.tile(np.deg2rad([0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]), (2, 1))
+    q[1, 0] += 2.0
+    jump = Trajectory(np.array([0.0, 0.001]), q, np.zeros_like(q), np.zeros_like(q))
+    with pytest.raises(ValidationError, match=r"trajectories\[0\]: joint 1 .* qd disagrees"):
+        cell.execute(pick, jump, 0)
+    # ... in a batch, naming the one that fails
+    with pytest.raises(ValidationError, match=r"trajectories\[1\]"):
+        cell.run_batch([pick, pick], [move("base"), jump], 0)
+    # the same move at its own pace runs
+    assert not cell.execute(pick, move("base"), 0).dropped
+
+
+def test_the_cell_caps_durations_and_batches(cell: VirtualCell, specs: dict[str, PackageSpec],
+                                             move) -> None:
+    from fosplan.testbed.cell import MAX_BATCH_FRAMES, MAX_EXECUTION_DURATION_S
+
+    pick = cell.pickup(specs["P1"], 0)
+    q = np.tile(np.deg2rad([0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]), (2, 1))
+    still = Trajectory(np.array([0.0, MAX_EXECUTION_DURATION_S + 1.0]), q, np.zeros_like(q),
+                       np.zeros_like(q))
+    with pytest.raises(ValidationError, match=r"lasts 121 s, longer than the 120 s"):
+        cell.execute(pick, still, 0)
+    tr = move("base")
+    frames = int(np.floor((tr.duration + DEFAULT_SETTLE_S) * 240 + 1e-9)) + 1
+    too_many = MAX_BATCH_FRAMES // frames + 1
+    with pytest.raises(ValidationError, match=r"MoCap frames .* more than the 2500000"):
+        cell.run_batch([pick] * too_many, tr, 0)

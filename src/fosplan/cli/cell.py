@@ -2,6 +2,9 @@
 
 A transport on the virtual cell is three commands: ``pickup`` writes the observed
 package, ``plan`` times a path for it, ``execute`` runs the trajectory on the cell.
+Exit codes (``docs/cli.md``): 0 done, 1 ``plan`` found no safe trajectory (the reason
+is printed, nothing is written), 2 invalid input (a one-line message naming the option
+or field, the value, the bound and the unit), 3 an internal error.
 """
 
 from __future__ import annotations
@@ -14,14 +17,17 @@ from typing import Annotated
 import typer
 
 from fosplan.cli.common import (
+    INFEASIBLE_EXIT_CODE,
     JsonOption,
     PriorOption,
     check_fos_model,
+    check_output_file,
     check_output_folder,
     check_prior,
     check_repeats,
     decision_z,
     reports_errors,
+    seed_option,
 )
 from fosplan.errors import ValidationError
 
@@ -61,7 +67,7 @@ def pickup(
     package: Annotated[Path, typer.Option(help="Package file (JSON): name, mass_kg, envelope_m, "
                                                "content_m, edge_distances_m [, testbed].")],
     out: Annotated[Path, typer.Option(help="Pickup folder to write.")],
-    seed: Annotated[int, typer.Option(help="Seeds the packing state, cloud and mass.")] = 0,
+    seed: Annotated[int, seed_option("Seeds the packing state, cloud and mass.")] = 0,
     prior: PriorOption = "paper",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing pickup folder.")] = False,
     as_json: JsonOption = False,
@@ -87,28 +93,44 @@ def pickup(
 
 
 def _check_plan_options(strategy: str, scale: float | None, threshold: float | None,
-                        fos_model: str | None, out: Path) -> None:
+                        fos_model: str | None, out: Path, *, observation: Path,
+                        overwrite: bool, allow_below_one: bool) -> None:
     """Check the options of ``fosplan plan`` before anything is read.
 
     Raises
     ------
     ValidationError
-        Naming the option, its value and the valid choices or range.
+        Naming the option, its value and the valid choices or range: an unknown
+        strategy or FOS model, a scale outside (0, 1], a threshold <= 0 (or below 1
+        without ``--allow-threshold-below-one``), an ``--out`` that is not a .csv or
+        .json file, that exists (without ``--overwrite``) or that is the observation.
     """
     from fosplan.planning import STRATEGIES
 
     if strategy not in STRATEGIES:
-        raise ValidationError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}")
+        raise ValidationError(f"--strategy {strategy!r}: choose one of {', '.join(STRATEGIES)}",
+                              field="--strategy")
     if strategy == "uniform" and scale is None:
-        raise ValidationError("--strategy uniform needs --scale F, 0 < F <= 1")
+        raise ValidationError("--strategy uniform needs --scale F, 0 < F <= 1", field="--scale")
     if scale is not None and not 0 < scale <= 1:
-        raise ValidationError(f"--scale {scale:g} is outside (0, 1]")
+        raise ValidationError(f"--scale {scale:g} is outside (0, 1]", field="--scale")
     if threshold is not None and not threshold > 0:
-        raise ValidationError(f"--threshold {threshold:g} must be > 0")
+        raise ValidationError(f"--threshold {threshold:g} must be > 0", field="--threshold")
+    if threshold is not None and threshold < 1.0 and not allow_below_one:
+        raise ValidationError(
+            f"--threshold {threshold:g} is below 1: a predicted FOS below 1 predicts a "
+            "drop, so such a plan is not safe; pass --allow-threshold-below-one to plan "
+            "with it anyway", field="--threshold")
     if fos_model is not None:
         check_fos_model(fos_model)
-    if out.suffix.lower() not in (".csv", ".json"):
-        raise ValidationError(f"--out {out}: write a .csv or .json trajectory")
+    check_output_file(out, "--out", suffixes=(".csv", ".json"))
+    if out.resolve() == observation.resolve() or (
+            out.exists() and observation.exists() and out.samefile(observation)):
+        raise ValidationError(f"--out {out} is the observation file --observation "
+                              f"{observation}; write the trajectory elsewhere", field="--out")
+    if out.exists() and not overwrite:
+        raise ValidationError(f"--out {out} exists; pass --overwrite to replace it",
+                              field="--out")
 
 
 @reports_errors()
@@ -126,8 +148,9 @@ def plan(
     scale: Annotated[float | None, typer.Option(
         help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
     threshold: Annotated[float | None, typer.Option(
-        help="FOS threshold (dimensionless); default: the model's own (1.06 or the trained "
-             "one for the paper's model, 1.0 for the calibrated margin model).")] = None,
+        help="FOS threshold (dimensionless, >= 1 unless --allow-threshold-below-one); "
+             "default: the model's own (1.06 or the trained one for the paper's model, 1.0 "
+             "for the calibrated margin model).")] = None,
     fos_model: Annotated[str | None, typer.Option(
         help="paper (Model 3) or margin (measured-margin model with its calibrated "
              "offset); default: the model's own.")] = None,
@@ -135,12 +158,19 @@ def plan(
         help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
              "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
              "the model's own.")] = None,
+    allow_threshold_below_one: Annotated[bool, typer.Option(
+        "--allow-threshold-below-one",
+        help="Accept a --threshold below 1 (a predicted FOS below 1 predicts a drop).")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option(
+        help="Replace an existing --out file (never the --observation file).")] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
 
     Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
-    written); 2: invalid input.
+    written); 2: invalid input. ``min_fos_edge`` in the JSON output is the edge (1-4)
+    of the smallest FOS.
     """
     from fosplan.data.observation import read_observation
     from fosplan.models.predictor import FOSPredictor, PackageState
@@ -148,7 +178,8 @@ def plan(
     from fosplan.planning import resolve_task
     from fosplan.robot import Robot
 
-    _check_plan_options(strategy, scale, threshold, fos_model, out)
+    _check_plan_options(strategy, scale, threshold, fos_model, out, observation=observation,
+                        overwrite=overwrite, allow_below_one=allow_threshold_below_one)
     z = decision_z(decision) if decision is not None else "keep"
     obs = read_observation(observation)
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
@@ -174,7 +205,7 @@ def plan(
     else:
         typer.secho(f"infeasible: {info['reason']}", err=True, fg=typer.colors.YELLOW)
     if res.trajectory is None:
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=INFEASIBLE_EXIT_CODE)
 
 
 @reports_errors()
@@ -182,14 +213,18 @@ def execute(
     pickup_dir: Annotated[Path, typer.Option("--pickup", help="Pickup folder ('fosplan pickup').")],
     trajectory: Annotated[Path, typer.Option(help="Joint trajectory (CSV or JSON).")],
     repeats: Annotated[int, typer.Option(help="Executions of the trajectory.")] = 1,
-    seed: Annotated[int, typer.Option(help="Seeds the executions.")] = 0,
+    seed: Annotated[int, seed_option("Seeds the executions.")] = 0,
     as_json: JsonOption = False,
 ) -> None:
     """Execute a trajectory on the virtual cell with the picked package, REPEATS times.
 
     The cell runs the cell prior the package was picked up on (``fosplan pickup
     --prior``). ``margins`` in the JSON output are the runs' true Factors of Safety
-    (noise-free, evaluation only).
+    (noise-free, evaluation only). A trajectory the robot cannot execute is refused
+    (exit code 2): one whose motion between the samples (the quintic interpolant the
+    cell runs) exceeds a joint limit by more than 1 %, whose velocities or
+    accelerations are not those of its positions, that lasts longer than 120 s, or
+    whose REPEATS executions exceed the cell's batch (2.5 million MoCap frames).
     """
     import numpy as np
 

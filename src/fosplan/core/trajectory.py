@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -17,10 +18,33 @@ from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
 from fosplan.errors import FileFormatError, ShapeError, ValidationError
 
-__all__ = ["TRAJECTORY_FORMAT", "TRAJECTORY_VERSION", "KinematicModel", "Trajectory"]
+__all__ = [
+    "MAX_TRAJECTORY_DURATION_S",
+    "MAX_TRAJECTORY_FILE_BYTES",
+    "MAX_TRAJECTORY_SAMPLES",
+    "TRAJECTORY_FORMAT",
+    "TRAJECTORY_VERSION",
+    "KinematicModel",
+    "Trajectory",
+]
 
 TRAJECTORY_FORMAT = "fosplan-trajectory"
 TRAJECTORY_VERSION = 1
+
+#: Most samples a trajectory file may hold: 400 s at the 250 Hz of the robot interface,
+#: 100 s at 1 kHz. A transport lasts seconds (the slowest refined time law is capped at
+#: 60 s, ``fosplan.planning.retime``); a larger file is a mistake or an attack on the
+#: memory (a row costs about 0.3 kB parsed).
+MAX_TRAJECTORY_SAMPLES = 100_000
+#: Longest trajectory a file may describe, ``t[-1] - t[0]``, s (ten minutes).
+MAX_TRAJECTORY_DURATION_S = 600.0
+#: Largest trajectory file read, bytes (256 MiB: 100 000 rows of 26 numbers at up to
+#: 25 characters each fit about three times over).
+MAX_TRAJECTORY_FILE_BYTES = 256 * 2**20
+
+# Sample intervals whose interpolant extrema are computed together (bounds the memory
+# of the (K, 6, n) coefficient and (K, 4, 4) companion arrays).
+_EXTREMA_CHUNK = 8192
 
 # Quintic Hermite basis: p(s) = sum_k C[k] @ [p0, h v0, h^2 a0, p1, h v1, h^2 a1] s^k,
 # s = (t - t0) / h in [0, 1]. Rows are powers s^0..s^5 (standard closed form obtained by
@@ -35,6 +59,59 @@ _QUINTIC = np.array(
         [-6.0, -3.0, -0.5, 6.0, -3.0, 0.5],
     ]
 )
+
+
+def _unit_roots(f: np.ndarray) -> np.ndarray:
+    """Candidate roots in [0, 1] of a stack of polynomials of degree m >= 1.
+
+    Parameters
+    ----------
+    f : ndarray, shape (P, m + 1)
+        Coefficients, lowest power first.
+
+    Returns
+    -------
+    ndarray, shape (P, m)
+        The real parts of the roots, clipped to [0, 1]: in closed form for m = 2,
+        otherwise the eigenvalues of each polynomial's companion matrix. A leading
+        coefficient that vanishes (the polynomial has a lower degree) is replaced by
+        ``1e-13`` of the largest one, which adds a root far outside [0, 1] and leaves
+        the others in place.
+    """
+    n_p, m1 = f.shape
+    m = m1 - 1
+    scale = np.abs(f).max(axis=1)
+    floor = np.where(scale > 0, 1e-13 * scale, 1.0)
+    lead = np.where(np.abs(f[:, -1]) <= floor, np.copysign(floor, f[:, -1]), f[:, -1])
+    if m == 2:
+        # s = (-b -+ sqrt(b^2 - 4ac)) / 2a in the cancellation-free form; a complex pair
+        # gives its real part twice
+        c0, c1 = f[:, 0], f[:, 1]
+        disc = c1**2 - 4.0 * lead * c0
+        root = np.sqrt(np.maximum(disc, 0.0))
+        qq = -0.5 * (c1 + np.copysign(root, c1))
+        safe = np.where(qq == 0.0, 1.0, qq)
+        real = np.where(disc >= 0.0, 1.0, 0.0)
+        roots = np.column_stack([
+            np.where(real > 0, qq / lead, -c1 / (2.0 * lead)),
+            np.where(real > 0, np.where(qq == 0.0, 0.0, c0 / safe), -c1 / (2.0 * lead))])
+    else:
+        comp = np.zeros((n_p, m, m))
+        comp[:, 1:, :-1] = np.eye(m - 1)
+        comp[:, :, -1] = -f[:, :-1] / lead[:, None]
+        try:
+            roots = np.linalg.eigvals(comp).real
+        except np.linalg.LinAlgError:  # no convergence: a fine grid instead of the roots
+            roots = np.broadcast_to(np.linspace(0.0, 1.0, 65), (n_p, 65))
+    return np.clip(np.nan_to_num(roots, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+
+
+def _check_file_size(path: Path) -> None:
+    """Refuse a trajectory file larger than :data:`MAX_TRAJECTORY_FILE_BYTES`."""
+    size = path.stat().st_size
+    if size > MAX_TRAJECTORY_FILE_BYTES:
+        raise FileFormatError(path, f"the file has {size} bytes, more than the "
+                              f"{MAX_TRAJECTORY_FILE_BYTES} bytes a trajectory file may have")
 
 
 class KinematicModel(Protocol):
@@ -137,14 +214,8 @@ class Trajectory:
             )
         ts = np.clip(ts, t0, t1)
         k = np.clip(np.searchsorted(self.t, ts, side="right") - 1, 0, len(self) - 2)
-        h = (self.t[k + 1] - self.t[k])[:, None]
+        c, h = self._coefficients(k)  # (K, 6, n), (K, 1)
         s = ((ts - self.t[k])[:, None]) / h
-        b = np.stack(
-            [self.q[k], h * self.qd[k], h**2 * self.qdd[k],
-             self.q[k + 1], h * self.qd[k + 1], h**2 * self.qdd[k + 1]],
-            axis=1,
-        )  # (K, 6, n)
-        c = np.einsum("pj,kjn->kpn", _QUINTIC, b)  # polynomial coefficients (K, 6, n)
         pw = s[:, :, None] ** np.arange(6)[None, None, :]  # (K, 1, 6)
         pos = np.einsum("kop,kpn->kn", pw, c)
         d1 = np.arange(1, 6) * c[:, 1:, :].transpose(0, 2, 1)  # (K, n, 5)
@@ -152,6 +223,121 @@ class Trajectory:
         d2 = (np.arange(2, 6) * np.arange(1, 5)) * c[:, 2:, :].transpose(0, 2, 1)
         acc = np.einsum("kop,knp->kn", pw[:, :, :4], d2) / h**2
         return pos, vel, acc
+
+    def _coefficients(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Polynomial coefficients of the interpolant on the intervals ``k``.
+
+        Parameters
+        ----------
+        k : ndarray of int, shape (K,)
+            Interval indices in ``[0, T - 2]``; interval ``k`` is ``[t[k], t[k + 1]]``.
+
+        Returns
+        -------
+        c : ndarray, shape (K, 6, n)
+            ``q(t) = sum_p c[:, p] s^p`` with ``s = (t - t[k]) / h`` in [0, 1], rad.
+        h : ndarray, shape (K, 1)
+            Interval lengths, s.
+        """
+        h = (self.t[k + 1] - self.t[k])[:, None]
+        b = np.stack(
+            [self.q[k], h * self.qd[k], h**2 * self.qdd[k],
+             self.q[k + 1], h * self.qd[k + 1], h**2 * self.qdd[k + 1]],
+            axis=1,
+        )  # (K, 6, n)
+        return np.matmul(_QUINTIC, b), h
+
+    def extrema(self, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Exact smallest and largest value of the interpolant per joint, and when.
+
+        The interpolant of :meth:`sample` is a polynomial of degree 5 on each sample
+        interval; its derivative of ``order`` is one of degree ``m = 5 - order``. Its
+        Bernstein coefficients on the interval bound it (a polynomial on [0, 1] lies
+        within the hull of its Bernstein coefficients, and the first and last are its
+        end values), so only the intervals whose bound reaches beyond the extreme
+        sample values are searched: there the extrema lie at the ends or at real roots
+        of the next derivative, the eigenvalues of its companion matrix. Every
+        eigenvalue's real part clipped to the interval is evaluated, so a complex pair
+        near a double root or an inexact root only adds a candidate point.
+
+        Parameters
+        ----------
+        order : {0, 1, 2}
+            0: positions (rad), 1: velocities (rad/s), 2: accelerations (rad/s^2).
+
+        Returns
+        -------
+        lo, t_lo, hi, t_hi : ndarray, shape (n,)
+            Per joint: the smallest value of the interpolant's derivative of ``order``
+            and a time at which it occurs (s), the largest value and a time (s).
+        """
+        if isinstance(order, bool) or order not in (0, 1, 2):
+            raise ValidationError(f"order = {order!r} must be 0, 1 or 2 (q, qd or qdd)")
+        return self.extrema_by_order((order,))[order]
+
+    def extrema_by_order(self, orders: tuple[int, ...] = (0, 1, 2)
+                         ) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """:meth:`extrema` of several orders at once (the coefficients computed once).
+
+        Parameters
+        ----------
+        orders : tuple of {0, 1, 2}, default (0, 1, 2)
+            Derivative orders: positions, velocities, accelerations.
+
+        Returns
+        -------
+        dict
+            ``{order: (lo, t_lo, hi, t_hi)}``, each array of shape (n,), as
+            :meth:`extrema` returns them.
+        """
+        for order in orders:
+            if isinstance(order, bool) or order not in (0, 1, 2):
+                raise ValidationError(f"order = {order!r} must be 0, 1 or 2 (q, qd or qdd)")
+        n_int, n = len(self) - 1, self.n_joints
+        c, h = np.empty((n_int, 6, n)), np.empty((n_int, 1))
+        for start in range(0, n_int, _EXTREMA_CHUNK):
+            k = np.arange(start, min(start + _EXTREMA_CHUNK, n_int))
+            c[k], h[k] = self._coefficients(k)
+        cols = np.arange(n)
+        out = {}
+        for order in orders:
+            m = 5 - order
+            # the derivative of ``order``: e_i = c_{i+order} (i+order)! / i! / h^order
+            fac = np.array([math.perm(i + order, order) for i in range(m + 1)], dtype=float)
+            e = c[:, order:, :] * (fac[None, :, None] / (h**order)[:, :, None])
+            bern = np.matmul(np.array([[math.comb(k, i) / math.comb(m, i) if i <= k else 0.0
+                                        for i in range(m + 1)] for k in range(m + 1)]), e)
+            ends = (self.q, self.qd, self.qdd)[order]  # the end values, exactly
+            i_lo, i_hi = ends.argmin(axis=0), ends.argmax(axis=0)
+            lo, hi = ends[i_lo, cols].copy(), ends[i_hi, cols].copy()
+            t_lo, t_hi = self.t[i_lo].copy(), self.t[i_hi].copy()
+            # intervals that may hold a value beyond the extreme samples
+            k_all, j_all = np.nonzero((bern.max(axis=1) > hi) | (bern.min(axis=1) < lo))
+            for start in range(0, k_all.shape[0], _EXTREMA_CHUNK):
+                k = k_all[start:start + _EXTREMA_CHUNK]
+                j = j_all[start:start + _EXTREMA_CHUNK]
+                ek = e[k, :, j]  # (P, m + 1)
+                cand = np.concatenate([np.zeros((k.shape[0], 1)), np.ones((k.shape[0], 1)),
+                                       _unit_roots(ek[:, 1:] * np.arange(1, m + 1))], axis=1)
+                val = np.zeros_like(cand)
+                for p in range(m, -1, -1):  # Horner
+                    val = val * cand + ek[:, p : p + 1]
+                times = self.t[k][:, None] + cand * h[k]
+                rows = np.arange(k.shape[0])
+                v_hi, v_lo = val.max(axis=1), val.min(axis=1)
+                w_hi = times[rows, val.argmax(axis=1)]
+                w_lo = times[rows, val.argmin(axis=1)]
+                # the best candidate of each joint: one column per joint, -inf elsewhere
+                grid_hi = np.full((k.shape[0], n), -np.inf)
+                grid_lo = np.full((k.shape[0], n), np.inf)
+                grid_hi[rows, j], grid_lo[rows, j] = v_hi, v_lo
+                r_hi, r_lo = grid_hi.argmax(axis=0), grid_lo.argmin(axis=0)
+                up = grid_hi[r_hi, cols] > hi
+                down = grid_lo[r_lo, cols] < lo
+                hi[up], t_hi[up] = grid_hi[r_hi, cols][up], w_hi[r_hi][up]
+                lo[down], t_lo[down] = grid_lo[r_lo, cols][down], w_lo[r_lo][down]
+            out[order] = (lo, t_lo, hi, t_hi)
+        return out
 
     def resample(self, dt: float | None = None, *, n: int | None = None) -> Trajectory:
         """A dense copy at a fixed step ``dt`` (s) or with ``n`` evenly spaced samples.
@@ -205,12 +391,25 @@ class Trajectory:
 
     @classmethod
     def from_csv(cls, path: str | Path, *, limits: JointLimits | None = None) -> Trajectory:
-        """Read a file written by :meth:`to_csv`; malformed files raise FileFormatError."""
+        """Read a file written by :meth:`to_csv`; malformed files raise FileFormatError.
+
+        Files larger than :data:`MAX_TRAJECTORY_FILE_BYTES`, with more than
+        :data:`MAX_TRAJECTORY_SAMPLES` rows or lasting longer than
+        :data:`MAX_TRAJECTORY_DURATION_S` are refused before they fill the memory.
+        """
         path = Path(path)
         try:
+            _check_file_size(path)
             with open(path, newline="") as fh:
-                rows = list(csv.reader(fh))
-        except (OSError, UnicodeDecodeError) as exc:
+                reader = csv.reader(fh)
+                rows = []
+                for row in reader:
+                    rows.append(row)
+                    if len(rows) > MAX_TRAJECTORY_SAMPLES + 1:
+                        raise FileFormatError(
+                            path, f"more than {MAX_TRAJECTORY_SAMPLES} samples (rows); a "
+                            f"trajectory file holds at most {MAX_TRAJECTORY_SAMPLES}")
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
             raise FileFormatError(path, f"cannot read trajectory CSV: {exc}") from None
         if not rows:
             raise FileFormatError(path, "empty file, expected a header row t_s,q1_rad,...")
@@ -250,10 +449,19 @@ class Trajectory:
     @classmethod
     def _from_arrays(cls, path: Path, t: Any, q: Any, qd: Any, qdd: Any, fos: Any,
                      limits: JointLimits | None) -> Trajectory:
+        n_t = len(t) if isinstance(t, list | np.ndarray) else None
+        if n_t is not None and n_t > MAX_TRAJECTORY_SAMPLES:
+            raise FileFormatError(path, f"t has {n_t} samples; a trajectory file holds at "
+                                  f"most {MAX_TRAJECTORY_SAMPLES}")
         try:
-            return cls(t, q, qd, qdd, fos, limits)
+            traj = cls(t, q, qd, qdd, fos, limits)
         except ValidationError as exc:
             raise FileFormatError(path, str(exc)) from None
+        if traj.duration > MAX_TRAJECTORY_DURATION_S:
+            raise FileFormatError(
+                path, f"the trajectory lasts t[-1] - t[0] = {traj.duration:.6g} s, more than "
+                f"the {MAX_TRAJECTORY_DURATION_S:g} s a trajectory file may describe")
+        return traj
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (format name and version included)."""
@@ -277,11 +485,12 @@ class Trajectory:
 
     @classmethod
     def from_json(cls, path: str | Path, *, limits: JointLimits | None = None) -> Trajectory:
-        """Read a file written by :meth:`to_json`."""
+        """Read a file written by :meth:`to_json`, within the size limits of :meth:`from_csv`."""
         path = Path(path)
         try:
+            _check_file_size(path)
             d = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise FileFormatError(path, f"cannot read trajectory JSON: {exc}") from None
         if not isinstance(d, dict) or d.get("format") != TRAJECTORY_FORMAT:
             raise FileFormatError(path, f"not a {TRAJECTORY_FORMAT} file")

@@ -105,7 +105,7 @@ def model1_on_runs(
         })
     if not th0s:
         raise ValidationError(
-            f"none of the {len(per_run)} runs has a quasi-static frame with an estimable edge "
+            f"no quasi-static frame of the {len(per_run)} runs has an estimable edge "
             "curvature (TCP acceleration < 0.3 m/s^2 and angular speed < 0.6 rad/s for "
             "0.25 s), so Model 1 has no sample to fit", field="runs")
     th0, tilt, theta = (np.concatenate(x) for x in (th0s, tilts, thetas))

@@ -39,7 +39,10 @@ or a refinement that does not converge is a :class:`PlanResult` with status INFE
 and a reason that names the value, the bound and the unit. A result with status OK
 carries a :class:`~fosplan.core.Trajectory` that was checked against every joint limit
 at every sample (and, for TOPP-RA time laws, on a dense 1 kHz sample of the continuous
-motion), with the FOS predicted on exactly those samples attached; for the strategies
+motion), whose executed motion (the quintic interpolant through the samples, which the
+virtual cell runs) passes the robot's execution check within 0.1 % of the limits
+(:func:`~fosplan.planning.limit_check.check_executed`; the cell refuses beyond 1 %),
+with the FOS predicted on exactly those samples attached; for the strategies
 "optimized", "retime" and "sqp" that FOS is >= the threshold at every sample and edge
 (``meets_threshold`` is then True; for "fast" and "uniform" it says whether it is).
 Invalid input (a bad strategy, threshold or scale, an FOS function that returns the
@@ -67,6 +70,7 @@ from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
 from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos, threshold_of
+from fosplan.planning.limit_check import check_executed
 from fosplan.planning.paths import JointPath, TransportTask, joint_path
 from fosplan.planning.retime import RefineStatus, RetimeResult, retime
 from fosplan.planning.sqp import SQPResult, sqp
@@ -130,7 +134,8 @@ class PlanResult:
         Smallest FOS of ``trajectory`` over samples and edges (NaN without one).
     min_fos_at : tuple of (float, int)
         Time (s) and edge index (0-3, the column of ``trajectory.fos``) of ``min_fos``;
-        ``(nan, -1)`` without a trajectory. Messages name edges 1-4.
+        ``(nan, -1)`` without a trajectory. Messages and :meth:`to_dict`
+        (``min_fos_edge``) name edges 1-4.
     duration_s : float
         Duration of ``trajectory``, s (NaN without one).
     planning_time_s : float
@@ -180,8 +185,9 @@ class PlanResult:
 
         Keys: ``status`` ("ok" or "infeasible"), ``reason``, ``strategy``,
         ``threshold``, ``duration_s``, ``min_fos``, ``min_fos_time_s``,
-        ``min_fos_edge`` (0-3 or None), ``meets_threshold``, ``planning_time_s``,
-        ``iterations``, ``refined_with``.
+        ``min_fos_edge`` (the edge 1-4, as every message names edges; None without a
+        trajectory; ``min_fos_at`` holds the 0-based column of ``trajectory.fos``),
+        ``meets_threshold``, ``planning_time_s``, ``iterations``, ``refined_with``.
         """
         def num(x: float) -> float | None:
             return None if not math.isfinite(x) else float(x)
@@ -191,7 +197,7 @@ class PlanResult:
             "status": self.status.value, "reason": self.reason, "strategy": self.strategy,
             "threshold": float(self.threshold), "duration_s": num(self.duration_s),
             "min_fos": num(self.min_fos), "min_fos_time_s": num(t_min),
-            "min_fos_edge": None if edge < 0 else int(edge),
+            "min_fos_edge": None if edge < 0 else int(edge) + 1,
             "meets_threshold": bool(self.meets_threshold),
             "planning_time_s": float(self.planning_time_s), "iterations": int(self.iterations),
             "refined_with": self.refined_with,
@@ -290,6 +296,12 @@ def plan(
             return PlanResult(status, reason, None, strategy, threshold,
                               planning_time_s=elapsed, iterations=iterations,
                               refined_with=refined_with, refinement=refinement)
+        executed = check_executed(traj, robot.limits)
+        if not executed.executable:  # every timing checks it: a safety net, not a path
+            return finish(PlanStatus.INFEASIBLE, f"the planned trajectory fails the "
+                          f"execution check: {executed.problems[0]}",
+                          iterations=iterations, refined_with=refined_with,
+                          refinement=refinement)
         F = np.asarray(traj.fos)
         k, j = np.unravel_index(int(np.argmin(F)), F.shape)
         m = float(F[k, j])
@@ -518,8 +530,9 @@ def _final_check(path: GeometricPath, res: RetimeResult | SQPResult, limits: Joi
     """Independent check of a refinement's output; the trajectory or why it fails.
 
     The FOS is predicted again on the output samples (not taken from the refinement),
-    every sample is checked against the joint limits and, for a TOPP-RA time law, the
-    continuous motion on a dense 1 kHz sample.
+    every sample is checked against the joint limits, for a TOPP-RA time law the
+    continuous motion on a dense 1 kHz sample, and the motion the robot executes through
+    the samples against the execution check (within 0.1 %).
     """
     traj = res.trajectory
     if traj is None:
@@ -538,4 +551,7 @@ def _final_check(path: GeometricPath, res: RetimeResult | SQPResult, limits: Joi
         if not chk.passes(_RTOL):
             return (f"the dense 1 kHz limit check exceeds a limit by a ratio "
                     f"{chk.worst_ratio:.6g}")
+    executed = check_executed(traj, limits)
+    if not executed.executable:
+        return f"the executed motion fails the execution check: {executed.problems[0]}"
     return Trajectory(traj.t, traj.q, traj.qd, traj.qdd, readonly(F), limits)

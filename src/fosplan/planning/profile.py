@@ -7,6 +7,13 @@ linear in ``s`` there. :func:`sample_profile` evaluates the joint motion
 traversed with a profile (:class:`PathSample`). The timing
 (:mod:`fosplan.planning.timing`) and the FOS refinements change only the profile; the
 path stays as it is.
+
+A :class:`SmoothedProfile` is a profile averaged over a sliding window of a few output
+periods: its path acceleration ramps where the profile's jumps. The robot runs the
+quintic Hermite interpolant through the output samples, whose acceleration is
+continuous; through samples of a law whose acceleration jumps between them it
+overshoots by up to 75 % of the limit (a full reversal just after a sample), through
+samples of the smoothed law by about 1 % (``docs/planning.md``, "The executed motion").
 """
 
 from __future__ import annotations
@@ -27,6 +34,8 @@ __all__ = [
     "GeometricPath",
     "PathProfile",
     "PathSample",
+    "SmoothedProfile",
+    "TimeLaw",
     "sample_profile",
 ]
 
@@ -43,6 +52,17 @@ class GeometricPath(Protocol):
 
     @property
     def path_interval(self) -> np.ndarray: ...
+
+
+class TimeLaw(Protocol):
+    """What :func:`sample_profile` needs of a time law (:class:`PathProfile`,
+    :class:`SmoothedProfile`)."""
+
+    @property
+    def duration(self) -> float: ...
+
+    def evaluate(self, t: ArrayLike, *, side: str = "right"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 # ------------------------------------------------------------------------ profile
@@ -136,6 +156,103 @@ class PathProfile:
 
 
 @dataclass(frozen=True, eq=False)
+class SmoothedProfile:
+    """A rest-to-rest time law averaged over a sliding window: ``s(t)`` without jumps in ``sdd``.
+
+    ``s~(t) = (1/w) int_{t-w}^{t} s(tau) dtau``, with ``s`` held at its first grid
+    point before 0 and at its last after the duration ``T`` of ``base``. Then
+
+    - ``s~' = (s(t) - s(t - w)) / w``, the mean path velocity over the window (>= 0:
+      the path is traversed forward);
+    - ``s~'' = (s'(t) - s'(t - w)) / w``, the mean path acceleration: continuous,
+      piecewise linear, never beyond the base law's extremes;
+    - the law starts at rest at 0 and ends at rest at ``T + w``, on the same path.
+
+    The joint motion ``q(s~)`` stays on the path; its velocity ``q'(s~) s~'`` and
+    acceleration ``q''(s~) s~'^2 + q'(s~) s~''`` are those of the base law averaged
+    over the window up to the path's change within it (second order in ``w``).
+
+    Parameters
+    ----------
+    base : PathProfile
+        The law to smooth, at rest at both ends (``sd[0] = sd[-1] = 0``).
+    window_s : float
+        Window length ``w``, s (> 0).
+    """
+
+    base: PathProfile
+    window_s: float
+    _S: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.base, PathProfile):
+            raise ValidationError(f"base is a {type(self.base).__name__}, not a PathProfile")
+        w = check_positive("window_s", self.window_s, unit="s")
+        if self.base.sd[0] != 0.0 or self.base.sd[-1] != 0.0:
+            raise ValidationError(
+                f"the base law must start and end at rest: sd[0] = {self.base.sd[0]:g} 1/s, "
+                f"sd[-1] = {self.base.sd[-1]:g} 1/s")
+        b = self.base
+        dt = np.diff(b.times)
+        # S at the grid times: the integral of s from 0, each stage in closed form
+        pieces = b.gridpoints[:-1] * dt + b.sd[:-1] * dt**2 / 2 + b.sdd * dt**3 / 6
+        object.__setattr__(self, "window_s", w)
+        object.__setattr__(self, "_S", readonly(np.concatenate([[0.0], np.cumsum(pieces)])))
+
+    @property
+    def duration(self) -> float:
+        """Time from rest to rest, ``T + w``, s."""
+        return self.base.duration + self.window_s
+
+    def _integral(self, t: np.ndarray) -> np.ndarray:
+        """``S(t) = int_0^t s(tau) dtau`` with ``s`` held outside [0, T], s (times 1)."""
+        b, T = self.base, self.base.duration
+        out = np.empty_like(t)
+        before, after = t <= 0.0, t >= T
+        out[before] = b.gridpoints[0] * t[before]
+        out[after] = self._S[-1] + b.gridpoints[-1] * (t[after] - T)
+        inside = ~before & ~after
+        i = np.clip(np.searchsorted(b.times, t[inside], side="right") - 1, 0,
+                    b.sdd.shape[0] - 1)
+        d = t[inside] - b.times[i]
+        out[inside] = (self._S[i] + b.gridpoints[i] * d + b.sd[i] * d**2 / 2
+                       + b.sdd[i] * d**3 / 6)
+        return out
+
+    def evaluate(self, t: ArrayLike, *, side: str = "right"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Path position, velocity and acceleration of the smoothed law at times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray, shape (K,)
+            Times in [0, duration], s (clipped to it).
+        side : {"right", "left"}
+            Accepted for the :class:`TimeLaw` interface; the smoothed acceleration is
+            continuous, so both sides agree.
+
+        Returns
+        -------
+        s : ndarray, shape (K,)
+        sd : ndarray, shape (K,)
+            1/s.
+        sdd : ndarray, shape (K,)
+            1/s^2.
+        """
+        if side not in ("right", "left"):
+            raise ValidationError(f"side = {side!r} must be 'right' or 'left'")
+        w, b = self.window_s, self.base
+        ts = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), 0.0, self.duration)
+        s1, sd1, _ = b.evaluate(ts)  # the base clips to [0, T]: at rest outside
+        s0, sd0, _ = b.evaluate(ts - w)
+        s = (self._integral(ts) - self._integral(ts - w)) / w
+        s = np.clip(s, b.gridpoints[0], b.gridpoints[-1])
+        end = ts >= self.duration
+        s[end] = b.gridpoints[-1]
+        return s, np.maximum((s1 - s0) / w, 0.0), (sd1 - sd0) / w
+
+
+@dataclass(frozen=True, eq=False)
 class PathSample:
     """A path traversed with a profile, sampled at given times.
 
@@ -163,7 +280,7 @@ class PathSample:
         return Trajectory(self.t, self.q, self.qd, self.qdd, limits=limits)
 
 
-def sample_profile(path: GeometricPath, profile: PathProfile, times: ArrayLike, *,
+def sample_profile(path: GeometricPath, profile: TimeLaw, times: ArrayLike, *,
                    side: str = "right") -> PathSample:
     """Evaluate the joint motion of ``path`` traversed with ``profile`` at ``times``.
 
@@ -171,7 +288,7 @@ def sample_profile(path: GeometricPath, profile: PathProfile, times: ArrayLike, 
     ----------
     path : GeometricPath
         For example a :class:`~fosplan.planning.paths.JointPath`.
-    profile : PathProfile
+    profile : PathProfile or SmoothedProfile
         Time law over the path's ``s``.
     times : ndarray, shape (K,)
         Times in [0, ``profile.duration``], s.

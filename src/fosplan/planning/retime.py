@@ -32,10 +32,11 @@ cutting-plane method on TOPP-RA's stage LPs):
    down, and a stage that cruises now may brake in the next iterate. Cuts with nearly
    parallel normals are merged per stage (the tightest kept,
    :class:`~fosplan.planning.cuts.CutSet`).
-3. Re-run TOPP-RA with all cuts so far, round to ``dt``, check the joint limits
-   densely (1 kHz and every output sample, with the uniform slow-down of
-   :func:`~fosplan.planning.timing.time_optimal` if a limit is exceeded between grid
-   points), predict the FOS again. Stop when every sample and edge has ``F >= F*``.
+3. Re-run TOPP-RA with all cuts so far, smooth over 8 ms and round to ``dt``, check
+   the joint limits densely (1 kHz, the output samples and the motion the robot
+   executes through them, with the slow-downs of
+   :func:`~fosplan.planning.timing.time_optimal` if a limit is exceeded), predict the
+   FOS again on the output samples. Stop when every sample and edge has ``F >= F*``.
 4. *Relaxation*: cuts placed on the way can be conservative (they were linearised far
    from the boundary, or spread over a look-back window). While more than
    ``relax_slack`` of the samples of the feasible law have no active constraint (no

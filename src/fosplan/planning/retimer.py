@@ -21,7 +21,7 @@ from fosplan.core.trajectory import Trajectory
 from fosplan.planning.cuts import CutSet, concat_ranges, ray_root
 from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos
 from fosplan.planning.limit_check import fit_to_dt
-from fosplan.planning.profile import GeometricPath, PathProfile, PathSample, sample_profile
+from fosplan.planning.profile import GeometricPath, PathProfile, PathSample
 from fosplan.planning.topp import (
     cut_constraint,
     fixed_constraint,
@@ -182,10 +182,12 @@ class Retimer:
         fit = fit_to_dt(self.path, raw, self.limits, dt=self.dt, rate_hz=self.check_rate_hz,
                         rtol=self.rtol, max_repairs=self.max_repairs)
         if not fit.passed:
-            return (f"the dense limit check still exceeds the limits by a ratio "
-                    f"{fit.check.worst_ratio:.6g} after {self.max_repairs} slow-downs")
-        sample = sample_profile(self.path, fit.profile, fit.times)
-        return Iterate(fit.profile, sample, self.evaluate(sample))
+            why = (f"the dense limit check still exceeds the limits by a ratio "
+                   f"{fit.check.worst_ratio:.6g}" if not fit.check.passes(self.rtol)
+                   else "; ".join(fit.execution.problems)
+                   or "the output samples exceed the limits")
+            return f"{why} after {self.max_repairs} slow-downs"
+        return Iterate(fit.profile, fit.sample, self.evaluate(fit.sample))
 
     def solve(self, cuts: CutSet) -> PathProfile | str:
         """TOPP-RA with the joint limits and ``cuts``; a profile or why it failed."""

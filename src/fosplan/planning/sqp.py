@@ -55,9 +55,13 @@ duration less one knot (taken as infeasible), each new horizon warm-started from
 shortest feasible solution re-timed to it.
 
 Every accepted horizon is re-integrated exactly (the accelerations corrected by the
-minimum-norm change that lands at rest at the goal), sampled every ``dt``, checked
-against the joint limits (every sample, and the position extremum between knots) and
-its FOS predicted again on those samples: the returned trajectory is what was checked.
+minimum-norm change that lands at rest at the goal), averaged over a sliding window of
+8 ms (the robot runs the quintic interpolant through the output samples, which cannot
+follow the knots' acceleration jumps; the output lasts 8 ms longer than the horizon),
+sampled every ``dt``, checked against the joint limits (every sample, the position
+extremum between knots, and the executed motion through the samples within 0.1 %,
+slowed down if needed) and its FOS predicted again on those samples: the returned
+trajectory is what was checked.
 
 The transcription, the QP and its assembly from an iterate are in
 :mod:`fosplan.planning.sqp_problem`; this module owns the start, the trust-region

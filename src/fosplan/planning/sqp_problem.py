@@ -25,6 +25,12 @@ from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError
 from fosplan.planning.fos import FOSFunction, evaluate_fos, history_of
+from fosplan.planning.limit_check import (
+    DEFAULT_PHASE_STEPS,
+    SMOOTHING_PERIODS,
+    LimitCheck,
+    check_executed,
+)
 from fosplan.planning.profile import GeometricPath
 
 __all__ = [
@@ -47,6 +53,8 @@ _TR_Q, _TR_SIGMA, _TR_V, _TR_A = 0.05, 0.05, 0.2, 0.5
 _LIMIT_SHRINK = 1e-4
 #: Row target of an inactive FOS row (beyond the horizon).
 _INACTIVE = -1e3
+#: Uniform slow-downs of a horizon's output until the executed motion passes.
+_MAX_REPAIRS = 3
 
 
 # ------------------------------------------------------------------ knot trajectories
@@ -86,6 +94,51 @@ class KnotGrid:
         q, v, a = X[i, :n], X[i, n:2 * n], X[i, 2 * n:]
         return (np.arange(P) * self.dt, q + tau * v + 0.5 * tau**2 * a, v + tau * a,
                 np.array(a))
+
+    def smoothed_samples(self, X: np.ndarray, N: int, periods: int, window_s: float
+                         ) -> tuple[np.ndarray, ...]:
+        """Samples every ``dt`` of horizon ``N``'s motion, slowed and smoothed, ``periods`` long.
+
+        The knot motion (constant accelerations between knots ``h`` apart, at rest
+        before the start and after knot ``N``) runs ``c = (periods dt - w) / (N h)``
+        times slower (velocities divided by ``c``, accelerations by ``c^2``) and is
+        averaged over a sliding window ``w = window_s``: ``q~(t) = (1/w) int_{t-w}^{t}
+        q``, so ``q~' = (q(t) - q(t - w)) / w`` and ``q~'' = (q'(t) - q'(t - w)) / w``
+        (the mean acceleration: it ramps over ``w`` where the knots' jumps, and never
+        exceeds their extremes). The motion lasts ``c N h + w = periods dt``.
+
+        Returns
+        -------
+        t : ndarray, shape (periods + 1,)
+            Times, s.
+        q, qd, qdd : ndarray, shape (periods + 1, n)
+            rad, rad/s, rad/s^2.
+        """
+        n = self.n
+        c = (periods * self.dt - window_s) / (N * self.h)
+        hk = c * self.h
+        Q, V, A = X[:N + 1, :n], X[:N + 1, n:2 * n] / c, X[:N + 1, 2 * n:] / c**2
+        A = np.vstack([A[:N], np.zeros((1, n))])  # at rest from knot N on
+        # int_0^{knot i} q, closed form per interval
+        P = np.vstack([np.zeros((1, n)), np.cumsum(Q[:N] * hk + V[:N] * hk**2 / 2
+                                                   + A[:N] * hk**3 / 6, axis=0)])
+        end = N * hk
+
+        def at(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Integral of q from 0, q and q' at times ``tt`` (rest outside [0, N hk])."""
+            tc = np.clip(tt, 0.0, end)
+            i = np.minimum(np.floor(tc / hk).astype(int), N)
+            d = (tc - i * hk)[:, None]
+            q = Q[i] + d * V[i] + 0.5 * d**2 * A[i]
+            integral = (P[i] + Q[i] * d + V[i] * d**2 / 2 + A[i] * d**3 / 6
+                        + Q[0] * np.minimum(tt, 0.0)[:, None]
+                        + Q[N] * np.maximum(tt - end, 0.0)[:, None])
+            return integral, q, V[i] + d * A[i]
+
+        t = np.arange(periods + 1) * self.dt
+        i1, q1, v1 = at(t)
+        i0, q0, v0 = at(t - window_s)
+        return t, (i1 - i0) / window_s, (q1 - q0) / window_s, (v1 - v0) / window_s
 
 
 def integrate_knots(X: np.ndarray, N: int, h: float, q_goal: np.ndarray) -> np.ndarray:
@@ -155,6 +208,13 @@ def position_extrema(X: np.ndarray, N: int, h: float, n: int) -> np.ndarray:
     inside = np.isfinite(tau) & (tau > 0) & (tau < h)
     ext = q + tau * v + 0.5 * tau**2 * a
     return np.where(inside, ext, np.nan)
+
+
+def _samples_within(qd: np.ndarray, qdd: np.ndarray, limits: JointLimits) -> bool:
+    """True when every sample's velocity and acceleration is within the limits (to the
+    ``1e-6`` of :meth:`JointLimits.check`)."""
+    return bool((np.abs(qd) <= limits.velocity * (1 + 1e-6)).all()
+                and (np.abs(qdd) <= limits.acceleration * (1 + 1e-6)).all())
 
 
 # ------------------------------------------------------------------ the QP
@@ -440,6 +500,46 @@ class SQPProblem:
 
     # ------------------------------------------------------------ output
 
+    def executable_samples(self, Y: np.ndarray, N: int) -> tuple[np.ndarray, ...] | str:
+        """The samples of knots ``Y`` at horizon ``N`` whose executed motion passes, or why not.
+
+        The output samples are at the knots' own pace if the motion the robot executes
+        through them (their quintic Hermite interpolant) passes the execution check
+        (:func:`~fosplan.planning.limit_check.check_executed`); otherwise the motion is
+        slowed by one output period at a time (the knots' acceleration jumps then fall
+        elsewhere between the samples), ``DEFAULT_PHASE_STEPS`` times, and then
+        uniformly by the largest slow-down the check asked for, at most
+        ``_MAX_REPAIRS`` times, as :func:`~fosplan.planning.limit_check.fit_to_dt`
+        does for a TOPP-RA law.
+
+        Returns
+        -------
+        tuple of ndarray or str
+            ``(t, q, qd, qdd)`` (s, rad, rad/s, rad/s^2) or the last check's problems.
+        """
+        g, lim = self.grid, self.limits
+        window = SMOOTHING_PERIODS * g.dt
+        base = N * g.k  # periods of the knot motion itself
+        periods = base + SMOOTHING_PERIODS
+        problems: tuple[str, ...] = ()
+        for _ in range(_MAX_REPAIRS + 1):
+            need = float(periods)
+            for p in range(periods, periods + DEFAULT_PHASE_STEPS):
+                t, q, qd, qdd = g.smoothed_samples(Y, N, p, window)
+                report = check_executed(Trajectory(t, q, qd, qdd), lim)
+                if report.executable and _samples_within(qd, qdd, lim):
+                    return t, q, qd, qdd
+                problems = report.problems or ("the output samples exceed the limits",)
+                # the ratios aim at the limit itself; a position, which no ratio
+                # measures, gets 1 %
+                step = LimitCheck.from_execution(report, t.shape[0]).time_scale_needed
+                if step <= 1.0:
+                    step = 1.01
+                # the slow-down applies to the knot motion, not to the window
+                need = max(need, base * step + SMOOTHING_PERIODS)
+            periods = max(periods + DEFAULT_PHASE_STEPS, math.ceil(need - 1e-9))
+        return "; ".join(problems)
+
     def output(self, X: np.ndarray, N: int) -> tuple[Trajectory, np.ndarray] | str:
         """Re-integrated, limit-checked trajectory of horizon ``N`` and its FOS, or why not."""
         g, n, lim = self.grid, self.n, self.limits
@@ -451,7 +551,10 @@ class SQPProblem:
             return (f"joint {j + 1} leaves its position limits between knots {i} and "
                     f"{i + 1}: {ext[i, j]:.6g} rad outside [{lim.lower[j]:.6g}, "
                     f"{lim.upper[j]:.6g}] rad")
-        t, q, qd, qdd = g.samples(Y, N)
+        found = self.executable_samples(Y, N)
+        if isinstance(found, str):
+            return found
+        t, q, qd, qdd = found
         self.evaluations += 1
         F = evaluate_fos(self.fos, t, q, qd, qdd)
         try:

@@ -36,6 +36,8 @@ from fosplan.core.io import atomic_write
 from fosplan.errors import FileFormatError, ShapeError, ValidationError
 
 __all__ = [
+    "MAX_TASK_FILE_BYTES",
+    "MAX_WAYPOINTS",
     "POSITION_BOUND_M",
     "TransportTask",
     "list_tasks",
@@ -48,6 +50,14 @@ logger = logging.getLogger(__name__)
 #: Largest |coordinate| a task position may have, m. The iiwa 7 reaches about 0.8 m
 #: from its shoulder; a value beyond 2 m is a unit mistake (millimetres), not a pose.
 POSITION_BOUND_M = 2.0
+
+#: Most waypoints a task may have (start, via points, goal). The shipped tasks have 2 to
+#: 4; every waypoint costs a Cartesian segment, its inverse kinematics and its share of
+#: the joint path (a 1000-waypoint task took 110 s and 3.5 GB to plan).
+MAX_WAYPOINTS = 32
+
+#: Largest task file read, bytes (1 MiB: 32 waypoints take about 3 kB).
+MAX_TASK_FILE_BYTES = 2**20
 
 #: Largest |angle| in ``rpy_deg``, deg.
 _ANGLE_BOUND_DEG = 360.0
@@ -129,6 +139,10 @@ class TransportTask:
             raise ShapeError(
                 f"positions has {k} waypoint(s); a task needs at least 2 (start and goal)"
             )
+        if k > MAX_WAYPOINTS:
+            raise ValidationError(
+                f"positions has {k} waypoints; a task has at most {MAX_WAYPOINTS} (start, "
+                "via points, goal)", field="waypoints")
         big = np.abs(p) > POSITION_BOUND_M
         if big.any():
             i, j = (int(x) for x in np.argwhere(big)[0])
@@ -223,6 +237,10 @@ class TransportTask:
                 f"waypoints has {len(waypoints)} entr{'y' if len(waypoints) == 1 else 'ies'}; "
                 "a task needs at least 2 (start and goal)"
             )
+        if len(waypoints) > MAX_WAYPOINTS:
+            raise ValidationError(
+                f"waypoints has {len(waypoints)} entries; a task has at most "
+                f"{MAX_WAYPOINTS} (start, via points, goal)", field="waypoints")
         positions, rpys = [], []
         for i, wp in enumerate(waypoints):
             where = f"waypoints[{i}]"
@@ -271,6 +289,10 @@ class TransportTask:
         """
         path = Path(path)
         try:
+            size = path.stat().st_size
+            if size > MAX_TASK_FILE_BYTES:
+                raise FileFormatError(path, f"the task file has {size} bytes, more than the "
+                                      f"{MAX_TASK_FILE_BYTES} bytes a task file may have")
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise FileFormatError(path, f"cannot read the task file: {exc}") from None
@@ -280,7 +302,7 @@ class TransportTask:
     def _from_text(cls, text: str, source: str | os.PathLike[str]) -> TransportTask:
         try:
             d = json.loads(text)
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, RecursionError) as exc:
             raise FileFormatError(source, f"not valid JSON: {exc}") from None
         try:
             return cls.from_dict(d)

@@ -6,10 +6,14 @@ with TOPP-RA (toppra 0.6.10; H. Pham and Q.-C. Pham, "A New Approach to Time-Opt
 Path Parameterization Based on Reachability Analysis", IEEE T-RO 34(3), 2018). toppra
 enforces the limits at its grid points only; between them the joint velocity
 ``q'(s) sd`` and acceleration ``q''(s) sd^2 + q'(s) sdd`` can exceed them. The result is
-therefore sampled densely (1 kHz and every output sample) and, if a limit is exceeded,
-slowed down by a uniform time scaling ``t -> c t``, which divides velocities by ``c``
-and accelerations by ``c^2``, until the dense check passes. :func:`uniform` times the
-same path with every velocity and acceleration limit scaled by one factor.
+therefore sampled densely (1 kHz) and, if a limit is exceeded, slowed down by a uniform
+time scaling ``t -> c t``, which divides velocities by ``c`` and accelerations by
+``c^2``, until the dense check passes. The output samples follow the law smoothed over
+8 ms (the robot runs their quintic interpolant, which cannot follow a jump of the
+acceleration), and the motion through them must pass the robot's execution check
+(:mod:`fosplan.robot.executable`) within 0.1 % of the limits
+(:func:`~fosplan.planning.limit_check.fit_to_dt`). :func:`uniform` times the same path
+with every velocity and acceleration limit scaled by one factor.
 
 The time law is toppra's ``ParametrizeConstAccel``: the path acceleration ``sdd`` is
 constant between grid points, so ``sd^2`` is linear in ``s`` there
@@ -105,13 +109,16 @@ class TimingResult(TimedOutcome):
     reason : str
         Human-readable explanation (what toppra returned, what the check did).
     trajectory : Trajectory or None
-        Samples every ``dt`` from 0 to ``duration_s``, at rest at both ends, checked
-        against ``limits`` (SUCCESS only).
+        Samples every ``dt`` from 0 to ``duration_s`` of ``profile`` smoothed over
+        ``SMOOTHING_PERIODS`` samples, at rest at both ends, checked against ``limits``
+        and executable (SUCCESS only).
     sample : PathSample or None
         The same samples with the path parameter ``s``, ``sd`` (1/s), ``sdd``
-        (1/s^2) (SUCCESS only).
+        (1/s^2) of the smoothed law (SUCCESS only).
     profile : PathProfile or None
-        The final time law over the grid (after the slow-down); None when toppra failed.
+        The final time law over the grid (after the slow-down), before the smoothing
+        (which makes the samples last ``SMOOTHING_PERIODS dt`` longer); None when
+        toppra failed.
     limits : JointLimits
         The limits the path was timed against (scaled ones for :func:`uniform`).
     limit_scale : float
@@ -133,6 +140,10 @@ class TimingResult(TimedOutcome):
         Dense check of toppra's own solution.
     final_check : LimitCheck or None
         Dense check of the returned time law (1 kHz and every output sample).
+    executed_check : LimitCheck or None
+        Peak velocity and acceleration ratios of the motion the robot executes through
+        the output samples (their quintic Hermite interpolant, the execution check of
+        :mod:`fosplan.robot.executable`).
     compute_time_s : float
         Wall time of the whole call, s.
     """
@@ -153,6 +164,7 @@ class TimingResult(TimedOutcome):
     time_scale: float = 1.0
     toppra_check: LimitCheck | None = None
     final_check: LimitCheck | None = None
+    executed_check: LimitCheck | None = None
     compute_time_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -168,7 +180,8 @@ class TimingResult(TimedOutcome):
             "repair_scale": self.repair_scale, "time_scale": self.time_scale,
             "limit_scale": self.limit_scale, "grid_points": self.grid_points, "dt_s": self.dt,
         }
-        for key, chk in (("toppra_check", self.toppra_check), ("final_check", self.final_check)):
+        for key, chk in (("toppra_check", self.toppra_check), ("final_check", self.final_check),
+                         ("executed_check", self.executed_check)):
             if chk is not None:
                 out[key] = {"velocity_ratio": chk.velocity_ratio.tolist(),
                             "acceleration_ratio": chk.acceleration_ratio.tolist()}
@@ -223,13 +236,16 @@ def time_optimal(
        ``JointAccelerationConstraint``, interpolation discretization) on
        ``grid_points`` points uniform in ``s``, from ``sd = 0`` to ``sd = 0``
        (rest to rest), time law ``ParametrizeConstAccel``.
-    2. The duration is rounded up to a whole number of ``dt`` (a uniform slow-down by
-       less than ``dt / T``).
-    3. Dense check (:func:`check_limits`: ``check_rate_hz``, every output sample and
-       both sides of every grid time). If a ratio exceeds ``1 + rtol``, the law is
-       slowed uniformly by :attr:`LimitCheck.time_scale_needed`, rounded again and
-       checked again, at most ``max_repairs`` times.
-    4. The motion is sampled every ``dt`` from 0 to the duration.
+    2. The law is smoothed over ``SMOOTHING_PERIODS dt`` and its duration rounded up
+       to a whole number of ``dt`` (a uniform slow-down by less than ``dt / T``).
+    3. Dense check (:func:`check_limits`: ``check_rate_hz`` and both sides of every
+       grid time). If a ratio exceeds ``1 + rtol``, the law is slowed uniformly by
+       :attr:`LimitCheck.time_scale_needed`, rounded again and checked again. The
+       output samples must be within ``limits`` (``rtol``) and the motion the robot
+       executes through them within 0.1 % (``limit_check.check_executed``); a few
+       longer roundings are tried, then the law is slowed uniformly again; at most
+       ``max_repairs`` slow-downs in all (:func:`~fosplan.planning.limit_check.fit_to_dt`).
+    4. The smoothed motion is sampled every ``dt`` from 0 to the duration.
 
     Parameters
     ----------
@@ -310,29 +326,32 @@ def time_optimal(
 
     fit = fit_to_dt(path, raw, limits, dt=dt, rate_hz=check_rate_hz, rtol=rtol,
                     max_repairs=max_repairs, on_retry=retry)
-    profile, check = fit.profile, fit.check
+    profile, check, executed = fit.profile, fit.check, fit.executed_check
     if not fit.passed:
-        return result(TimingStatus.LIMITS_EXCEEDED,
-                      f"the dense check still exceeds the limits by a ratio "
-                      f"{check.worst_ratio:.6g} after {max_repairs} slow-downs",
+        why = (("; ".join(fit.execution.problems) or "the output samples exceed the limits")
+               if check.passes(rtol) else
+               f"the dense check still exceeds the limits by a ratio {check.worst_ratio:.6g}")
+        return result(TimingStatus.LIMITS_EXCEEDED, f"{why} after {max_repairs} slow-downs",
                       profile=profile, toppra_duration_s=t_raw, toppra_check=first,
-                      final_check=check)
+                      final_check=check, executed_check=executed)
     repair, c_total = fit.repair_scale, fit.time_scale
     # Step 4: the output samples. Rest to rest: sd is exactly 0 at both ends, so qd is too.
-    sample = sample_profile(path, profile, fit.times)
+    sample = fit.sample
     try:
         traj = sample.trajectory(limits)
     except JointLimitError as exc:  # cannot happen after the check; kept as a result
         return result(TimingStatus.LIMITS_EXCEEDED, f"output samples exceed the limits: {exc}",
                       profile=profile, toppra_duration_s=t_raw, toppra_check=first,
-                      final_check=check)
+                      final_check=check, executed_check=executed)
     reason = (f"toppra {t_raw:.4f} s on {grid_points} grid points, dense check worst ratio "
-              f"{first.worst_ratio:.6f}; slowed by {repair:.6f} (check) and "
-              f"{c_total / repair:.6f} (rounding to dt = {dt:g} s): "
-              f"{traj.duration:.4f} s")
+              f"{first.worst_ratio:.6f}; slowed by {repair:.6f} (the dense and execution "
+              f"checks, executed worst ratio {executed.worst_ratio:.6f}) and "
+              f"{c_total / repair:.6f} (rounding to dt = {dt:g} s), smoothed over "
+              f"{1e3 * (traj.duration - profile.duration):.3g} ms: {traj.duration:.4f} s")
     return result(TimingStatus.SUCCESS, reason, trajectory=traj, sample=sample,
                   profile=profile, toppra_duration_s=t_raw, repair_scale=repair,
-                  time_scale=c_total, toppra_check=first, final_check=check)
+                  time_scale=c_total, toppra_check=first, final_check=check,
+                  executed_check=executed)
 
 
 def uniform(path: GeometricPath, limits: JointLimits, factor: float,
@@ -358,7 +377,9 @@ def uniform(path: GeometricPath, limits: JointLimits, factor: float,
     Returns
     -------
     TimingResult
-        With ``limits`` the scaled limits and ``limit_scale = factor``.
+        With ``limits`` the scaled limits and ``limit_scale = factor``; its samples
+        follow the law smoothed over ``SMOOTHING_PERIODS dt`` (the bounds above hold
+        for the law, the samples last that much longer).
     """
     try:
         f = float(factor)

@@ -11,6 +11,15 @@ cloud and the mass estimate (:class:`~fosplan.testbed.pickup.Pickup`).
 in one vectorised pass; the interface of every run is then evaluated against the drop
 rule (:mod:`fosplan.testbed.drop_test`).
 
+What the cell executes: the quintic Hermite interpolant through a trajectory's samples
+(:meth:`~fosplan.core.Trajectory.sample`), as a robot interpolates its setpoints. A
+trajectory whose interpolant exceeds a joint limit by more than 1 %, or whose stored
+velocities or accelerations are not those of its positions, is refused with a
+:class:`~fosplan.errors.ValidationError` before anything runs
+(:func:`fosplan.robot.executable.require_executable`); so are trajectories longer than
+:data:`MAX_EXECUTION_DURATION_S` and batches of more than :data:`MAX_BATCH_FRAMES`
+MoCap frames.
+
 Vacuum derating (``derate=True``): every run's margin is also *measured* as a real cell
 measures it, by repeating the transport at reduced supply vacuum and bisecting for the
 critical fraction v* at which it still holds (:func:`fosplan.testbed.drop_test.derate`);
@@ -35,6 +44,7 @@ import numpy as np
 
 from fosplan.core import GripperSpec, PackageSpec, Trajectory
 from fosplan.core.checks import check_positive, readonly
+from fosplan.core.trajectory import MAX_TRAJECTORY_SAMPLES
 from fosplan.data.derating import (
     DEFAULT_DERATE_BOUNDS,
     DEFAULT_DERATE_TOL,
@@ -44,6 +54,7 @@ from fosplan.data.derating import (
 from fosplan.data.recording import Recording
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.robot import Robot
+from fosplan.robot.executable import require_executable
 from fosplan.testbed.drop_test import derate, drop_test
 from fosplan.testbed.execution import (
     GRAVITY_BASE,
@@ -72,6 +83,8 @@ from fosplan.testbed.swing import DEFAULT_SUBSTEPS, SwingTrajectory, simulate_sw
 __all__ = [
     "DEFAULT_SETTLE_S",
     "GRAVITY_BASE",
+    "MAX_BATCH_FRAMES",
+    "MAX_EXECUTION_DURATION_S",
     "REST_TOLERANCE_RAD_S",
     "Execution",
     "Pickup",
@@ -86,6 +99,14 @@ logger = logging.getLogger(__name__)
 DEFAULT_SETTLE_S: Final = 0.5
 # Experiments post-processed together (bounds the memory of the (B, N, cups) arrays).
 _POST_CHUNK: Final = 40
+#: Longest trajectory the cell executes, s. A transport lasts seconds (the slowest
+#: refined time law is capped at 60 s, ``fosplan.planning.retime``).
+MAX_EXECUTION_DURATION_S: Final = 120.0
+#: Largest batch, in MoCap frames summed over its experiments (settling included). The
+#: integration holds the whole batch: about 0.6 kB and 35 us per experiment and frame
+#: on one core, so the largest batch takes about 1.5 GB and a minute and a half (1000
+#: repeats of a 10 s trajectory are 2.5 million frames).
+MAX_BATCH_FRAMES: Final = 2_500_000
 
 
 def _generator(rng: object, what: str = "rng") -> np.random.Generator:
@@ -293,8 +314,9 @@ class VirtualCell:
         ----------
         pickups : sequence of Pickup, length B
         trajectories : Trajectory or sequence of Trajectory, length B
-            Joint trajectories of the cell's robot, starting and ending at rest. Repeated
-            objects are evaluated once (their TCP motion is shared).
+            Joint trajectories of the cell's robot, starting and ending at rest, that
+            the robot can execute (the module docstring). Repeated objects are checked
+            and evaluated once (their TCP motion is shared).
         rng : Generator, int, or sequence of B of them
             A single generator (or seed) is split into B independent children
             (``Generator.spawn``); a sequence gives each experiment its own.
@@ -323,6 +345,15 @@ class VirtualCell:
         Returns
         -------
         list of Execution
+
+        Raises
+        ------
+        ValidationError
+            A trajectory the robot cannot execute (its interpolant exceeds a joint
+            limit by more than 1 %, its derivatives disagree with its positions), one
+            that does not start or end at rest or lasts longer than
+            :data:`MAX_EXECUTION_DURATION_S`, a batch of more than
+            :data:`MAX_BATCH_FRAMES` frames, or bad settings.
         """
         started = time.perf_counter()
         if not isinstance(derate, bool | np.bool_):
@@ -349,12 +380,18 @@ class VirtualCell:
             if len(names) != B:
                 raise ShapeError(f"{len(names)} ids for {B} pickups")
 
-        motions: dict[int, FrameMotion] = {}
         for i, tr in enumerate(trajs):
             if not isinstance(tr, Trajectory):
                 raise ValidationError(f"trajectories[{i}] is a {type(tr).__name__}, "
                                       "not a Trajectory")
+        self._check_size(trajs)
+        motions: dict[int, FrameMotion] = {}
+        for i, tr in enumerate(trajs):
             if id(tr) not in motions:
+                # the motion the cell runs is the trajectory's interpolant: refuse one the
+                # robot cannot execute (limits exceeded between the samples, velocities
+                # or accelerations that are not those of the positions)
+                require_executable(tr, self._robot.limits, name=f"trajectories[{i}]")
                 motions[id(tr)] = frame_motion(self._robot, tr, self._mocap.rate_hz,
                                                self._settle, i)
         per = [motions[id(tr)] for tr in trajs]
@@ -376,6 +413,34 @@ class VirtualCell:
         return out
 
     # ------------------------------------------------------------------ internals
+
+    def _check_size(self, trajs: list[Trajectory]) -> None:
+        """Refuse trajectories or a batch too large to execute (before any work).
+
+        Raises
+        ------
+        ValidationError
+            A trajectory longer than :data:`MAX_EXECUTION_DURATION_S` or with more than
+            ``MAX_TRAJECTORY_SAMPLES`` samples, or a batch of more than
+            :data:`MAX_BATCH_FRAMES` frames.
+        """
+        frames = 0
+        for i, tr in enumerate(trajs):
+            if tr.duration > MAX_EXECUTION_DURATION_S:
+                raise ValidationError(
+                    f"trajectories[{i}] lasts {tr.duration:.6g} s, longer than the "
+                    f"{MAX_EXECUTION_DURATION_S:g} s the cell executes")
+            if len(tr) > MAX_TRAJECTORY_SAMPLES:
+                raise ValidationError(
+                    f"trajectories[{i}] has {len(tr)} samples, more than the "
+                    f"{MAX_TRAJECTORY_SAMPLES} the cell executes")
+            frames += math.floor((tr.duration + self._settle) * self._mocap.rate_hz + 1e-9) + 1
+        if frames > MAX_BATCH_FRAMES:
+            raise ValidationError(
+                f"the batch of {len(trajs)} experiment(s) has {frames} MoCap frames "
+                f"({self._mocap.rate_hz:g} Hz, {self._settle:g} s settling included), more "
+                f"than the {MAX_BATCH_FRAMES} the cell integrates at once; execute fewer "
+                "repeats or shorter trajectories")
 
     @staticmethod
     def _generators(rng: object, n: int) -> list[np.random.Generator]:
