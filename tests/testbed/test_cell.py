@@ -151,3 +151,18 @@ def test_the_cell_caps_durations_and_batches(cell: VirtualCell, specs: dict[str,
     too_many = MAX_BATCH_FRAMES // frames + 1
     with pytest.raises(ValidationError, match=r"MoCap frames .* more than the 2500000"):
         cell.run_batch([pick] * too_many, tr, 0)
+
+
+def test_a_package_beyond_the_payload_left_by_the_gripper_is_not_picked_up() -> None:
+    from dataclasses import replace
+
+    from fosplan.testbed import table_one
+
+    cell = VirtualCell()
+    spec = table_one()["P19"]
+    left = cell.gripper.payload_left_kg
+    # a dense package (same size) just over what the iiwa 7 can still lift
+    heavy = replace(spec, mass_kg=left + 0.1)
+    with pytest.raises(ValidationError, match="exceeds the payload left by the gripper"):
+        cell.pickup(heavy, 0)
+    cell.pickup(replace(spec, mass_kg=min(left, 5.0)), 0)   # at the payload: picked up

@@ -261,6 +261,7 @@ class VirtualCell:
         """
         if not isinstance(package, PackageSpec):
             raise ValidationError(f"package must be a PackageSpec, got {type(package).__name__}")
+        self._gripper.check_payload(package.mass_kg)   # the robot could not lift it
         g = _generator(rng)
         if hidden is None:
             hidden = self._prior.draw(package, g, rigid=rigid)
