@@ -259,7 +259,7 @@ def _cases() -> list[Case]:
     add("execute: a 1e6 s trajectory", 6, lambda tmp: [
         "execute", "--pickup", str(_pickup(tmp)), "--trajectory",
         str(_trajectory(tmp, [0.0, 1e6], np.repeat(_start_pose()[None], 2, axis=0)))],
-        must_mention=("duration",))
+        must_mention=("600 s",))
 
     def many_waypoints(tmp: Path) -> list[str]:
         # tau1's straight line, sampled at 1000 waypoints 0.8 mm apart
@@ -295,8 +295,8 @@ def _cases() -> list[Case]:
         "plan", "--observation", str(_observation_from(_pickup(tmp), mass_estimate_kg=1e-12)),
         "--path", "tau1", "--out", str(tmp / "p.csv")], must_mention=("mass",),
         outputs=("p.csv",))
-    add("plan: mass estimate 5x the spec's", 8, lambda tmp: [
-        "plan", "--observation", str(_observation_from(_pickup(tmp), mass_estimate_kg=8.0)),
+    add("plan: mass estimate 3x the spec's", 8, lambda tmp: [
+        "plan", "--observation", str(_observation_from(_pickup(tmp), mass_estimate_kg=4.8)),
         "--path", "tau1", "--out", str(tmp / "p.csv")], must_mention=("mass",),
         outputs=("p.csv",))
     add("pickup: name with a newline", 8, lambda tmp: [
