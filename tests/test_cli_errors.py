@@ -211,41 +211,8 @@ def test_errors_carry_their_field() -> None:
 # --- the tracebacks of the hardening issue ---------------------------------------------
 
 
-def _write_run(folder: Path, n: int, markers: int, name: str = "LMMHL") -> Path:
-    """A MoCap run of ``n`` frames at 240 Hz of a still tool, ``markers`` markers a frame.
-
-    24 frames (0.1 s) are too short to hold still for the quasi-static rule's 0.25 s, so
-    no frame is quasi-static; with 120 frames (0.5 s) the later ones are, and with two
-    markers a frame no edge holds the points a curvature estimate needs.
-    """
-    folder.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(3)
-    t = np.arange(n) / 240.0
-    pos = np.tile([0.2, 0.4, -0.45], (n, 1))
-    xz = rng.uniform(-0.12, 0.12, (n * markers, 2))
-    marker_xyz = np.c_[xz[:, 0], -0.14 - 0.3 * (xz**2).sum(axis=1), xz[:, 1]] + pos[0]
-    zeros = np.zeros((n, 3))
-    np.savez(folder / f"{name}.npz", t=t, tool_pos=pos,
-             tool_quat_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-             tool_vel=np.zeros((n, 6)), tool_acc=np.zeros((n, 6)),
-             object_pos=pos + np.array([0.0, -0.17, 0.0]), object_vel=zeros,
-             object_acc=zeros, marker_xyz=marker_xyz,
-             marker_offsets=np.arange(0, markers * n + 1, markers, dtype=np.int64),
-             suction_cup_pos0=pos[0] + np.array([0.02, -0.139, 0.0]))
-    levels = dict(zip(("package_size", "object_size", "object_mass", "velocity",
-                       "final_orientation"), ("low", "medium", "medium", "high", "low"),
-                      strict=True))
-    (folder / f"{name}.json").write_text(json.dumps({
-        "run": name, "source": "synthetic test run", "frame_rate_hz": 240.0, "n_frames": n,
-        "duration_s": float(t[-1]), "total_mass_kg": 0.448194, "envelope_mass_kg": 0.022,
-        "inner_object_mass_kg": 0.426194, "envelope_dims_m": [0.254, 0.3048],
-        "inner_object": "3D-printed disc with added weight", "inner_object_diameter_m": 0.16,
-        "levels": levels, "outcome": "success"}))
-    return folder / f"{name}.npz"
-
-
-def test_model1_without_a_quasi_static_frame(tmp_path: Path) -> None:
-    _write_run(tmp_path / "runs", n=24, markers=6)
+def test_model1_without_a_quasi_static_frame(tmp_path: Path, write_still_mocap_run) -> None:
+    write_still_mocap_run(tmp_path / "runs", n=24, markers=6)
     res = invoke(["model1", "--mocap-dir", tmp_path / "runs"])
     assert_clean_error(res, "none of the 1 runs has a quasi-static frame", "0.25 s",
                        "Model 1 has no sample")
@@ -253,8 +220,9 @@ def test_model1_without_a_quasi_static_frame(tmp_path: Path) -> None:
     assert doc["field"] == "--mocap-dir"
 
 
-def test_model1_without_a_curvature_on_the_quasi_static_frames(tmp_path: Path) -> None:
-    npz = _write_run(tmp_path / "runs", n=120, markers=2)
+def test_model1_without_a_curvature_on_the_quasi_static_frames(
+        tmp_path: Path, write_still_mocap_run) -> None:
+    npz = write_still_mocap_run(tmp_path / "runs", n=120, markers=2)
     res = invoke(["model1", "--mocap-dir", tmp_path / "runs"])
     assert_clean_error(res, "no quasi-static frame of the 1 runs has an estimable edge "
                             "curvature", "Model 1 has no sample")

@@ -108,36 +108,9 @@ def run(args: list[str]) -> tuple[int, str, str]:
     return int(code or 0), out, err
 
 
-def _write_short_run(folder: Path, name: str = "LMMHL", n: int = 120) -> None:
-    """A valid MoCap run of ``n`` frames at 240 Hz (0.5 s, the later ones quasi-static)
-    of six markers a frame on a sagging sheet below a still tool."""
-    folder.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(3)
-    t = np.arange(n) / 240.0
-    pos = np.tile([0.2, 0.4, -0.45], (n, 1))
-    xz = rng.uniform(-0.12, 0.12, (n * 6, 2))
-    markers = np.c_[xz[:, 0], -0.14 - 0.3 * (xz**2).sum(axis=1), xz[:, 1]] + pos[0]
-    zeros = np.zeros((n, 3))
-    np.savez(folder / f"{name}.npz", t=t, tool_pos=pos,
-             tool_quat_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-             tool_vel=np.zeros((n, 6)), tool_acc=np.zeros((n, 6)),
-             object_pos=pos + np.array([0.0, -0.17, 0.0]), object_vel=zeros,
-             object_acc=zeros, marker_xyz=markers,
-             marker_offsets=np.arange(0, 6 * n + 1, 6, dtype=np.int64),
-             suction_cup_pos0=pos[0] + np.array([0.02, -0.139, 0.0]))
-    levels = dict(zip(("package_size", "object_size", "object_mass", "velocity",
-                       "final_orientation"), ("low", "medium", "medium", "high", "low"),
-                      strict=True))
-    (folder / f"{name}.json").write_text(json.dumps({
-        "run": name, "source": "synthetic test run", "frame_rate_hz": 240.0, "n_frames": n,
-        "duration_s": float(t[-1]), "total_mass_kg": 0.448194, "envelope_mass_kg": 0.022,
-        "inner_object_mass_kg": 0.426194, "envelope_dims_m": [0.254, 0.3048],
-        "inner_object": "3D-printed disc with added weight", "inner_object_diameter_m": 0.16,
-        "levels": levels, "outcome": "success"}))
-
-
 @pytest.fixture(scope="module")
-def inputs(tmp_path_factory: pytest.TempPathFactory, reached: list[str]) -> Path:
+def inputs(tmp_path_factory: pytest.TempPathFactory, reached: list[str],
+           write_still_mocap_run: Callable[..., Path]) -> Path:
     """Read-only inputs: valid, empty and malformed files and folders."""
     from fosplan.data import write_point_cloud
     from fosplan.planning import min_jerk_move
@@ -158,7 +131,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory, reached: list[str]) -> Path
     (d / "runs").mkdir()
     (d / "runs" / "BAD.npz").write_bytes(b"PK\x03\x04 not a zip")
     (d / "runs" / "BAD.json").write_text("{}")
-    _write_short_run(d / "short-runs")
+    write_still_mocap_run(d / "short-runs", 120, 6)
     (d / "dataset").mkdir()
     (d / "dataset" / "metadata.json").write_text("{}")
     robot = Robot()
