@@ -12,7 +12,6 @@ from fosplan.models import StaticCurvatureModel, edge_tilt
 from fosplan.models.training import (
     AmplitudeRows,
     amplitude_rows,
-    initial_curvature,
     quiet_frames,
     static_samples,
 )
@@ -71,19 +70,14 @@ def test_quiet_frames_wait_hold_s_after_the_last_motion() -> None:
     assert q[t >= 0.8 + 0.25 + 1 / FS].all()
 
 
-def test_initial_curvature_skips_nan() -> None:
-    th = np.full((30, 4), np.nan)
-    th[5:, 0] = 0.2
-    th[:, 1] = np.arange(30) * 0.01
-    out = initial_curvature(th, n_frames=3)
-    assert out[0] == 0.2 and out[1] == pytest.approx(0.01) and np.isnan(out[2:]).all()
-
-
 def test_static_samples_recover_kappa() -> None:
     th0 = np.array([0.30, 0.10, 0.25, 0.12])
     recs = [_recording(f"e{i}", kappa=0.7, amp=0.0, theta0=th0 + 0.01 * i)[0] for i in range(3)]
     samples = static_samples(recs)
-    assert len(samples) > 0 and set(samples.groups) == {"e0", "e1", "e2"}
+    assert len(samples) > 0
+    # labelled by experiment and 1-s block (the clusters of Model 1's bootstrap)
+    assert {g.split(":")[0] for g in samples.groups} == {"e0", "e1", "e2"}
+    assert all(g.split(":")[1].isdigit() for g in samples.groups)
     model = samples.fit(random_state=0)
     # θ is exactly θ0 + κ Δα on the quiet frames, so the fit is exact up to rounding
     assert model.kappa_ == pytest.approx(0.7, abs=1e-9)

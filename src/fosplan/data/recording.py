@@ -25,6 +25,7 @@ import numpy as np
 from fosplan.core import PackageSpec, TcpMotion, Trajectory
 from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.core.constants import N_EDGES
+from fosplan.core.initial_state import initial_curvature
 from fosplan.core.package import MAX_PACKAGE_MASS_KG, check_bounds, check_real
 from fosplan.data.derating import VacuumDerating
 from fosplan.errors import ShapeError, ValidationError
@@ -298,8 +299,13 @@ class Recording:
 
     @property
     def initial_curvature(self) -> np.ndarray:
-        """θ_j of the first frame (the package at rest after pickup), shape (4,), rad."""
-        return self.curvature[0]
+        """θ_j(0) of the package at rest after pickup, shape (4,), rad.
+
+        The median of the first valid frames of each edge
+        (:func:`fosplan.core.initial_state.initial_curvature`), NaN for an edge never
+        measured.
+        """
+        return initial_curvature(self.curvature)[0]
 
     @property
     def attached(self) -> np.ndarray:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 
 from fosplan.core import TcpMotion
+from fosplan.core.initial_state import THETA0_FRAMES
 from fosplan.data.mocap import MocapRun, read_mocap_run
 from fosplan.data.recording import Recording
 from fosplan.errors import ValidationError
@@ -26,8 +27,10 @@ from fosplan.models.amplitude import AmplitudeModel
 from fosplan.models.static import StaticCurvatureModel
 from fosplan.models.training import (
     AmplitudeRows,
+    StaticSamples,
     amplitude_rows,
     amplitude_rows_from_arrays,
+    quasi_static_samples,
     static_samples,
 )
 from fosplan.perception.mocap import (
@@ -308,19 +311,10 @@ class PreparedRun:
     quasi_static: np.ndarray  # (T,) bool
     fs_hz: float
 
-    def static_arrays(self) -> tuple[np.ndarray, ...]:
-        """(θ0, Δα, θ, group) of the quasi-static frames, flattened over the edges."""
-        parts = []
-        for j in range(4):
-            m = self.quasi_static & np.isfinite(self.theta[:, j])
-            if np.isnan(self.theta0[j]) or not m.any():
-                continue
-            blocks = np.array([f"{self.name}:{int(t)}" for t in self.t[m]])  # 1-s blocks
-            parts.append((np.full(m.sum(), self.theta0[j]), self.tilt[m, j],
-                          self.theta[m, j], blocks))
-        if not parts:
-            return (np.empty(0), np.empty(0), np.empty(0), np.empty(0, dtype=str))
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+    def static_samples(self) -> StaticSamples:
+        """Model 1's samples of this run (:func:`~fosplan.models.training.quasi_static_samples`)."""
+        return quasi_static_samples(self.t, self.theta, self.tilt, self.quasi_static,
+                                    self.theta0, group=self.name)
 
     def rows(self, model1: StaticCurvatureModel, stride: int = 6) -> AmplitudeRows:
         return amplitude_rows_from_arrays(
@@ -329,7 +323,7 @@ class PreparedRun:
 
 
 def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = None,
-                      *, n_initial: int = 20) -> PreparedRun:
+                      *, n_initial: int = THETA0_FRAMES) -> PreparedRun:
     """Curvature from the markers, tool motion, mass (metadata) and edge reach of a run.
 
     Tool motion comes from the recording's rigid-body pose, velocity and acceleration
@@ -353,8 +347,8 @@ def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = N
 
 
 def _fit_model1(runs: Sequence[PreparedRun], seed: int) -> StaticCurvatureModel:
-    arrays = [r.static_arrays() for r in runs]
-    th0, tilt, theta, groups = (np.concatenate([a[i] for a in arrays]) for i in range(4))
+    pooled = StaticSamples.concat(r.static_samples() for r in runs)
+    th0, tilt, theta, groups = pooled.theta0, pooled.tilt, pooled.theta, pooled.groups
     if th0.size < 2 or not np.any(np.abs(tilt) > 1e-3):
         raise ValidationError(
             f"the training runs ({', '.join(r.name for r in runs)}) hold no quasi-static frame "

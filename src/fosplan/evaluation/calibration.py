@@ -71,8 +71,6 @@ FREE_PARAMETERS: Final = ("natural_frequency_ratio", "damping_ratio", "sag_compl
                           "swing_gain")
 _FREE_INDEX: Final = np.array([1, 2, 3, 4])
 
-#: Valid frames taken for the static offset θ0 of each edge (``CurvatureSeries.initial``).
-THETA0_FRAMES: Final = 20
 #: Fewest valid frames, as a share of the run, for an edge to enter the fit and the table.
 MIN_VALID_FRACTION: Final = 0.5
 
@@ -92,7 +90,7 @@ def prepare_run(path: str | os.PathLike[str]) -> _Prepared:
     """Read a run, extract its curvatures and prepare its tool drive for the replay."""
     run = read_mocap_run(path)
     series = mocap_curvature_series(run)
-    theta0, _ = series.initial(THETA0_FRAMES)
+    theta0, _ = series.initial()
     ok = series.ok & np.isfinite(series.theta)
     edge_ok = (ok.mean(axis=0) >= MIN_VALID_FRACTION) & np.isfinite(theta0)
     mask = ok & edge_ok[None, :]

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
+from fosplan.core.initial_state import THETA0_FRAMES
 from fosplan.data.mocap import MocapRun, list_mocap_runs, read_mocap_run
 from fosplan.errors import ValidationError
 from fosplan.models.static import StaticCurvatureModel
-from fosplan.perception.grasp import N_EDGES
-from fosplan.perception.mocap import CurvatureSeries, mocap_curvature_series, quasi_static_mask
+from fosplan.models.training import StaticSamples, quasi_static_samples
+from fosplan.perception.mocap import mocap_curvature_series, quasi_static_mask
 
 __all__ = ["RealDataReport", "model1_on_runs"]
 
@@ -44,23 +45,9 @@ class RealDataReport:
         }
 
 
-#: Length of the time blocks resampled by the bootstrap of κ, s. Consecutive frames
-#: are strongly correlated (marker sets persist, swing decays over about a second),
-#: so whole blocks are resampled rather than frames.
-BLOCK_S = 1.0
-
-
-def _samples(series: CurvatureSeries, mask: np.ndarray, theta0: np.ndarray):
-    for j in range(N_EDGES):
-        m = mask & series.ok[:, j]
-        if np.isnan(theta0[j]) or not m.any():
-            continue
-        blocks = np.array([f"{series.name}:{int(t // BLOCK_S)}" for t in series.t[m]])
-        yield j, np.full(m.sum(), theta0[j]), series.tilt[m, j], series.theta[m, j], blocks
-
-
 def model1_on_runs(
-    runs: list[MocapRun | Path] | Path, *, n_initial: int = 20, random_state: int = 0
+    runs: list[MocapRun | Path] | Path, *, n_initial: int = THETA0_FRAMES,
+    random_state: int = 0
 ) -> RealDataReport:
     """Initial curvatures per run and κ fitted on quasi-static frames of all runs.
 
@@ -76,7 +63,8 @@ def model1_on_runs(
 
     if isinstance(runs, Path):
         runs = list_mocap_runs(runs)
-    per_run, th0s, tilts, thetas, groups = [], [], [], [], []
+    per_run: list[dict] = []
+    samples: list[StaticSamples] = []
     n_frames, seconds = 0, 0.0
     for item in runs:
         run = item if isinstance(item, MocapRun) else read_mocap_run(item)
@@ -86,13 +74,9 @@ def model1_on_runs(
         n_frames += run.n_frames
         theta0, spread = series.initial(n_initial)
         qs = quasi_static_mask(run)
-        used = 0
-        for _j, a, b, c, blocks in _samples(series, qs, theta0):
-            th0s.append(a)
-            tilts.append(b)
-            thetas.append(c)
-            groups.append(blocks)
-            used += a.size
+        s = quasi_static_samples(series.t, np.where(series.ok, series.theta, np.nan),
+                                 series.tilt, qs, theta0, group=run.name)
+        samples.append(s)
         per_run.append({
             "run": run.name,
             "mass_kg": run.mass_kg,
@@ -101,16 +85,17 @@ def model1_on_runs(
             "valid_fraction": np.round(series.ok.mean(axis=0), 3).tolist(),
             "quasi_static_frames": int(qs.sum()),
             "max_quasi_static_tilt_rad": float(np.abs(series.tilt[qs]).max()) if qs.any() else 0.0,
-            "model1_samples": used,
+            "model1_samples": len(s),
         })
-    if not th0s:
+    pooled = StaticSamples.concat(samples)
+    if not len(pooled):
         raise ValidationError(
             f"no quasi-static frame of the {len(per_run)} runs has an estimable edge "
             "curvature (TCP acceleration < 0.3 m/s^2 and angular speed < 0.6 rad/s for "
             "0.25 s), so Model 1 has no sample to fit", field="runs")
-    th0, tilt, theta = (np.concatenate(x) for x in (th0s, tilts, thetas))
+    th0, tilt, theta = pooled.theta0, pooled.tilt, pooled.theta
     model = StaticCurvatureModel(random_state=random_state).fit(
-        th0, tilt, theta, groups=np.concatenate(groups)
+        th0, tilt, theta, groups=pooled.groups
     )
     # The same samples with θ measured against the world horizontal instead of the
     # suction face: θ_world = θ_tool + Δα, so κ_world = κ + 1 exactly for this fit.

@@ -31,6 +31,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from fosplan.core.initial_state import initial_curvature
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel
@@ -48,7 +49,7 @@ from fosplan.models.predictor import (
     PackageState,
     motion_features,
 )
-from fosplan.models.training import amplitude_rows, initial_curvature, static_samples
+from fosplan.models.training import amplitude_rows, static_samples
 
 __all__ = [
     "PAPER_E",
@@ -101,7 +102,7 @@ def _state(rec: Recording) -> PackageState:
     try:
         return PackageState.from_observation(rec.observation)
     except (FosplanError, ValueError):
-        th0 = initial_curvature(rec.curvature)
+        th0, _ = initial_curvature(rec.curvature)
         th0 = np.where(np.isfinite(th0), th0, 0.0)
         return PackageState.from_observation(rec.observation, theta0=th0)
 

@@ -22,11 +22,13 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
 from fosplan.core import TcpMotion
 from fosplan.core.checks import as_array, readonly
+from fosplan.core.initial_state import THETA0_FRAMES, initial_curvature
 from fosplan.core.motion import (
     QUASI_STATIC_HOLD_S,
     QUASI_STATIC_MAX_ANGULAR_SPEED,
@@ -43,17 +45,23 @@ from fosplan.models.amplitude import (
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
 
 __all__ = [
+    "BLOCK_S",
     "AmplitudeRows",
     "StaticSamples",
     "amplitude_rows",
     "amplitude_rows_from_arrays",
-    "initial_curvature",
+    "quasi_static_samples",
     "quiet_frames",
     "recording_tilt",
     "static_samples",
 ]
 
 logger = logging.getLogger(__name__)
+
+#: Length of the time blocks that cluster Model 1's samples, s. Consecutive frames are
+#: strongly correlated (marker sets persist, a swing decays over about a second), so
+#: the bootstrap of κ resamples whole blocks rather than frames.
+BLOCK_S: Final = 1.0
 
 
 def quiet_frames(t: np.ndarray, tcp: TcpMotion, *,
@@ -86,30 +94,6 @@ def recording_tilt(recording: Recording) -> np.ndarray:
     return alpha - alpha[0]
 
 
-def initial_curvature(theta: np.ndarray, n_frames: int = 10) -> np.ndarray:
-    """θ_j(0): median of the first ``n_frames`` finite curvatures of each edge, rad.
-
-    Parameters
-    ----------
-    theta : ndarray, shape (T, 4)
-        Curvature per frame and edge, rad (NaN where not measured).
-
-    Returns
-    -------
-    ndarray, shape (4,)
-        NaN for an edge that is never measured.
-    """
-    th = np.asarray(theta, dtype=np.float64)
-    if th.ndim != 2:
-        raise ShapeError.expected("theta", th.shape, "(T, J)")
-    out = np.full(th.shape[1], np.nan)
-    for j in range(th.shape[1]):
-        vals = th[np.isfinite(th[:, j]), j][: int(n_frames)]
-        if vals.size:
-            out[j] = float(np.median(vals))
-    return out
-
-
 @dataclass(frozen=True)
 class StaticSamples:
     """Quasi-static samples for :meth:`StaticCurvatureModel.fit` (flattened over edges).
@@ -119,7 +103,8 @@ class StaticSamples:
     theta0, tilt, theta : ndarray, shape (n,)
         θ_j^s(0), Δα_j and measured θ_j, rad.
     groups : ndarray of str, shape (n,)
-        Experiment id of each sample (for a cluster-bootstrap interval).
+        ``"<experiment>:<block>"`` of each sample, the 1-s time block of its
+        experiment (the clusters of Model 1's bootstrap interval).
     """
 
     theta0: np.ndarray
@@ -130,6 +115,20 @@ class StaticSamples:
     def __len__(self) -> int:
         return int(self.theta0.shape[0])
 
+    @classmethod
+    def empty(cls) -> StaticSamples:
+        """No sample."""
+        return cls(*(np.empty(0) for _ in range(3)), np.empty(0, dtype=str))
+
+    @classmethod
+    def concat(cls, parts: Iterable[StaticSamples]) -> StaticSamples:
+        """Stack sample sets (none gives :meth:`empty`)."""
+        ps = [p for p in parts if len(p)]
+        if not ps:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, f) for p in ps])
+                     for f in ("theta0", "tilt", "theta", "groups")))
+
     def fit(self, **kwargs) -> StaticCurvatureModel:
         """Fit Model 1 on these samples (keyword arguments go to the constructor)."""
         if len(self) < 2:
@@ -139,9 +138,62 @@ class StaticSamples:
                                                   groups=self.groups)
 
 
-def static_samples(recordings: Iterable[Recording], *, n_initial: int = 10,
+def quasi_static_samples(t: np.ndarray, theta: np.ndarray, tilt: np.ndarray,
+                         quasi_static: np.ndarray, theta0: np.ndarray, *, group: str,
+                         block_s: float = BLOCK_S) -> StaticSamples:
+    """Model 1 samples of one recording: its quasi-static frames, every edge.
+
+    The one builder of Model 1's samples, for real MoCap runs and testbed recordings
+    alike: a frame enters when it is quasi-static
+    (:func:`fosplan.core.motion.quasi_static_frames`) and the edge's curvature is
+    measured there, and an edge enters when its θ_j(0) is known.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Frame times, s.
+    theta : ndarray, shape (T, 4)
+        Measured curvature, rad; NaN where not measured.
+    tilt : ndarray, shape (T, 4)
+        Tilt change Δα_j since the first frame, rad.
+    quasi_static : ndarray of bool, shape (T,)
+        Frames that are quasi-static (and, on a cell, still attached).
+    theta0 : ndarray, shape (4,)
+        θ_j(0) (:func:`~fosplan.core.initial_state.initial_curvature`), rad.
+    group : str
+        Experiment (run) id.
+    block_s : float, default :data:`BLOCK_S`
+        Length of the time blocks that label the samples for Model 1's cluster
+        bootstrap, s: ``"<group>:<block>"``.
+    """
+    tt = as_array("t", t, (None,), unit="s")
+    T = tt.shape[0]
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != (T, N_EDGES):
+        raise ShapeError.expected("theta", th.shape, f"({T}, {N_EDGES})")
+    al = as_array("tilt", tilt, (T, N_EDGES), unit="rad")
+    qs = np.asarray(quasi_static, dtype=bool)
+    if qs.shape != (T,):
+        raise ShapeError.expected("quasi_static", qs.shape, f"({T},)")
+    th0 = np.asarray(theta0, dtype=np.float64).reshape(-1)
+    if th0.shape != (N_EDGES,):
+        raise ShapeError.expected("theta0", th0.shape, f"({N_EDGES},)")
+    block = np.floor((tt - tt[0]) / block_s).astype(np.int64) if T else np.empty(0, np.int64)
+    parts = []
+    for j in range(N_EDGES):
+        m = qs & np.isfinite(th[:, j])
+        if not m.any() or not np.isfinite(th0[j]):
+            continue
+        parts.append((np.full(m.sum(), th0[j]), al[m, j], th[m, j],
+                      np.array([f"{group}:{b}" for b in block[m]])))
+    if not parts:
+        return StaticSamples.empty()
+    return StaticSamples(*(np.concatenate([p[i] for p in parts]) for i in range(4)))
+
+
+def static_samples(recordings: Iterable[Recording], *, n_initial: int = THETA0_FRAMES,
                    **quiet: float) -> StaticSamples:
-    """Quasi-static samples of every recording, for Model 1.
+    """Quasi-static samples of every recording, for Model 1 (:func:`quasi_static_samples`).
 
     Parameters
     ----------
@@ -151,20 +203,12 @@ def static_samples(recordings: Iterable[Recording], *, n_initial: int = 10,
     **quiet
         ``max_linear_acc``, ``max_angular_speed``, ``hold_s`` of :func:`quiet_frames`.
     """
-    parts: list[tuple[np.ndarray, ...]] = []
-    for rec in recordings:
-        mask = quiet_frames(rec.t, rec.tcp, **quiet) & rec.attached
-        th0 = initial_curvature(rec.curvature, n_initial)
-        tilt = recording_tilt(rec)
-        for j in range(N_EDGES):
-            m = mask & np.isfinite(rec.curvature[:, j])
-            if not m.any() or not np.isfinite(th0[j]):
-                continue
-            parts.append((np.full(m.sum(), th0[j]), tilt[m, j], rec.curvature[m, j],
-                          np.full(m.sum(), rec.experiment_id or rec.package.name)))
-    if not parts:
-        return StaticSamples(*(np.empty(0) for _ in range(3)), np.empty(0, dtype=str))
-    return StaticSamples(*(np.concatenate([p[i] for p in parts]) for i in range(4)))
+    return StaticSamples.concat(
+        quasi_static_samples(rec.t, rec.curvature, recording_tilt(rec),
+                             quiet_frames(rec.t, rec.tcp, **quiet) & rec.attached,
+                             initial_curvature(rec.curvature, n_frames=n_initial)[0],
+                             group=rec.experiment_id or rec.package.name)
+        for rec in recordings)
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,7 +371,7 @@ def amplitude_rows(
     n: int = 5,
     step_s: float = 0.02,
     stride: int = 6,
-    n_initial: int = 10,
+    n_initial: int = THETA0_FRAMES,
 ) -> AmplitudeRows:
     """Model 2 rows of one or many recordings (streamed one recording at a time).
 
@@ -340,7 +384,8 @@ def amplitude_rows(
     for rec in recs:
         parts.append(amplitude_rows_from_arrays(
             rec.t, rec.curvature, rec.tcp, recording_tilt(rec),
-            initial_curvature(rec.curvature, n_initial), rec.observation.mass_estimate_kg,
+            initial_curvature(rec.curvature, n_frames=n_initial)[0],
+            rec.observation.mass_estimate_kg,
             rec.package.edge_distances_m, static_model,
             group=rec.experiment_id or rec.package.name, attached=rec.attached, n=n,
             step_s=step_s, stride=stride, fs_hz=rec.frame_rate_hz))

@@ -16,6 +16,7 @@ import numpy as np
 
 from fosplan.core.checks import as_array, readonly
 from fosplan.core.geometry import edge_tilt
+from fosplan.core.initial_state import THETA0_FRAMES, initial_curvature
 from fosplan.core.motion import (
     QUASI_STATIC_HOLD_S,
     QUASI_STATIC_MAX_ANGULAR_SPEED,
@@ -138,8 +139,11 @@ class CurvatureSeries:
     tilt: np.ndarray
     tool_speed: np.ndarray
 
-    def initial(self, n_frames: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    def initial(self, n_frames: int = THETA0_FRAMES) -> tuple[np.ndarray, np.ndarray]:
         """Initial static curvature per edge and its frame-to-frame spread.
+
+        The one definition of θ_j(0) (:func:`fosplan.core.initial_state.initial_curvature`)
+        over the valid estimates of this series.
 
         Parameters
         ----------
@@ -153,14 +157,7 @@ class CurvatureSeries:
         spread : ndarray, shape (4,)
             Their standard deviation, rad.
         """
-        theta0 = np.full(N_EDGES, np.nan)
-        spread = np.full(N_EDGES, np.nan)
-        for j in range(N_EDGES):
-            vals = self.theta[self.ok[:, j], j][: int(n_frames)]
-            if vals.size:
-                theta0[j] = float(np.median(vals))
-                spread[j] = float(np.std(vals, ddof=1)) if vals.size > 1 else 0.0
-        return theta0, spread
+        return initial_curvature(self.theta, self.ok, n_frames=n_frames)
 
 
 def edge_reach(run: MocapRun, layout: MocapLayout, quantile: float = 0.98) -> np.ndarray:
