@@ -125,13 +125,14 @@ def test_amplitude_command_on_real_runs(mocap_dir: Path, tmp_path: Path,
     for ext in ("npz", "json"):
         (tmp_path / "test" / f"HHMMH.{ext}").symlink_to(mocap_dir / f"HHMMH.{ext}")
     real_fit = amp._fit_all
-    monkeypatch.setattr(amp, "_fit_all", lambda tr, va, kw: real_fit(tr, va, {**kw, **FAST}))
+    monkeypatch.setattr(amp, "_fit_all",
+                        lambda tr, va, kw, seed=0: real_fit(tr, va, {**kw, **FAST}, seed))
     png = tmp_path / "env.png"
     result = runner.invoke(app, ["amplitude", "--train", str(tmp_path / "train"), "--test",
                                  str(tmp_path / "test"), "--plot", str(png), "--json"])
     assert result.exit_code == 0, result.output
     d = json.loads(result.stdout)
-    assert set(d["test"]) == {"sindy", "mean", "ridge"}
+    assert {"sindy", "mean", "ridge"} <= set(d["test"])  # the keys held-out checks read
     assert [r["run"] for r in d["runs"]] == ["HHMMH"]
     assert d["runs"][0]["sindy"]["mse"] == pytest.approx(d["test"]["sindy"]["mse"])
     # κ is the least-squares slope Δθ = κ Δα over the quasi-static, valid frames of the
@@ -152,3 +153,62 @@ def test_amplitude_command_on_real_runs(mocap_dir: Path, tmp_path: Path,
     assert d["model1"]["rmse_rad"] == pytest.approx(
         np.sqrt(np.mean((dth - kappa[0] * tilt) ** 2)), rel=1e-9)
     assert png.stat().st_size > 10_000 and d["plot"]["run"] == "HHMMH"
+
+
+def _errors(values: dict[str, tuple[float, int]]) -> dict:
+    from fosplan.evaluation.amplitude import Errors
+
+    return {m: Errors(mse, 0.0, n) for m, (mse, n) in values.items()}
+
+
+def test_run_bootstrap_interval_and_lead() -> None:
+    from fosplan.evaluation.amplitude import run_bootstrap
+
+    # SINDy better than every baseline on every run: every resample says so
+    runs = [{"run": f"r{i}", **_errors({"sindy": (0.001 * (i + 1), 100),
+                                        "mean": (0.002 * (i + 1), 100),
+                                        "ridge": (0.0015 * (i + 1), 100),
+                                        "gboost": (0.003 * (i + 1), 100)})}
+            for i in range(6)]
+    b = run_bootstrap(runs, n_bootstrap=500, seed=0)
+    assert b["n_runs"] == 6
+    # pooled SINDy MSE = mean of 0.001..0.006 = 0.0035; its interval holds it
+    lo, hi = b["mse"]["sindy"]
+    assert 0.001 <= lo < 0.0035 < hi <= 0.006
+    for m in ("mean", "ridge", "gboost"):
+        assert b["sindy_minus"][m]["p_sindy_better"] == 1.0
+        assert b["sindy_minus"][m]["ci"][1] < 0
+    assert b["sindy_minus"]["mean"]["mean"] == pytest.approx(0.0035 - 0.007)
+    # identical errors: a zero lead and no resample in which SINDy is better
+    same = [{"run": "a", **_errors({m: (0.002, 50) for m in MODELS})},
+            {"run": "b", **_errors({m: (0.004, 70) for m in MODELS})}]
+    b = run_bootstrap(same, n_bootstrap=200, seed=1)
+    assert b["sindy_minus"]["ridge"]["mean"] == pytest.approx(0.0, abs=1e-15)
+    assert b["sindy_minus"]["ridge"]["p_sindy_better"] == 0.0
+
+
+def test_term_stability_counts_and_jaccard() -> None:
+    from fosplan.evaluation.amplitude import term_stability
+
+    s = term_stability([["a", "b"], ["a", "c"], ["a", "b"]])
+    assert s["folds"] == 3 and s["active_per_fold"] == [2, 2, 2]
+    assert s["terms"][0] == ["a", 1.0] and s["terms"][1] == ["b", pytest.approx(2 / 3)]
+    # pairs: {a,b}&{a,c} = 1/3, {a,b}&{a,b} = 1, {a,c}&{a,b} = 1/3
+    assert s["jaccard"] == pytest.approx((1 / 3 + 1 + 1 / 3) / 3)
+
+
+def test_gradient_boosting_baseline_learns_a_nonlinear_map() -> None:
+    from fosplan.evaluation.amplitude import GradientBoostingBaseline, MeanBaseline
+    from fosplan.models.training import AmplitudeRows
+
+    rng = np.random.default_rng(0)
+    n = 2000
+    x = rng.uniform(0, 1, (n, 3))
+    u = rng.uniform(-1, 1, (n, 4))
+    a = 0.1 * np.abs(u[:, 0]) + 0.05 * x[:, 0] ** 2
+    rows = AmplitudeRows(x, u, a, np.full(n, "g"), np.zeros(n, dtype=int),
+                         np.arange(n, dtype=float), np.zeros(n))
+    gb = GradientBoostingBaseline().fit(rows)
+    mean = MeanBaseline().fit(rows)
+    err = np.mean((gb.predict(rows) - a) ** 2)
+    assert err < 0.1 * np.mean((mean.predict(rows) - a) ** 2)

@@ -36,6 +36,11 @@ logger = logging.getLogger(__name__)
 #: Largest ``|--yaw|``, deg: one turn either way (the library's bound,
 #: :data:`fosplan.perception.grasp.MAX_ABS_YAW_RAD`, in the option's unit).
 MAX_ABS_YAW_DEG = 360.0
+#: Model 2 defaults of ``fosplan amplitude`` (the held-out figures behind them are in
+#: docs/models.md, "Model 2 on real recordings"); the same values as
+#: :data:`fosplan.evaluation.amplitude.DEFAULT_FEATURES` and ``DEFAULT_OPTIMIZER``.
+DEFAULT_FEATURES = "paper"
+DEFAULT_OPTIMIZER = "stlsq"
 
 #: A cloud wider than this, m, is taken for one in millimetres in the message of a
 #: cloud with no estimable edge: no package on a suction cup spans 20 m.
@@ -315,10 +320,23 @@ def amplitude(
     plot_run: Annotated[str | None, typer.Option(
         help="Run (or experiment id) to plot; default: the held-out run with the largest "
              "TCP acceleration.")] = None,
+    features: Annotated[str, typer.Option(
+        help="Model 2's control features: 'inertial' (tool-frame load history, 8 waypoints "
+             "0.05 s apart) or 'paper' (Eq. 4, 5 waypoints 0.02 s apart).")] = DEFAULT_FEATURES,
+    optimizer: Annotated[str, typer.Option(
+        help="SINDy optimizer: 'stlsq' or 'ensemble' (bagged STLSQ, median "
+             "coefficients).")] = DEFAULT_OPTIMIZER,
+    envelope: Annotated[str, typer.Option(
+        help="Envelope the model learns: 'hilbert' or 'peaks' (peak-interpolated).")
+    ] = "hilbert",
     seed: Annotated[int, seed_option("Seeds the split, subsampling and bootstrap.")] = 0,
     as_json: JsonOption = False,
 ) -> None:
-    """Fit Models 1-2 and report Model 2's envelope errors (MSE rad^2, MAE rad) vs baselines."""
+    """Fit Models 1-2 and report Model 2's envelope errors (MSE rad^2, MAE rad) vs baselines.
+
+    Leave-one-run-out (no --test) also reports a 95 % bootstrap interval over the
+    held-out runs and how stable SINDy's active terms are across folds.
+    """
     from fosplan.evaluation.amplitude import MODELS, PAPER_TABLE_II
 
     if (train is None) == (dataset is None):
@@ -327,7 +345,17 @@ def amplitude(
         raise ValidationError("--test goes with --train; a --dataset is split by experiment")
     if plot is not None:
         check_output_file(plot, "--plot", suffixes=(".png",))
-    ev = _evaluate_amplitude(train, test, dataset, seed=seed)
+    from fosplan.models.amplitude_inputs import CONTROL_FEATURES
+    from fosplan.models.envelope import ENVELOPE_METHODS
+
+    for name, value, valid in (("--features", features, CONTROL_FEATURES),
+                               ("--optimizer", optimizer, ("stlsq", "ensemble")),
+                               ("--envelope", envelope, ENVELOPE_METHODS)):
+        if value not in valid:
+            raise ValidationError(f"{name} {value!r}; valid: {', '.join(valid)}",
+                                  field=name.lstrip("-"))
+    ev = _evaluate_amplitude(train, test, dataset, seed=seed, features=features,
+                             optimizer=optimizer, envelope=envelope)
     report = ev.to_dict()
     if plot is not None:
         report["plot"] = _plot_held_out(ev, plot, plot_run)
@@ -356,7 +384,9 @@ def amplitude(
 
 
 def _evaluate_amplitude(train: Path | None, test: Path | None, dataset: Path | None, *,
-                        seed: int) -> AmplitudeEvaluation:
+                        seed: int, features: str = DEFAULT_FEATURES,
+                        optimizer: str = DEFAULT_OPTIMIZER,
+                        envelope: str = "hilbert") -> AmplitudeEvaluation:
     """Fit and score Models 1-2 with a progress bar on stderr.
 
     Parameters
@@ -368,6 +398,8 @@ def _evaluate_amplitude(train: Path | None, test: Path | None, dataset: Path | N
         Instead of ``train``: a simulated dataset, split by experiment.
     seed : int
         Seeds the split, subsampling and bootstrap.
+    features, optimizer, envelope : str
+        Model 2's control feature set, SINDy optimizer and target envelope.
 
     Returns
     -------
@@ -391,7 +423,9 @@ def _evaluate_amplitude(train: Path | None, test: Path | None, dataset: Path | N
             task = bar.add_task("reading the dataset", total=None)
             ds = read_dataset(dataset)
             bar.update(task, description="fitting Models 1-2", total=1)
-            ev = evaluate_on_recordings(ds, seed=seed)
+            ev = evaluate_on_recordings(ds, seed=seed, features=features,
+                                        model_kwargs={"optimizer": optimizer},
+                                        envelope=envelope)
             bar.update(task, completed=1)
             return ev
         from fosplan.data.mocap import list_mocap_runs
@@ -407,7 +441,8 @@ def _evaluate_amplitude(train: Path | None, test: Path | None, dataset: Path | N
             test_runs.append(prepare_mocap_run(p))
             bar.advance(task)
         fit = bar.add_task("fitting Models 1-2", total=1 if test else len(runs))
-        return evaluate_on_mocap(runs, test_runs or None, seed=seed,
+        return evaluate_on_mocap(runs, test_runs or None, seed=seed, features=features,
+                                 model_kwargs={"optimizer": optimizer}, envelope=envelope,
                                  progress=lambda d, n: bar.update(fit, completed=d, total=n))
 
 

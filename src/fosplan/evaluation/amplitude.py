@@ -2,9 +2,11 @@
 
 Every split is by experiment (run), never by frame: frames of one experiment are
 strongly correlated, and a frame split would leak the test envelope into training.
-Two baselines are scored on the same rows: the mean training amplitude, and ridge
+Three baselines are scored on the same rows: the mean training amplitude, ridge
 regression on the raw features [X, U] (standardised, its penalty chosen on the same
-validation rows as SINDy's λ).
+validation rows as SINDy's λ, or on a split of the training runs), and gradient-boosted
+trees on [X, U] (scikit-learn's ``HistGradientBoostingRegressor``, fixed settings).
+Leave-one-run-out results carry a bootstrap interval over the held-out runs.
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 
 from fosplan.core import TcpMotion
+from fosplan.core.constants import GRAVITY_M_S2
 from fosplan.core.initial_state import THETA0_FRAMES
 from fosplan.data.mocap import MocapRun, read_mocap_run
 from fosplan.data.recording import Recording
 from fosplan.errors import ValidationError
 from fosplan.models.amplitude import AmplitudeModel
+from fosplan.models.amplitude_inputs import default_history
 from fosplan.models.static import StaticCurvatureModel
 from fosplan.models.training import (
     AmplitudeRows,
@@ -48,13 +52,16 @@ __all__ = [
     "PAPER_TABLE_II",
     "AmplitudeEvaluation",
     "Errors",
+    "GradientBoostingBaseline",
     "MeanBaseline",
     "PreparedRun",
     "RidgeBaseline",
     "evaluate_on_mocap",
     "evaluate_on_recordings",
     "prepare_mocap_run",
+    "run_bootstrap",
     "split_experiments",
+    "term_stability",
 ]
 
 logger = logging.getLogger(__name__)
@@ -65,7 +72,13 @@ PAPER_TABLE_II: Final = {
     "mae": {"train": 0.0248, "test": 0.0331, "validation": 0.0274},
 }
 #: Names of the scored models, in table order.
-MODELS: Final = ("sindy", "mean", "ridge")
+MODELS: Final = ("sindy", "mean", "ridge", "gboost")
+#: Model 2's default control features and optimizer for evaluations, chosen by the
+#: leave-one-run-out figures of docs/models.md ("Model 2 on real recordings").
+DEFAULT_FEATURES: Final = "paper"
+DEFAULT_OPTIMIZER: Final = "stlsq"
+#: Bootstrap resamples of the held-out runs for the intervals of leave-one-run-out.
+N_BOOTSTRAP: Final = 2000
 
 
 @dataclass(frozen=True)
@@ -139,6 +152,38 @@ class RidgeBaseline:
         return self.model_.predict(np.hstack([rows.X, rows.U]))
 
 
+class GradientBoostingBaseline:
+    """Gradient-boosted regression trees on the raw features [X, U].
+
+    A flexible non-linear baseline: if it beats SINDy, the library misses structure
+    that is in the data; if SINDy beats it, the trees overfit the training runs.
+    Settings are fixed (200 trees of at most 15 leaves, learning rate 0.05, at least 40
+    rows per leaf) rather than tuned on the held-out runs.
+
+    Parameters
+    ----------
+    random_state : int
+        Seeds the trees' binning subsample.
+    """
+
+    def __init__(self, *, random_state: int = 0) -> None:
+        self.random_state = random_state
+
+    def fit(self, rows: AmplitudeRows, validation: AmplitudeRows | None = None
+            ) -> GradientBoostingBaseline:
+        from sklearn.ensemble import HistGradientBoostingRegressor
+
+        r = rows.finite()
+        self.model_ = HistGradientBoostingRegressor(
+            max_iter=200, learning_rate=0.05, max_leaf_nodes=15, min_samples_leaf=40,
+            early_stopping=False, random_state=self.random_state,
+        ).fit(np.hstack([r.X, r.U]), r.A)
+        return self
+
+    def predict(self, rows: AmplitudeRows) -> np.ndarray:
+        return self.model_.predict(np.hstack([rows.X, rows.U]))
+
+
 def split_experiments(
     groups: Sequence[str], fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
     seed: int = 0,
@@ -193,6 +238,13 @@ class AmplitudeEvaluation:
     #: Held-out rows and predictions per test run: ``{run: (rows, {model: pred})}``.
     predictions: dict[str, tuple[AmplitudeRows, dict[str, np.ndarray]]] = field(
         default_factory=dict, repr=False)
+    #: Control feature set of Model 2 and its history (waypoints, spacing in s).
+    features: str = "paper"
+    history: tuple[int, float] = (5, 0.02)
+    #: Bootstrap over the held-out runs (:func:`run_bootstrap`); empty for one split.
+    bootstrap: dict[str, Any] = field(default_factory=dict)
+    #: Active terms across folds (:func:`term_stability`).
+    stability: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``fosplan amplitude --json``."""
@@ -207,24 +259,32 @@ class AmplitudeEvaluation:
             "sindy": {"threshold": self.model.threshold_,
                       "active_terms": len(self.model.active_terms_),
                       "library_terms": len(self.model.feature_names_),
+                      "terms": list(self.model.active_terms_),
+                      "optimizer": self.model.optimizer,
                       "fit_seconds": self.fit_seconds},
+            "features": {"set": self.features, "waypoints": self.history[0],
+                         "step_s": self.history[1]},
+            "bootstrap": self.bootstrap,
+            "term_stability": self.stability,
             "rows": self.n_rows,
             "paper_table_ii": PAPER_TABLE_II,
         }
 
 
+def _predict(models: dict[str, Any], rows: AmplitudeRows) -> dict[str, np.ndarray]:
+    """Every model's envelope on ``rows``, rad."""
+    return {m: (models[m].predict(rows.X, rows.U) if m == "sindy" else models[m].predict(rows))
+            for m in MODELS}
+
+
 def _score(models: dict[str, Any], rows: AmplitudeRows) -> dict[str, Errors]:
     r = rows.finite()
-    return {
-        "sindy": Errors.of(models["sindy"].predict(r.X, r.U), r.A),
-        "mean": Errors.of(models["mean"].predict(r), r.A),
-        "ridge": Errors.of(models["ridge"].predict(r), r.A),
-    }
+    return {m: Errors.of(p, r.A) for m, p in _predict(models, r).items()}
 
 
 def _fit_all(train: AmplitudeRows, validation: AmplitudeRows | None,
-             model_kwargs: dict[str, Any]) -> tuple[dict[str, Any], float]:
-    kw = {"threshold": None, "random_state": 0, **model_kwargs}
+             model_kwargs: dict[str, Any], seed: int = 0) -> tuple[dict[str, Any], float]:
+    kw = {"threshold": None, "random_state": seed, **model_kwargs}
     tr = train.finite()
     t0 = time.perf_counter()
     sindy = AmplitudeModel(**kw)
@@ -235,7 +295,81 @@ def _fit_all(train: AmplitudeRows, validation: AmplitudeRows | None,
         sindy.fit(tr.X, tr.U, tr.A, groups=tr.group)
     seconds = time.perf_counter() - t0
     return {"sindy": sindy, "mean": MeanBaseline().fit(tr),
-            "ridge": RidgeBaseline().fit(tr, validation)}, seconds
+            "ridge": RidgeBaseline().fit(tr, validation),
+            "gboost": GradientBoostingBaseline(random_state=seed).fit(tr)}, seconds
+
+
+def run_bootstrap(per_run: Sequence[dict[str, Any]], *, n_bootstrap: int = N_BOOTSTRAP,
+                  seed: int = 0) -> dict[str, Any]:
+    """Bootstrap over held-out runs of the pooled MSE of each model and of SINDy's lead.
+
+    Runs are resampled with replacement (a run's rows stay together: frames of one run
+    are correlated), and the pooled MSE is recomputed from each run's squared-error
+    sum and row count.
+
+    Parameters
+    ----------
+    per_run : sequence of dict
+        ``{"run", model: Errors, ...}`` per held-out run.
+    n_bootstrap : int
+        Resamples.
+    seed : int
+        Seeds the resampling.
+
+    Returns
+    -------
+    dict
+        ``mse[model] = [low, high]`` (95 % percentile interval, rad^2);
+        ``sindy_minus[baseline] = {"mean", "ci", "p_sindy_better"}``: the difference of
+        pooled MSE, SINDy minus the baseline (negative: SINDy better), its interval and
+        the share of resamples in which SINDy has the lower MSE; ``n_runs``.
+    """
+    runs = [r for r in per_run if r["sindy"].n > 0]
+    if len(runs) < 2:
+        return {"n_runs": len(runs), "n_bootstrap": 0, "mse": {}, "sindy_minus": {}}
+    n = np.array([r["sindy"].n for r in runs], dtype=np.float64)
+    sse = {m: np.array([r[m].mse * r[m].n for r in runs]) for m in MODELS}
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(runs), size=(int(n_bootstrap), len(runs)))
+    nb = n[idx].sum(axis=1)
+    mse = {m: sse[m][idx].sum(axis=1) / nb for m in MODELS}
+    out: dict[str, Any] = {"n_runs": len(runs), "n_bootstrap": int(n_bootstrap), "mse": {},
+                           "sindy_minus": {}}
+    for m in MODELS:
+        out["mse"][m] = [float(v) for v in np.percentile(mse[m], [2.5, 97.5])]
+    for m in MODELS[1:]:
+        d = mse["sindy"] - mse[m]
+        point = float(sse["sindy"].sum() / n.sum() - sse[m].sum() / n.sum())
+        out["sindy_minus"][m] = {"mean": point,
+                                 "ci": [float(v) for v in np.percentile(d, [2.5, 97.5])],
+                                 "p_sindy_better": float(np.mean(d < 0))}
+    return out
+
+
+def term_stability(term_sets: Sequence[Sequence[str]]) -> dict[str, Any]:
+    """How stable the active terms of SINDy are across folds.
+
+    Returns
+    -------
+    dict
+        ``folds``; ``terms``: each term kept in any fold with the share of folds that
+        kept it, most frequent first; ``jaccard``: the mean Jaccard index of the
+        active sets over pairs of folds (1: every fold keeps the same terms);
+        ``active_per_fold``.
+    """
+    sets = [set(t) for t in term_sets]
+    k = len(sets)
+    counts: dict[str, int] = {}
+    for s in sets:
+        for t in s:
+            counts[t] = counts.get(t, 0) + 1
+    pairs = [(a, b) for i, a in enumerate(sets) for b in sets[i + 1:]]
+    jac = [len(a & b) / len(a | b) if a | b else 1.0 for a, b in pairs]
+    order = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+    return {"folds": k,
+            "terms": [[t, c / k] for t, c in order],
+            "jaccard": float(np.mean(jac)) if jac else 1.0,
+            "active_per_fold": [len(s) for s in sets]}
 
 
 def evaluate_on_recordings(
@@ -245,6 +379,8 @@ def evaluate_on_recordings(
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
     stride: int = 6,
     model_kwargs: dict[str, Any] | None = None,
+    features: str = "paper",
+    envelope: str = "hilbert",
 ) -> AmplitudeEvaluation:
     """Table II on recordings (a testbed campaign): one split by experiment.
 
@@ -276,21 +412,27 @@ def evaluate_on_recordings(
     if len(set(ids)) != len(ids):
         raise ValidationError("experiment ids are not unique; the split needs one id per recording")
     split = split_experiments(ids, fractions, seed)
+    n_wp, step_s = default_history(features)
     model1 = static_samples(load(split["train"])).fit(random_state=seed)
-    rows = {s: amplitude_rows(load(split[s]), model1, stride=stride)
+    rows = {s: amplitude_rows(load(split[s]), model1, stride=stride, n=n_wp, step_s=step_s,
+                              features=features, envelope=envelope)
             for s in ("train", "validation", "test")}
-    models, seconds = _fit_all(rows["train"], rows["validation"], model_kwargs or {})
+    models, seconds = _fit_all(rows["train"], rows["validation"],
+                               {**(model_kwargs or {}), "features": features}, seed)
     scores = {s: _score(models, rows[s]) for s in rows}
     table = {m: {s: scores[s][m] for s in rows} for m in MODELS}
     predictions = {}
+    per_run = []
     for gid in split["test"]:
         r = rows["test"].of_groups([gid]).finite()
-        predictions[gid] = (r, {"sindy": models["sindy"].predict(r.X, r.U),
-                                "mean": models["mean"].predict(r),
-                                "ridge": models["ridge"].predict(r)})
+        preds = _predict(models, r)
+        predictions[gid] = (r, preds)
+        per_run.append({"run": gid, **{m: Errors.of(p, r.A) for m, p in preds.items()}})
     return AmplitudeEvaluation("testbed", model1.kappa_, table, [], models["sindy"], model1,
                                seconds, {s: len(rows[s].finite()) for s in rows}, split,
-                               predictions)
+                               predictions, features, (n_wp, step_s),
+                               run_bootstrap(per_run, seed=seed),
+                               term_stability([models["sindy"].active_terms_]))
 
 
 # ------------------------------------------------------------------------- MoCap runs
@@ -310,16 +452,21 @@ class PreparedRun:
     l_j: np.ndarray          # (4,) m
     quasi_static: np.ndarray  # (T,) bool
     fs_hz: float
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -GRAVITY_M_S2, 0.0]))
 
     def static_samples(self) -> StaticSamples:
         """Model 1's samples of this run (:func:`~fosplan.models.training.quasi_static_samples`)."""
         return quasi_static_samples(self.t, self.theta, self.tilt, self.quasi_static,
                                     self.theta0, group=self.name)
 
-    def rows(self, model1: StaticCurvatureModel, stride: int = 6) -> AmplitudeRows:
+    def rows(self, model1: StaticCurvatureModel, stride: int = 6,
+             features: str = "paper", envelope: str = "hilbert") -> AmplitudeRows:
+        """Model 2 rows of this run with the default history of ``features``."""
+        n_wp, step_s = default_history(features)
         return amplitude_rows_from_arrays(
             self.t, self.theta, self.tcp, self.tilt, self.theta0, self.mass_kg, self.l_j,
-            model1, group=self.name, stride=stride, fs_hz=self.fs_hz)
+            model1, group=self.name, stride=stride, fs_hz=self.fs_hz, n=n_wp,
+            step_s=step_s, features=features, gravity=self.gravity, envelope=envelope)
 
 
 def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = None,
@@ -327,9 +474,9 @@ def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = N
     """Curvature from the markers, tool motion, mass (metadata) and edge reach of a run.
 
     Tool motion comes from the recording's rigid-body pose, velocity and acceleration
-    in the MoCap frame (y up); X uses the metadata mass and, for l_j, the distance from
-    the grasp centre to the envelope rim measured from the markers
-    (:func:`~fosplan.perception.edge_reach`).
+    in the MoCap frame (y up; gravity along -``layout.world_up``); X uses the metadata
+    mass and, for l_j, the distance from the grasp centre to the envelope rim measured
+    from the markers (:func:`~fosplan.perception.edge_reach`).
     """
     run = run if isinstance(run, MocapRun) else read_mocap_run(run)
     layout = layout or MocapLayout()
@@ -341,9 +488,10 @@ def prepare_mocap_run(run: MocapRun | str | Path, layout: MocapLayout | None = N
     tcp = TcpMotion(position=np.asarray(run.tool_pos), rotation=run.tool_rotation().as_matrix(),
                     linear_velocity=vel[:, :3], angular_velocity=vel[:, 3:],
                     linear_acceleration=acc[:, :3], angular_acceleration=acc[:, 3:])
+    up = np.asarray(layout.world_up, dtype=np.float64)
     return PreparedRun(run.name, np.asarray(run.t), theta, np.asarray(series.tilt), theta0,
                        tcp, run.mass_kg, edge_reach(run, layout), quasi_static_mask(run),
-                       run.frame_rate_hz)
+                       run.frame_rate_hz, -GRAVITY_M_S2 * up / np.linalg.norm(up))
 
 
 def _fit_model1(runs: Sequence[PreparedRun], seed: int) -> StaticCurvatureModel:
@@ -366,13 +514,34 @@ def evaluate_on_mocap(
     seed: int = 0,
     stride: int = 6,
     model_kwargs: dict[str, Any] | None = None,
+    features: str = "paper",
+    envelope: str = "hilbert",
     progress: Callable[[int, int], None] = lambda done, total: None,
 ) -> AmplitudeEvaluation:
     """Models 1 and 2 on MoCap runs: fit on ``train``, score on ``test``.
 
     Without ``test``, leave-one-run-out over ``train``: each run is held out in turn,
     Models 1 and 2 and the baselines are fitted on the others (SINDy's λ on a group
-    split of the training runs), and the held-out errors are pooled.
+    split of the training runs), and the held-out errors are pooled. The result
+    carries a bootstrap interval over the held-out runs (:func:`run_bootstrap`) and the
+    stability of SINDy's active terms across folds (:func:`term_stability`).
+
+    Parameters
+    ----------
+    train, test : sequence of PreparedRun
+        Runs to fit on, and to score on (None: leave-one-run-out over ``train``).
+    seed : int
+        Seeds SINDy's subsampling and split, the trees and the bootstrap.
+    stride : int
+        Keep every ``stride``-th frame.
+    model_kwargs : dict, optional
+        Extra :class:`AmplitudeModel` parameters.
+    features : {"paper", "inertial"}
+        Control feature set of Model 2 (with its default history).
+    envelope : {"hilbert", "peaks"}
+        Envelope estimator of the target A.
+    progress : callable
+        Called with (folds done, folds).
     """
     train = list(train)
     folds: list[tuple[list[PreparedRun], list[PreparedRun]]]
@@ -392,18 +561,20 @@ def evaluate_on_mocap(
     model1: StaticCurvatureModel | None = None
     models: dict[str, Any] = {}
     predictions: dict[str, tuple[AmplitudeRows, dict[str, np.ndarray]]] = {}
+    term_sets: list[list[str]] = []
+    kwargs = {**(model_kwargs or {}), "features": features}
     for k, (tr, te) in enumerate(folds):
         model1 = _fit_model1(tr, seed)
-        rows_tr = AmplitudeRows.concat(r.rows(model1, stride) for r in tr)
-        models, s = _fit_all(rows_tr, None, model_kwargs or {})
+        rows_tr = AmplitudeRows.concat(r.rows(model1, stride, features, envelope) for r in tr)
+        models, s = _fit_all(rows_tr, None, kwargs, seed)
         seconds += s
+        term_sets.append(list(models["sindy"].active_terms_))
         for m, e in _score(models, rows_tr).items():
             train_err[m].append(e)
         for run in te:
-            rows = run.rows(model1, stride).finite()
+            rows = run.rows(model1, stride, features, envelope).finite()
             entry: dict[str, Any] = {"run": run.name}
-            preds = {"sindy": models["sindy"].predict(rows.X, rows.U),
-                     "mean": models["mean"].predict(rows), "ridge": models["ridge"].predict(rows)}
+            preds = _predict(models, rows)
             for m in MODELS:
                 entry[m] = Errors.of(preds[m], rows.A)
                 pooled[m].append(preds[m])
@@ -419,6 +590,9 @@ def evaluate_on_mocap(
                  "test": Errors.of(np.concatenate(pooled[m]), a_all)} for m in MODELS}
     return AmplitudeEvaluation("mocap", model1.kappa_, table, runs, models["sindy"], model1,
                                seconds, {"test": int(np.isfinite(a_all).sum())},
-                               predictions=predictions)
+                               predictions=predictions, features=features,
+                               history=default_history(features),
+                               bootstrap=run_bootstrap(runs, seed=seed),
+                               stability=term_stability(term_sets))
 
 

@@ -33,8 +33,11 @@ from fosplan.core.checks import check_positive
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.amplitude_inputs import (
     CONTROL_CHANNELS,
+    CONTROL_FEATURES,
+    INERTIAL_CHANNELS,
     N_CONTROL_PER_WAYPOINT,
     PACKAGE_FEATURE_NAMES,
+    channels_of,
     control_feature_names,
     control_features,
     input_names,
@@ -53,10 +56,13 @@ from fosplan.models.estimator import (
 __all__ = [
     "AMPLITUDE_ARTIFACT_KIND",
     "CONTROL_CHANNELS",
+    "CONTROL_FEATURES",
+    "INERTIAL_CHANNELS",
     "N_CONTROL_PER_WAYPOINT",
     "PACKAGE_FEATURE_NAMES",
     "AmplitudeModel",
     "amplitude_envelope",
+    "channels_of",
     "control_feature_names",
     "control_features",
     "package_features",
@@ -125,12 +131,31 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         collinear; without the penalty STLSQ's ridge steps give large coefficients of
         opposite sign that no threshold removes (on the training campaign, 0.01
         lowered the validation MSE from 0.0118 to 0.0048 rad^2 at 56 instead of 777
-        terms). STLSQ's final least-squares refit on the kept terms is unpenalised.
+        terms).
+    unbias : bool, default True
+        STLSQ's final least-squares refit on the kept terms, unpenalised (PySINDy's
+        ``unbias``). ``False`` keeps the ridge-shrunk coefficients of the last STLSQ
+        step, which generalise better when the kept terms are nearly collinear (the
+        waypoint history) and the training runs are few.
+    optimizer : {"stlsq", "ensemble"}, default "stlsq"
+        ``"stlsq"``: one ``ps.STLSQ`` fit. ``"ensemble"``: ``ps.EnsembleOptimizer``
+        around the same STLSQ, bagging the rows ``n_models`` times (with replacement)
+        and keeping the median coefficient of each term: a term survives only if most
+        resamples keep it, which steadies the active set against the run-to-run noise
+        of real recordings. PySINDy draws the bags from NumPy's global generator; the
+        fit seeds it from ``random_state`` and restores it afterwards.
+    n_models : int, default 20
+        Bags of ``"ensemble"`` (>= 2).
     library : {"tensored", "eq5"}, default "tensored"
         Library layout (above).
     degree : {1, 2}, default 2
         ``"eq5"``: degree of the polynomial over W. ``"tensored"``: 2 adds the
         products of the current waypoint's rates and accelerations.
+    features : {"paper", "inertial"}, default "paper"
+        Layout of U (:func:`control_features`): Eq. 4's pose history, or the
+        tool-frame load history. It names the columns and tells the ``"tensored"``
+        library which columns of the current waypoint are rates and accelerations;
+        U itself is built by the caller with the same ``features``.
     fourier_frequencies : int, default 1
         Harmonics k of sin(k Z) (>= 0; 0 drops the trigonometric terms).
     include_cos : bool, default False
@@ -178,8 +203,10 @@ class AmplitudeModel(Estimator, ArtifactFiles):
     _fit_advice = "call fit(X, U, A) first"
     # Constructor parameters stored in an artifact (random_state only seeds fit).
     _ARTIFACT_PARAMS: Final = ("threshold", "thresholds", "selection_tolerance", "alpha",
-                               "library", "degree", "fourier_frequencies", "include_cos",
-                               "max_samples", "max_library_mb", "validation_fraction")
+                               "unbias", "optimizer", "n_models", "library", "degree", "features",
+                               "fourier_frequencies",
+                               "include_cos", "max_samples", "max_library_mb",
+                               "validation_fraction")
 
     def __init__(
         self,
@@ -188,8 +215,12 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         thresholds: Sequence[float] = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2),
         selection_tolerance: float = 0.05,
         alpha: float = 0.01,
+        unbias: bool = True,
+        optimizer: str = "stlsq",
+        n_models: int = 20,
         library: str = "tensored",
         degree: int = 2,
+        features: str = "paper",
         fourier_frequencies: int = 1,
         include_cos: bool = False,
         max_samples: int | None = 10000,
@@ -201,8 +232,12 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         self.thresholds = thresholds
         self.selection_tolerance = selection_tolerance
         self.alpha = alpha
+        self.unbias = unbias
+        self.optimizer = optimizer
+        self.n_models = n_models
         self.library = library
         self.degree = degree
+        self.features = features
         self.fourier_frequencies = fourier_frequencies
         self.include_cos = include_cos
         self.max_samples = max_samples
@@ -217,6 +252,14 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             raise ValidationError(f"library = {self.library!r}; valid: 'tensored', 'eq5'")
         if self.degree not in (1, 2):
             raise ValidationError(f"degree = {self.degree!r}; valid: 1, 2")
+        channels_of(self.features)
+        if not isinstance(self.unbias, bool | np.bool_):
+            raise ValidationError(f"unbias = {self.unbias!r} must be True or False")
+        if self.optimizer not in ("stlsq", "ensemble"):
+            raise ValidationError(f"optimizer = {self.optimizer!r}; valid: 'stlsq', 'ensemble'")
+        nm = self.n_models
+        if isinstance(nm, bool) or not isinstance(nm, int | np.integer) or not 2 <= nm <= 500:
+            raise ValidationError(f"n_models = {nm!r} must be an integer in [2, 500]")
         f = self.fourier_frequencies
         if isinstance(f, bool) or not isinstance(f, int | np.integer) or f < 0:
             raise ValidationError(f"fourier_frequencies = {f!r} must be an integer >= 0")
@@ -263,7 +306,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
 
     def _library_spec(self) -> LibrarySpec:
         return LibrarySpec(self.library, self.degree, self.fourier_frequencies,
-                           self.include_cos)
+                           self.include_cos, self.features)
 
     def _theta(self, z: np.ndarray) -> np.ndarray:
         """The library matrix Θ(z), shape (N, n_terms), of rows z = [X, U]."""
@@ -293,13 +336,23 @@ class AmplitudeModel(Estimator, ArtifactFiles):
 
         rms = np.sqrt(np.mean(theta**2, axis=0))
         keep = rms > 1e-12 * max(float(rms.max()), 1.0)
-        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha) * theta.shape[0])
+        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha) * theta.shape[0],
+                       unbias=bool(self.unbias))
+        if self.optimizer == "ensemble":
+            opt = ps.EnsembleOptimizer(opt, bagging=True, n_models=int(self.n_models))
         with warnings.catch_warnings():
             # A λ that removes every term is a legitimate point of the validation grid
             # (it scores as the zero model); say so in the log, not as a warning.
             warnings.filterwarnings("ignore", message="Sparsity parameter is too big",
                                     category=UserWarning)
-            opt.fit(theta[:, keep] / rms[keep], a[:, None])
+            # PySINDy's bagging draws from the legacy global generator: seed it, then
+            # give the caller's state back.
+            state = np.random.get_state()  # noqa: NPY002
+            np.random.seed(self._seed_)  # noqa: NPY002
+            try:
+                opt.fit(theta[:, keep] / rms[keep], a[:, None])
+            finally:
+                np.random.set_state(state)  # noqa: NPY002
         coef = np.zeros(theta.shape[1])
         coef[keep] = np.asarray(opt.coef_).ravel() / rms[keep]
         if not coef.any():
@@ -357,6 +410,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             self.input_min_, self.input_max_ = z.min(axis=0), z.max(axis=0)
         g = g[ok] if g is not None else None
         rng = np.random.default_rng(self.random_state)
+        self._seed_ = int(rng.integers(2**32 - 1))
         if self.max_samples is not None and a.size > int(self.max_samples):
             idx = np.sort(rng.choice(a.size, size=int(self.max_samples), replace=False))
             logger.info("Model 2: subsampling %d of %d rows (max_samples)", idx.size, a.size)
@@ -373,7 +427,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         min_rows = 2 if self.threshold is not None else 4
         if a.size < min_rows:
             raise ValidationError(f"{a.size} finite row(s) of A; fit needs at least {min_rows}")
-        names = input_names("x", xa.shape[1]) + input_names("u", ua.shape[1])
+        names = input_names("x", xa.shape[1]) + input_names("u", ua.shape[1], self.features)
         self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
         self._lib_, self._cols_, self.feature_names_ = spec.build(z, xa.shape[1], names)
         theta = self._theta(z)
@@ -506,7 +560,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                                 f"shape ({n_x + n_u},)")
         model.input_min_, model.input_max_ = box
         model.n_features_x_, model.n_features_u_ = n_x, n_u
-        inputs = input_names("x", n_x) + input_names("u", n_u)
+        inputs = input_names("x", n_x) + input_names("u", n_u, model.features)
         model._lib_, model._cols_, rebuilt = model._library_spec().build(
             np.zeros((1, n_x + n_u)), n_x, inputs)
         if rebuilt != names or not np.array_equal(model._cols_, cols):

@@ -1,9 +1,24 @@
 """The inputs of Model 2: control U and package state X of Eq. 4 of the paper.
 
-:func:`control_features` builds U from n waypoints of the TCP motion (19 values each,
-:data:`CONTROL_CHANNELS`); :func:`package_features` builds X = [m, θ_j(0), l_j] per
-edge (:data:`PACKAGE_FEATURE_NAMES`). :func:`input_names` names the columns of both
-for the library terms of :class:`~fosplan.models.amplitude.AmplitudeModel`.
+:func:`control_features` builds U from n waypoints of the TCP motion, in one of two
+feature sets (:data:`CONTROL_FEATURES`):
+
+``"paper"``
+    Eq. 4 exactly: pose, its first and second derivatives and the waypoint gap, 19
+    values per waypoint (:data:`CONTROL_CHANNELS`), in the world (base) frame.
+``"inertial"``
+    The package's inertial load history in the tool frame, 12 values per waypoint
+    (:data:`INERTIAL_CHANNELS`): the specific force R^T (a - g) (what an
+    accelerometer on the tool reads: gravity and the inertial load per unit mass
+    that bend the package), the angular velocity and the angular acceleration, each
+    with its magnitude (|a| without gravity). The envelope responds to the load the
+    package feels, not to where in the workspace the tool is, so these carry over
+    between cells and workspaces; the default history of 8 waypoints 0.05 s apart
+    spans 0.35 s, one swing period of the real recordings (about 3 Hz).
+
+:func:`package_features` builds X = [m, θ_j(0), l_j] per edge
+(:data:`PACKAGE_FEATURE_NAMES`). :func:`input_names` names the columns of both for the
+library terms of :class:`~fosplan.models.amplitude.AmplitudeModel`.
 """
 
 from __future__ import annotations
@@ -15,15 +30,22 @@ from scipy.spatial.transform import Rotation
 
 from fosplan.core import TcpMotion
 from fosplan.core.checks import as_array, check_positive
+from fosplan.core.constants import GRAVITY_BASE
 from fosplan.errors import ShapeError, ValidationError
 
 __all__ = [
     "CONTROL_CHANNELS",
+    "CONTROL_FEATURES",
+    "INERTIAL_CHANNELS",
+    "INERTIAL_HISTORY",
     "N_CONTROL_PER_WAYPOINT",
     "PACKAGE_FEATURE_NAMES",
+    "channels_of",
     "control_feature_names",
     "control_features",
+    "default_history",
     "input_names",
+    "now_columns",
     "package_features",
 ]
 
@@ -39,22 +61,102 @@ CONTROL_CHANNELS: tuple[str, ...] = (
 )
 #: Values per waypoint in U (19 in Eq. 4).
 N_CONTROL_PER_WAYPOINT: int = len(CONTROL_CHANNELS)
+#: Per-waypoint channels of the ``"inertial"`` set, in order, all in the tool frame:
+#: specific force f = R^T (a - g) (m/s^2) and |a| (m/s^2, without gravity); angular
+#: velocity (rad/s) and its magnitude; angular acceleration (rad/s^2) and its magnitude.
+INERTIAL_CHANNELS: tuple[str, ...] = (
+    "fx", "fy", "fz", "a_norm",
+    "wx", "wy", "wz", "w_norm",
+    "dwx", "dwy", "dwz", "dw_norm",
+)
+#: Control feature sets of Model 2.
+CONTROL_FEATURES: tuple[str, ...] = ("paper", "inertial")
+#: Default history of the ``"inertial"`` set: (waypoints, spacing in s), 0.35 s.
+INERTIAL_HISTORY: tuple[int, float] = (8, 0.05)
+#: The current waypoint's channels that the ``"tensored"`` library multiplies with each
+#: other (slice of block 0): the rates and accelerations of Eq. 4, all inertial ones.
+_NOW_CHANNELS: dict[str, slice] = {"paper": slice(6, 18), "inertial": slice(0, 12)}
+
+
+def channels_of(features: str) -> tuple[str, ...]:
+    """Per-waypoint channel names of a control feature set (:data:`CONTROL_FEATURES`)."""
+    if features == "paper":
+        return CONTROL_CHANNELS
+    if features == "inertial":
+        return INERTIAL_CHANNELS
+    raise ValidationError(f"features = {features!r}; valid: "
+                          f"{', '.join(map(repr, CONTROL_FEATURES))}")
+
+
+def default_history(features: str) -> tuple[int, float]:
+    """Default (waypoints, spacing in s) of a feature set: Eq. 4's 5 x 0.02 s, or
+    :data:`INERTIAL_HISTORY`."""
+    channels_of(features)
+    return (5, 0.02) if features == "paper" else INERTIAL_HISTORY
+
+
+def now_columns(features: str) -> slice:
+    """Columns of U's first waypoint block that are rates and accelerations."""
+    channels_of(features)
+    return _NOW_CHANNELS[features]
 #: Columns of X in Eq. 4 (per edge j): mass (kg), θ_j(0) (rad), edge length l_j (m).
 PACKAGE_FEATURE_NAMES: tuple[str, ...] = ("m", "theta0", "l")
 
 
-def control_feature_names(n: int) -> list[str]:
-    """Names of the ``19 n`` columns of :func:`control_features`, e.g. ``"dx[0]"``.
+def control_feature_names(n: int, features: str = "paper") -> list[str]:
+    """Names of the columns of :func:`control_features`, e.g. ``"dx[0]"``.
 
     ``[k]`` is the waypoint: 0 the current sample, k the one ``k`` steps earlier.
     """
-    return [f"{c}[{k}]" for k in range(int(n)) for c in CONTROL_CHANNELS]
+    return [f"{c}[{k}]" for k in range(int(n)) for c in channels_of(features)]
+
+
+def _at_waypoints(tt: np.ndarray, chans: np.ndarray, n: int, step: float,
+                  gap: bool) -> np.ndarray:
+    """Channels linearly interpolated at τ_k = t - k step (clamped to t[0]), k < n."""
+    width = chans.shape[1] + int(gap)
+    out = np.empty((tt.shape[0], width * n))
+    last = tt.shape[0] - 1
+    for k in range(n):
+        tau = np.maximum(tt - k * step, tt[0])
+        hi = np.clip(np.searchsorted(tt, tau, side="right"), 1, max(last, 1))
+        lo = hi - 1
+        if last == 0:
+            vals = np.repeat(chans[:1], tt.shape[0], axis=0)
+        else:
+            w = ((tau - tt[lo]) / (tt[hi] - tt[lo]))[:, None]
+            vals = chans[lo] * (1.0 - w) + chans[hi] * w
+        c0 = width * k
+        out[:, c0:c0 + chans.shape[1]] = vals
+        if gap:
+            out[:, c0 + chans.shape[1]] = tau - np.maximum(tt - (k + 1) * step, tt[0])
+    return out
+
+
+def _inertial_channels(tcp: TcpMotion, gravity: np.ndarray) -> np.ndarray:
+    """The 12 :data:`INERTIAL_CHANNELS` per sample, shape (T, 12)."""
+    rt = np.transpose(tcp.rotation, (0, 2, 1))            # base -> tool
+    acc = tcp.linear_acceleration
+    f = np.einsum("tij,tj->ti", rt, acc - gravity)
+    w = np.einsum("tij,tj->ti", rt, tcp.angular_velocity)
+    dw = np.einsum("tij,tj->ti", rt, tcp.angular_acceleration)
+    norm = np.linalg.norm
+    return np.hstack([f, norm(acc, axis=1)[:, None], w, norm(w, axis=1)[:, None],
+                      dw, norm(dw, axis=1)[:, None]])
 
 
 def control_features(
-    t: np.ndarray, tcp: TcpMotion, *, n: int = 5, step_s: float = 0.02
+    t: np.ndarray, tcp: TcpMotion, *, n: int = 5, step_s: float = 0.02,
+    features: str = "paper", gravity: np.ndarray | tuple[float, float, float] = GRAVITY_BASE,
 ) -> np.ndarray:
-    """Control input U of Eq. 4 at every sample: ``n`` waypoints of the TCP motion.
+    """Control input U at every sample: ``n`` waypoints of the TCP motion.
+
+    ``features="inertial"`` gives the tool-frame load history of the module docstring:
+    12 columns per waypoint (:data:`INERTIAL_CHANNELS`), interpolated and clamped
+    like the paper's set below, without the gap channel (the waypoints are evenly
+    spaced). ``gravity`` is the gravity vector of the frame ``tcp`` is expressed in,
+    m/s^2 (the base frame, z up, by default; ``(0, -9.80665, 0)`` for a y-up MoCap
+    world). The rest of this docstring describes ``features="paper"``, Eq. 4:
 
     Waypoint k (k = 0 .. n-1) of sample i is taken at τ_k = t_i - k ``step_s``: k = 0
     is the current sample and k increases back in time. Column block
@@ -87,9 +189,14 @@ def control_features(
     step_s : float, default 0.02
         Spacing of the waypoints, s (> 0).
 
+    features : {"paper", "inertial"}, default "paper"
+        Control feature set (:data:`CONTROL_FEATURES`).
+    gravity : array_like, shape (3,), default :data:`~fosplan.core.constants.GRAVITY_BASE`
+        Gravity in the frame of ``tcp``, m/s^2 (``"inertial"`` only).
+
     Returns
     -------
-    ndarray, shape (T, 19 n)
+    ndarray, shape (T, 19 n) or (T, 12 n)
         U, one row per sample; column names from :func:`control_feature_names`.
     """
     tt = as_array("t", t, (None,), unit="s")
@@ -102,6 +209,11 @@ def control_features(
     step = check_positive("step_s", step_s, unit="s")
     if tt.shape[0] > 1 and (np.diff(tt) <= 0).any():
         raise ValidationError("t must be strictly increasing")
+    g = np.asarray(gravity, dtype=np.float64)
+    if g.shape != (3,) or not np.isfinite(g).all():
+        raise ShapeError.expected("gravity", g.shape, "(3,) finite, m/s^2")
+    if channels_of(features) is INERTIAL_CHANNELS:
+        return _at_waypoints(tt, _inertial_channels(tcp, g), int(n), step, gap=False)
     ang = np.unwrap(Rotation.from_matrix(tcp.rotation).as_euler("xyz"), axis=0)
     if tt.shape[0] > 1:
         dang = np.gradient(ang, tt, axis=0)
@@ -110,23 +222,7 @@ def control_features(
         dang = ddang = np.zeros_like(ang)
     chans = np.hstack([tcp.position, ang, tcp.linear_velocity, dang,
                        tcp.linear_acceleration, ddang])  # (T, 18)
-    out = np.empty((tt.shape[0], N_CONTROL_PER_WAYPOINT * int(n)))
-    last = tt.shape[0] - 1
-    for k in range(int(n)):
-        tau = np.maximum(tt - k * step, tt[0])
-        tau_prev = np.maximum(tt - (k + 1) * step, tt[0])
-        # linear interpolation of all 18 channels at tau (np.interp, vectorised)
-        hi = np.clip(np.searchsorted(tt, tau, side="right"), 1, max(last, 1))
-        lo = hi - 1
-        if last == 0:
-            vals = np.repeat(chans[:1], tt.shape[0], axis=0)
-        else:
-            w = ((tau - tt[lo]) / (tt[hi] - tt[lo]))[:, None]
-            vals = chans[lo] * (1.0 - w) + chans[hi] * w
-        c0 = N_CONTROL_PER_WAYPOINT * k
-        out[:, c0:c0 + 18] = vals
-        out[:, c0 + 18] = tau - tau_prev
-    return out
+    return _at_waypoints(tt, chans, int(n), step, gap=True)
 
 
 def package_features(
@@ -165,7 +261,7 @@ def package_features(
     return np.stack([m, th, ll], axis=-1)
 
 
-def input_names(prefix: str, width: int) -> list[str]:
+def input_names(prefix: str, width: int, features: str = "paper") -> list[str]:
     """Names of the ``width`` columns of X (``prefix="x"``) or U (``prefix="u"``).
 
     Parameters
@@ -179,11 +275,13 @@ def input_names(prefix: str, width: int) -> list[str]:
     -------
     list of str
         :data:`PACKAGE_FEATURE_NAMES` for an X of 3 columns, the
-        :func:`control_feature_names` for a U of 19 n columns, otherwise
+        :func:`control_feature_names` of ``features`` for a U of a whole number of
+        waypoints, otherwise
         ``prefix`` followed by the column index (``"x0"``, ``"u1"``, ...).
     """
     if prefix == "x" and width == len(PACKAGE_FEATURE_NAMES):
         return list(PACKAGE_FEATURE_NAMES)
-    if prefix == "u" and width > 0 and width % N_CONTROL_PER_WAYPOINT == 0:
-        return control_feature_names(width // N_CONTROL_PER_WAYPOINT)
+    per = len(channels_of(features))
+    if prefix == "u" and width > 0 and width % per == 0:
+        return control_feature_names(width // per, features)
     return [f"{prefix}{i}" for i in range(width)]

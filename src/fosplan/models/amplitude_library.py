@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from fosplan.models.amplitude_inputs import now_columns
+
 __all__ = ["ActiveTerms", "LibraryChain", "LibrarySpec", "compile_active_terms"]
 
 logger = logging.getLogger(__name__)
@@ -70,12 +72,16 @@ class LibrarySpec:
         Harmonics k of sin(k Z) (>= 0).
     include_cos : bool
         Add cos(k Z) as well.
+    features : {"paper", "inertial"}
+        Control feature set of U (:data:`~fosplan.models.amplitude_inputs.CONTROL_FEATURES`):
+        which of the first waypoint's columns are rates and accelerations.
     """
 
     kind: str
     degree: int
     fourier_frequencies: int
     include_cos: bool
+    features: str = "paper"
 
     def library(self, n_x: int, n_u: int) -> Any:
         """The unfitted PySINDy library over Z = [X, U] of n_x + n_u columns."""
@@ -91,8 +97,10 @@ class LibrarySpec:
                                                            include_bias=True))
         xs = list(range(n_x))
         us = list(range(n_x, n_x + n_u))
-        # Current-waypoint rates and accelerations: columns 6..17 of the first block.
-        now = [n_x + c for c in range(6, 18)] if n_u >= 18 else us
+        # Current-waypoint rates and accelerations (columns 6..17 of the first block of
+        # Eq. 4; every channel of the inertial set).
+        cols = now_columns(self.features)
+        now = [n_x + c for c in range(cols.start, cols.stop)] if n_u >= cols.stop else us
         libs = [ps.PolynomialLibrary(degree=2, include_bias=True),   # 1, X, X⊗X
                 ps.IdentityLibrary(),                                # U
                 ps.IdentityLibrary()]                                # X (tensor factor only)

@@ -16,9 +16,12 @@ from scipy import signal
 from fosplan.core.checks import check_positive
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["amplitude_envelope"]
+__all__ = ["ENVELOPE_METHODS", "amplitude_envelope"]
 
 logger = logging.getLogger(__name__)
+
+#: Envelope estimators of :func:`amplitude_envelope`.
+ENVELOPE_METHODS = ("hilbert", "peaks")
 
 
 def _fill_short_gaps(x: np.ndarray, max_gap: int) -> np.ndarray:
@@ -44,16 +47,32 @@ def _valid_spans(x: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _envelope_1d(d: np.ndarray, pad: int, discard: int, max_gap: int) -> np.ndarray:
+def _peak_envelope(seg: np.ndarray, distance: int) -> np.ndarray:
+    """Linear interpolation through the local maxima of |seg| at least ``distance`` apart.
+
+    Before the first and after the last maximum the envelope holds the nearest one.
+    """
+    mag = np.abs(seg)
+    peaks, _ = signal.find_peaks(mag, distance=max(1, distance))
+    if peaks.size == 0:
+        return np.full(seg.shape, float(mag.max()) if mag.size else np.nan)
+    return np.interp(np.arange(seg.size), peaks, mag[peaks])
+
+
+def _envelope_1d(d: np.ndarray, pad: int, discard: int, max_gap: int,
+                 method: str = "hilbert", distance: int = 1) -> np.ndarray:
     out = np.full(d.shape, np.nan)
     filled = _fill_short_gaps(d, max_gap)
     for s, e in _valid_spans(filled):
         if e - s <= 2 * discard + 1:
             continue  # too short to leave anything after discarding the edges
         seg = filled[s:e] - filled[s:e].mean()  # residual offset
-        p = min(pad, e - s - 1)  # np.pad "reflect" needs pad < length
-        padded = np.pad(seg, p, mode="reflect")
-        env = np.abs(signal.hilbert(padded))[p : p + (e - s)]
+        if method == "peaks":
+            env = _peak_envelope(seg, distance)
+        else:
+            p = min(pad, e - s - 1)  # np.pad "reflect" needs pad < length
+            padded = np.pad(seg, p, mode="reflect")
+            env = np.abs(signal.hilbert(padded))[p : p + (e - s)]
         if discard:
             env[:discard] = np.nan
             env[-discard:] = np.nan
@@ -69,6 +88,8 @@ def amplitude_envelope(
     pad_s: float = 0.5,
     discard_s: float = 0.1,
     max_gap_s: float = 0.05,
+    method: str = "hilbert",
+    max_frequency_hz: float = 6.0,
 ) -> np.ndarray:
     """Amplitude envelope A(t) of the dynamic curvature θ - θ^s (Sec. IV-B, Fig. 6).
 
@@ -90,6 +111,12 @@ def amplitude_envelope(
     4. **Discard.** The first and last ``discard_s`` of each span are still biased by
        the ends and are set to NaN; spans no longer than 2 ``discard_s`` are all NaN.
 
+    ``method="peaks"`` replaces step 3 by the peak-interpolated envelope: the local
+    maxima of |θ - θ^s - mean| at least 1 / (2 ``max_frequency_hz``) apart, joined by
+    straight lines (held flat before the first and after the last). It needs no
+    padding, but it rides on the largest excursion of every half period, so broadband
+    marker noise raises it more than it raises the Hilbert envelope.
+
     Accuracy: for a 3 Hz sine decaying with τ = 1.5 s on an offset, A is within 5 % of
     the initial amplitude from 0.5 s after the start to 0.5 s before the end (the
     ripple left by the non-zero mean of a decaying oscillation; tested).
@@ -108,6 +135,11 @@ def amplitude_envelope(
         Length marked NaN at both ends of each valid span, s (>= 0).
     max_gap_s : float, default 0.05
         Longest interior NaN gap that is interpolated, s (>= 0).
+    method : {"hilbert", "peaks"}, default "hilbert"
+        Hilbert envelope, or peak-interpolated envelope.
+    max_frequency_hz : float, default 6
+        ``"peaks"``: highest oscillation frequency resolved, Hz (peaks closer than half
+        its period are merged).
 
     Returns
     -------
@@ -118,6 +150,10 @@ def amplitude_envelope(
     pad = round(check_positive("pad_s", pad_s, unit="s", strict=False) * fs)
     discard = round(check_positive("discard_s", discard_s, unit="s", strict=False) * fs)
     max_gap = round(check_positive("max_gap_s", max_gap_s, unit="s", strict=False) * fs)
+    if method not in ENVELOPE_METHODS:
+        raise ValidationError(f"method = {method!r}; valid: 'hilbert', 'peaks'")
+    distance = round(fs / (2.0 * check_positive("max_frequency_hz", max_frequency_hz,
+                                                 unit="Hz")))
     th = np.asarray(theta, dtype=np.float64)
     if th.ndim not in (1, 2) or th.shape[0] < 1:
         raise ShapeError.expected("theta", th.shape, "(T,) or (T, J)")
@@ -135,6 +171,6 @@ def amplitude_envelope(
     if not np.isfinite(ths).all():
         raise ValidationError("theta_static holds NaN or infinity")
     cols = d[:, None] if d.ndim == 1 else d
-    out = np.column_stack([_envelope_1d(cols[:, j], pad, discard, max_gap)
+    out = np.column_stack([_envelope_1d(cols[:, j], pad, discard, max_gap, method, distance)
                            for j in range(cols.shape[1])])
     return out[:, 0] if d.ndim == 1 else out

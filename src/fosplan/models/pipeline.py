@@ -35,6 +35,7 @@ from fosplan.core.initial_state import initial_curvature
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
 from fosplan.models.amplitude import AmplitudeModel
+from fosplan.models.amplitude_inputs import default_history
 from fosplan.models.critical import critical_point, near_failure
 from fosplan.models.fos import LOWER_BOUND_Z
 from fosplan.models.fos_calibration import (
@@ -212,9 +213,11 @@ def fit_predictor(
 
     progress("Model 2: amplitude (SINDy)")
     t0 = time.perf_counter()
-    rows = amplitude_rows(fit, model1, stride=stride).finite()
     model2 = AmplitudeModel(**{"threshold": None, "random_state": seed,
                                **(amplitude_params or {})})
+    n_wp, step_s = default_history(model2.features)
+    rows = amplitude_rows(fit, model1, stride=stride, n=n_wp, step_s=step_s,
+                          features=model2.features).finite()
     model2.fit(rows.X, rows.U, rows.A, groups=rows.group)
     n_rows = len(rows)
     del rows
@@ -255,7 +258,8 @@ def fit_predictor(
     thresholds = {rule: _choose_threshold(cal_min[rule], cal_drop) for rule in cal_min}
     rule = "mean" if z is None else "lower_bound"
     threshold = thresholds[rule]
-    predictor = FOSPredictor(model1, model2, cal.model, threshold=threshold, conservative_z=z)
+    predictor = FOSPredictor(model1, model2, cal.model, threshold=threshold, conservative_z=z,
+                             n_waypoints=n_wp, step_s=step_s)
     held_sets = [recording_features(r, model1, model2, stride=stride) for r in held]
     held_drop = np.array([f.dropped for f in held_sets])
     held_min = {"mean": np.array([float(np.min(cal.model.predict(f.features)))

@@ -39,7 +39,13 @@ from fosplan.core.checks import as_array, check_positive, readonly
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
-from fosplan.models.amplitude import AmplitudeModel, control_features, package_features
+from fosplan.models.amplitude import (
+    AmplitudeModel,
+    channels_of,
+    control_features,
+    package_features,
+)
+from fosplan.models.amplitude_inputs import default_history
 from fosplan.models.critical import waypoint_features
 from fosplan.models.estimator import ArtifactFiles, artifact_number, artifact_part
 from fosplan.models.fos import FOSModel
@@ -219,8 +225,8 @@ def motion_features(
     tcp: TcpMotion,
     *,
     reference_rotation: np.ndarray | None = None,
-    n_waypoints: int = 5,
-    step_s: float = 0.02,
+    n_waypoints: int | None = None,
+    step_s: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Model 3 inputs along a TCP motion, from Models 1 and 2 and the loads.
 
@@ -235,6 +241,9 @@ def motion_features(
         TCP motion at those samples (base frame, z up).
     reference_rotation : ndarray, shape (3, 3), optional
         Orientation at which θ^s(0) was observed (default: the first sample's).
+    n_waypoints, step_s : int, float, optional
+        History of Model 2's control features; by default that of its feature set
+        (:func:`~fosplan.models.amplitude_inputs.default_history`).
 
     Returns
     -------
@@ -247,8 +256,11 @@ def motion_features(
     ref = alpha[0] if reference_rotation is None else edge_tilt(
         np.asarray(reference_rotation), state.edge_directions)
     ths = static.predict(state.theta0, alpha - ref)                       # Eq. 3
+    n_def, step_def = default_history(amplitude.features)
+    n_waypoints = n_def if n_waypoints is None else n_waypoints
+    step_s = step_def if step_s is None else step_s
     u = control_features(np.asarray(t, dtype=np.float64), tcp, n=int(n_waypoints),
-                         step_s=step_s)                                  # Eq. 4
+                         step_s=step_s, features=amplitude.features)      # Eq. 4
     x = package_features(state.mass_kg, state.theta0, state.edge_distances_m)
     T = u.shape[0]
     amp = amplitude.predict_clipped(np.repeat(x, T, axis=0), np.tile(u, (N_EDGES, 1)))
@@ -329,11 +341,12 @@ class FOSPredictor(ArtifactFiles):
             if not hasattr(model, attr):
                 raise ValidationError(f"{name} model is not fitted; fit it before building "
                                       "an FOSPredictor")
-        expected_u = 19 * int(self.n_waypoints)
+        expected_u = len(channels_of(self.amplitude.features)) * int(self.n_waypoints)
         if self.amplitude.n_features_u_ != expected_u:
             raise ValidationError(
                 f"Model 2 was fitted on {self.amplitude.n_features_u_} control columns; "
-                f"n_waypoints = {self.n_waypoints} needs {expected_u}")
+                f"n_waypoints = {self.n_waypoints} of the {self.amplitude.features!r} "
+                f"features needs {expected_u}")
 
     def _robot(self) -> Robot:
         if self.robot is None:

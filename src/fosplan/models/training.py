@@ -28,6 +28,7 @@ import numpy as np
 
 from fosplan.core import TcpMotion
 from fosplan.core.checks import as_array, readonly
+from fosplan.core.constants import GRAVITY_BASE
 from fosplan.core.initial_state import THETA0_FRAMES, initial_curvature
 from fosplan.core.motion import (
     QUASI_STATIC_HOLD_S,
@@ -298,6 +299,9 @@ def amplitude_rows_from_arrays(
     step_s: float = 0.02,
     stride: int = 6,
     fs_hz: float = 240.0,
+    features: str = "paper",
+    gravity: np.ndarray | tuple[float, float, float] = GRAVITY_BASE,
+    envelope: str = "hilbert",
 ) -> AmplitudeRows:
     """Model 2 rows of one recording given as arrays (MoCap runs, recordings alike).
 
@@ -329,6 +333,12 @@ def amplitude_rows_from_arrays(
         Keep every ``stride``-th frame (after the envelope is computed), >= 1.
     fs_hz : float
         Frame rate, Hz.
+    features : {"paper", "inertial"}
+        Control feature set of U (:func:`~fosplan.models.control_features`).
+    gravity : array_like, shape (3,)
+        Gravity in the frame of ``tcp``, m/s^2 (the base frame by default).
+    envelope : {"hilbert", "peaks"}
+        Envelope estimator of the target A (:func:`~fosplan.models.amplitude_envelope`).
     """
     if isinstance(stride, bool) or int(stride) < 1:
         raise ValidationError(f"stride = {stride!r} must be an integer >= 1")
@@ -345,8 +355,8 @@ def amplitude_rows_from_arrays(
         th = np.where(np.asarray(attached, dtype=bool)[:, None], th, np.nan)
     th0_safe = np.where(np.isfinite(th0), th0, 0.0)
     ths = static_model.predict(th0_safe, al)  # (T, 4), Eq. 3
-    env = amplitude_envelope(th, ths, fs_hz=fs_hz)
-    u_all = control_features(tt, tcp, n=n, step_s=step_s)
+    env = amplitude_envelope(th, ths, fs_hz=fs_hz, method=envelope)
+    u_all = control_features(tt, tcp, n=n, step_s=step_s, features=features, gravity=gravity)
     keep = np.arange(0, T, int(stride))
     edges = [j for j in range(N_EDGES) if np.isfinite(th0[j])]
     if not edges:
@@ -372,6 +382,8 @@ def amplitude_rows(
     step_s: float = 0.02,
     stride: int = 6,
     n_initial: int = THETA0_FRAMES,
+    features: str = "paper",
+    envelope: str = "hilbert",
 ) -> AmplitudeRows:
     """Model 2 rows of one or many recordings (streamed one recording at a time).
 
@@ -388,5 +400,6 @@ def amplitude_rows(
             rec.observation.mass_estimate_kg,
             rec.package.edge_distances_m, static_model,
             group=rec.experiment_id or rec.package.name, attached=rec.attached, n=n,
-            step_s=step_s, stride=stride, fs_hz=rec.frame_rate_hz))
+            step_s=step_s, stride=stride, fs_hz=rec.frame_rate_hz, features=features,
+            envelope=envelope))
     return AmplitudeRows.concat(parts)
