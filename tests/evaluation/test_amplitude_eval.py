@@ -212,3 +212,24 @@ def test_gradient_boosting_baseline_learns_a_nonlinear_map() -> None:
     mean = MeanBaseline().fit(rows)
     err = np.mean((gb.predict(rows) - a) ** 2)
     assert err < 0.1 * np.mean((mean.predict(rows) - a) ** 2)
+
+
+def test_ridge_baseline_chooses_its_penalty_on_held_out_runs() -> None:
+    from fosplan.evaluation.amplitude import RidgeBaseline
+    from fosplan.models.training import AmplitudeRows
+
+    rng = np.random.default_rng(2)
+    n, groups = 1200, np.repeat([f"run{i}" for i in range(6)], 200)
+
+    def rows(a: np.ndarray, u: np.ndarray) -> AmplitudeRows:
+        return AmplitudeRows(np.ones((n, 3)), u, a, groups, np.zeros(n, dtype=int),
+                             np.arange(n, dtype=float), np.zeros(n))
+
+    u = rng.normal(size=(n, 5))
+    exact = RidgeBaseline().fit(rows(0.1 * u[:, 0] - 0.05 * u[:, 3], u))
+    assert exact.alpha_ == min(exact.alphas)          # signal without noise: no shrinkage
+    # the target is noise plus a run-specific offset the features cannot know:
+    # only the strongest penalty avoids fitting it
+    offset = np.repeat(rng.normal(0, 0.05, 6), 200)
+    noise = RidgeBaseline().fit(rows(offset + rng.normal(0, 0.02, n), rng.normal(size=(n, 40))))
+    assert noise.alpha_ >= 1e4

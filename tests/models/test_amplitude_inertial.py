@@ -196,3 +196,19 @@ def test_peak_envelope_of_noise_rides_above_the_hilbert_envelope() -> None:
     pk = amplitude_envelope(theta, 0.0, method="peaks")
     ok = np.isfinite(hil) & np.isfinite(pk)
     assert np.mean(pk[ok]) > np.mean(hil[ok])
+
+
+def test_threshold_by_group_k_fold_rejects_the_empty_model() -> None:
+    x, u, a = _inertial_rows(1200)
+    groups = np.repeat(np.arange(6), 200)
+    grid = (1e-3, 2e-3, 0.5)          # 0.5 rad removes every term: the folds must reject it
+    model = AmplitudeModel(threshold=None, thresholds=grid, cv=3, features="inertial",
+                           fourier_frequencies=0, random_state=0).fit(x, u, a, groups=groups)
+    assert model.threshold_ < 0.5 and model.active_terms_
+    assert set(model.validation_mse_) == set(grid)
+    assert model.validation_mse_[0.5] > 10 * model.validation_mse_[model.threshold_]
+    again = AmplitudeModel(threshold=None, thresholds=grid, cv=3, features="inertial",
+                           fourier_frequencies=0, random_state=0).fit(x, u, a, groups=groups)
+    np.testing.assert_array_equal(model.coef_, again.coef_)
+    with pytest.raises(ValidationError, match="cv"):
+        AmplitudeModel(threshold=None, cv=1).fit(x, u, a, groups=groups)

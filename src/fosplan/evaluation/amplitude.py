@@ -121,31 +121,45 @@ class RidgeBaseline:
     Parameters
     ----------
     alphas : sequence of float
-        Penalties tried; the one with the lowest validation MSE is kept (the lowest
-        training-split MSE of a 5-fold group split when no validation rows are given).
+        Penalties tried. With validation rows, the one with the lowest validation MSE
+        is kept; without them, the one with the lowest pooled MSE of a group k-fold over
+        the training runs (k = min(5, runs); every run is held out once), the same
+        information SINDy's λ is chosen from. With fewer than 3 runs, the median.
     """
 
-    def __init__(self, *, alphas: Sequence[float] = (0.1, 1.0, 10.0, 100.0, 1000.0)) -> None:
+    def __init__(self, *, alphas: Sequence[float] = (0.1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
+                 ) -> None:
         self.alphas = alphas
 
-    def fit(self, rows: AmplitudeRows, validation: AmplitudeRows | None = None) -> RidgeBaseline:
+    @staticmethod
+    def _pipe(alpha: float):
         from sklearn.linear_model import Ridge
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import StandardScaler
 
+        return make_pipeline(StandardScaler(), Ridge(alpha=float(alpha)))
+
+    def fit(self, rows: AmplitudeRows, validation: AmplitudeRows | None = None) -> RidgeBaseline:
         r = rows.finite()
         z = np.hstack([r.X, r.U])
+        scores: dict[float, float] = {}
         if validation is not None and len(validation.finite()):
             v = validation.finite()
             zv = np.hstack([v.X, v.U])
-            scores = {}
             for a in self.alphas:
-                m = make_pipeline(StandardScaler(), Ridge(alpha=float(a))).fit(z, r.A)
+                m = self._pipe(a).fit(z, r.A)
                 scores[float(a)] = float(np.mean((m.predict(zv) - v.A) ** 2))
-            self.alpha_ = min(scores, key=scores.__getitem__)
-        else:
-            self.alpha_ = float(np.median(self.alphas))
-        self.model_ = make_pipeline(StandardScaler(), Ridge(alpha=self.alpha_)).fit(z, r.A)
+        elif len(r.groups) >= 3:
+            from sklearn.model_selection import GroupKFold
+
+            folds = list(GroupKFold(n_splits=min(5, len(r.groups))).split(z, r.A, r.group))
+            for a in self.alphas:
+                sse = sum(float(np.sum((self._pipe(a).fit(z[tr], r.A[tr]).predict(z[te])
+                                        - r.A[te]) ** 2)) for tr, te in folds)
+                scores[float(a)] = sse / r.A.size
+        self.alpha_ = (min(scores, key=scores.__getitem__) if scores
+                       else float(np.median(self.alphas)))
+        self.model_ = self._pipe(self.alpha_).fit(z, r.A)
         return self
 
     def predict(self, rows: AmplitudeRows) -> np.ndarray:

@@ -168,6 +168,12 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         ``fit`` raises ValidationError rather than build a larger library matrix.
     validation_fraction : float, default 0.2
         Held-out share for ``threshold=None``, in (0, 1).
+    cv : int or None, default None
+        ``threshold=None`` with ``groups`` and no ``validation``: None picks λ on one
+        split of the groups (``validation_fraction`` of them); k >= 2 on a group k-fold
+        (k = min(cv, groups)), by the MSE pooled over the k held-out folds, so every
+        run is held out once. With few runs one split rests on one or two of them,
+        and the λ it picks is noisy; the k-fold costs k fits per λ.
     random_state : int or numpy.random.Generator, optional
         Seeds the subsampling and the validation split.
 
@@ -204,7 +210,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
     # Constructor parameters stored in an artifact (random_state only seeds fit).
     _ARTIFACT_PARAMS: Final = ("threshold", "thresholds", "selection_tolerance", "alpha",
                                "unbias", "optimizer", "n_models", "library", "degree", "features",
-                               "fourier_frequencies",
+                               "fourier_frequencies", "cv",
                                "include_cos", "max_samples", "max_library_mb",
                                "validation_fraction")
 
@@ -226,6 +232,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         max_samples: int | None = 10000,
         max_library_mb: float = 1024.0,
         validation_fraction: float = 0.2,
+        cv: int | None = None,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.threshold = threshold
@@ -243,6 +250,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         self.max_samples = max_samples
         self.max_library_mb = max_library_mb
         self.validation_fraction = validation_fraction
+        self.cv = cv
         self.random_state = random_state
 
     # -- validation ---------------------------------------------------------------
@@ -276,6 +284,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                     f"validation_fraction = {self.validation_fraction:g} is outside (0, 1)")
         else:
             check_positive("threshold", self.threshold, unit="rad", strict=False)
+        if self.cv is not None and (isinstance(self.cv, bool) or not isinstance(
+                self.cv, int | np.integer) or not 2 <= self.cv <= 50):
+            raise ValidationError(f"cv = {self.cv!r} must be None or an integer in [2, 50]")
         if self.max_samples is not None and (
                 isinstance(self.max_samples, bool) or int(self.max_samples) < 1):
             raise ValidationError(f"max_samples = {self.max_samples!r} must be >= 1 or None")
@@ -358,6 +369,18 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         if not coef.any():
             logger.info("Model 2: λ = %.3g removes every term", lam)
         return coef
+
+    def _cv_mse(self, theta: np.ndarray, a: np.ndarray, g: np.ndarray) -> dict[float, float]:
+        """Validation MSE per λ pooled over a group k-fold (``cv``)."""
+        from sklearn.model_selection import GroupKFold
+
+        k = min(int(self.cv), int(np.unique(g).size))
+        sse = {float(lam): 0.0 for lam in self.thresholds}
+        for tr, te in GroupKFold(n_splits=k).split(theta, a, g):
+            for lam in sse:
+                c = self._stlsq(theta[tr], a[tr], lam)
+                sse[lam] += float(np.sum((theta[te] @ c - a[te]) ** 2))
+        return {lam: v / a.size for lam, v in sse.items()}
 
     # -- API ----------------------------------------------------------------------
 
@@ -447,13 +470,18 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                     raise ValidationError("validation holds no finite amplitude")
                 th_tr, a_tr = theta, a
                 th_val, a_val = self._theta(np.hstack([xv, uv])[okv]), av[okv]
+            elif self.cv is not None and g is not None and np.unique(g).size >= 2:
+                th_tr = None
             else:
                 val = self._split(a.size, g, rng)
                 th_tr, a_tr, th_val, a_val = theta[~val], a[~val], theta[val], a[val]
             mse = {}
-            for lam in np.asarray(self.thresholds, dtype=np.float64):
-                c = self._stlsq(th_tr, a_tr, lam)
-                mse[float(lam)] = float(np.mean((th_val @ c - a_val) ** 2))
+            if th_tr is None:
+                mse = self._cv_mse(theta, a, g)
+            else:
+                for lam in np.asarray(self.thresholds, dtype=np.float64):
+                    c = self._stlsq(th_tr, a_tr, lam)
+                    mse[float(lam)] = float(np.mean((th_val @ c - a_val) ** 2))
             self.validation_mse_ = mse
             # The largest λ (sparsest model) whose validation MSE is within
             # selection_tolerance of the best: differences smaller than that are noise
