@@ -142,8 +142,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         around the same STLSQ, bagging the rows ``n_models`` times (with replacement)
         and keeping the median coefficient of each term: a term survives only if most
         resamples keep it, which steadies the active set against the run-to-run noise
-        of real recordings. PySINDy draws the bags from NumPy's global generator; the
-        fit seeds it from ``random_state`` and restores it afterwards.
+        of real recordings. λ is chosen with plain STLSQ; only the final fit is
+        bagged. PySINDy draws the bags from NumPy's global generator; the fit seeds it
+        from ``random_state`` and restores it afterwards.
     n_models : int, default 20
         Bags of ``"ensemble"`` (>= 2).
     library : {"tensored", "eq5"}, default "tensored"
@@ -342,14 +343,15 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                            "full library")
         self._active_ = terms if ok else None
 
-    def _stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float) -> np.ndarray:
+    def _stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float,
+               final: bool = False) -> np.ndarray:
         import pysindy as ps
 
         rms = np.sqrt(np.mean(theta**2, axis=0))
         keep = rms > 1e-12 * max(float(rms.max()), 1.0)
         opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha) * theta.shape[0],
                        unbias=bool(self.unbias))
-        if self.optimizer == "ensemble":
+        if final and self.optimizer == "ensemble":
             opt = ps.EnsembleOptimizer(opt, bagging=True, n_models=int(self.n_models))
         with warnings.catch_warnings():
             # A λ that removes every term is a legitimate point of the validation grid
@@ -493,7 +495,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                         self.threshold_, mse[self.threshold_])
         else:
             self.threshold_ = float(self.threshold)
-        self.coef_ = self._stlsq(theta, a, self.threshold_)
+        self.coef_ = self._stlsq(theta, a, self.threshold_, final=True)
         self.active_terms_ = [n for n, c in zip(self.feature_names_, self.coef_, strict=True)
                               if c != 0]
         self.n_samples_ = int(a.size)
