@@ -130,3 +130,22 @@ def test_train_command_writes_artifact_and_report(recordings, tmp_path, monkeypa
     res = runner.invoke(app, ["train", "--data", str(tmp_path / "none"), "--out",
                               str(tmp_path / "m2")])
     assert res.exit_code == 2 and "none" in res.output and not (tmp_path / "m2").exists()
+
+
+def test_an_inertial_model_2_flows_through_training_saving_and_prediction(
+        recordings, tmp_path) -> None:
+    from fosplan.models.amplitude_inputs import INERTIAL_HISTORY
+    from fosplan.models.pipeline import _state
+
+    predictor, report = fit_predictor(recordings, seed=0, n_iter=3,
+                                      amplitude_params={**FAST, "features": "inertial"})
+    assert predictor.amplitude.features == "inertial"
+    assert (predictor.n_waypoints, predictor.step_s) == INERTIAL_HISTORY
+    assert predictor.amplitude.n_features_u_ == 12 * INERTIAL_HISTORY[0]
+    predictor.save(tmp_path / "m")
+    back = FOSPredictor.load(tmp_path / "m")
+    rec = recordings[0]
+    a = predictor.predict_motion(_state(rec), rec.t, rec.tcp).fos
+    b = back.predict_motion(_state(rec), rec.t, rec.tcp).fos
+    np.testing.assert_array_equal(a, b)
+    assert np.isfinite(a).all()
