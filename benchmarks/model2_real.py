@@ -29,16 +29,13 @@ import numpy as np
 
 from fosplan.evaluation.amplitude import MODELS, evaluate_on_mocap, prepare_mocap_run
 
-#: name -> (features, envelope, AmplitudeModel parameters)
+#: name -> (features, envelope, AmplitudeModel parameters on top of MODEL2_SETTINGS)
 CONFIGS = {
     "paper": ("paper", "hilbert", {}),
-    "inertial": ("inertial", "hilbert", {"degree": 2, "fourier_frequencies": 0,
-                                          "unbias": False, "cv": 5}),
-    "inertial-ensemble": ("inertial", "hilbert", {"degree": 2, "fourier_frequencies": 0,
-                                                   "unbias": False, "cv": 5,
-                                                   "optimizer": "ensemble"}),
-    "inertial-peaks": ("inertial", "peaks", {"degree": 2, "fourier_frequencies": 0,
-                                             "unbias": False, "cv": 5}),
+    "inertial": ("inertial", "hilbert", {}),
+    "inertial-ensemble": ("inertial", "hilbert", {"optimizer": "ensemble"}),
+    "inertial-peaks": ("inertial", "peaks", {}),
+    "inertial-stlsq-refit": ("inertial", "hilbert", {"unbias": True}),
 }
 
 

@@ -233,3 +233,12 @@ def test_ridge_baseline_chooses_its_penalty_on_held_out_runs() -> None:
     offset = np.repeat(rng.normal(0, 0.05, 6), 200)
     noise = RidgeBaseline().fit(rows(offset + rng.normal(0, 0.02, n), rng.normal(size=(n, 40))))
     assert noise.alpha_ >= 1e4
+
+
+def test_the_command_defaults_are_the_evaluation_defaults() -> None:
+    import fosplan.cli.realdata as cli
+    import fosplan.evaluation.amplitude as amp
+
+    assert cli.DEFAULT_FEATURES == amp.DEFAULT_FEATURES
+    assert cli.DEFAULT_OPTIMIZER == amp.DEFAULT_OPTIMIZER
+    assert set(amp.MODEL2_SETTINGS) == {"paper", "inertial"}

@@ -137,8 +137,8 @@ def test_an_inertial_model_2_flows_through_training_saving_and_prediction(
     from fosplan.models.amplitude_inputs import INERTIAL_HISTORY
     from fosplan.models.pipeline import _state
 
-    predictor, report = fit_predictor(recordings, seed=0, n_iter=3,
-                                      amplitude_params={**FAST, "features": "inertial"})
+    predictor, _ = fit_predictor(recordings, seed=0, n_iter=3,
+                                amplitude_params={**FAST, "features": "inertial"})
     assert predictor.amplitude.features == "inertial"
     assert (predictor.n_waypoints, predictor.step_s) == INERTIAL_HISTORY
     assert predictor.amplitude.n_features_u_ == 12 * INERTIAL_HISTORY[0]

@@ -39,7 +39,7 @@ MAX_ABS_YAW_DEG = 360.0
 #: Model 2 defaults of ``fosplan amplitude`` (the held-out figures behind them are in
 #: docs/models.md, "Model 2 on real recordings"); the same values as
 #: :data:`fosplan.evaluation.amplitude.DEFAULT_FEATURES` and ``DEFAULT_OPTIMIZER``.
-DEFAULT_FEATURES = "paper"
+DEFAULT_FEATURES = "inertial"
 DEFAULT_OPTIMIZER = "stlsq"
 
 #: A cloud wider than this, m, is taken for one in millimetres in the message of a

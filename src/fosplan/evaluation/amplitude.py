@@ -48,6 +48,9 @@ if TYPE_CHECKING:
     from fosplan.data.dataset import Dataset
 
 __all__ = [
+    "DEFAULT_FEATURES",
+    "DEFAULT_OPTIMIZER",
+    "MODEL2_SETTINGS",
     "MODELS",
     "PAPER_TABLE_II",
     "AmplitudeEvaluation",
@@ -75,8 +78,17 @@ PAPER_TABLE_II: Final = {
 MODELS: Final = ("sindy", "mean", "ridge", "gboost")
 #: Model 2's default control features and optimizer for evaluations, chosen by the
 #: leave-one-run-out figures of docs/models.md ("Model 2 on real recordings").
-DEFAULT_FEATURES: Final = "paper"
+DEFAULT_FEATURES: Final = "inertial"
 DEFAULT_OPTIMIZER: Final = "stlsq"
+#: SINDy settings that go with each control feature set in the evaluations (explicit
+#: ``model_kwargs`` override them). The inertial set's library drops the sine terms (sin
+#: of an acceleration in m/s^2 has no physical meaning), keeps the ridge-shrunk
+#: coefficients (``unbias=False``) and picks λ on a 5-fold split by run: with 12
+#: training runs one validation split rests on two of them (docs/models.md).
+MODEL2_SETTINGS: Final = {
+    "paper": {},
+    "inertial": {"degree": 2, "fourier_frequencies": 0, "unbias": False, "cv": 5},
+}
 #: Bootstrap resamples of the held-out runs for the intervals of leave-one-run-out.
 N_BOOTSTRAP: Final = 2000
 
@@ -393,7 +405,7 @@ def evaluate_on_recordings(
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
     stride: int = 6,
     model_kwargs: dict[str, Any] | None = None,
-    features: str = "paper",
+    features: str = DEFAULT_FEATURES,
     envelope: str = "hilbert",
 ) -> AmplitudeEvaluation:
     """Table II on recordings (a testbed campaign): one split by experiment.
@@ -432,7 +444,8 @@ def evaluate_on_recordings(
                               features=features, envelope=envelope)
             for s in ("train", "validation", "test")}
     models, seconds = _fit_all(rows["train"], rows["validation"],
-                               {**(model_kwargs or {}), "features": features}, seed)
+                               {**MODEL2_SETTINGS[features], **(model_kwargs or {}),
+                                "features": features}, seed)
     scores = {s: _score(models, rows[s]) for s in rows}
     table = {m: {s: scores[s][m] for s in rows} for m in MODELS}
     predictions = {}
@@ -528,7 +541,7 @@ def evaluate_on_mocap(
     seed: int = 0,
     stride: int = 6,
     model_kwargs: dict[str, Any] | None = None,
-    features: str = "paper",
+    features: str = DEFAULT_FEATURES,
     envelope: str = "hilbert",
     progress: Callable[[int, int], None] = lambda done, total: None,
 ) -> AmplitudeEvaluation:
@@ -551,7 +564,8 @@ def evaluate_on_mocap(
     model_kwargs : dict, optional
         Extra :class:`AmplitudeModel` parameters.
     features : {"paper", "inertial"}
-        Control feature set of Model 2 (with its default history).
+        Control feature set of Model 2, with its default history and the SINDy
+        settings of :data:`MODEL2_SETTINGS`.
     envelope : {"hilbert", "peaks"}
         Envelope estimator of the target A.
     progress : callable
@@ -576,7 +590,7 @@ def evaluate_on_mocap(
     models: dict[str, Any] = {}
     predictions: dict[str, tuple[AmplitudeRows, dict[str, np.ndarray]]] = {}
     term_sets: list[list[str]] = []
-    kwargs = {**(model_kwargs or {}), "features": features}
+    kwargs = {**MODEL2_SETTINGS[features], **(model_kwargs or {}), "features": features}
     for k, (tr, te) in enumerate(folds):
         model1 = _fit_model1(tr, seed)
         rows_tr = AmplitudeRows.concat(r.rows(model1, stride, features, envelope) for r in tr)

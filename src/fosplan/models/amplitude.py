@@ -435,7 +435,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             self.input_min_, self.input_max_ = z.min(axis=0), z.max(axis=0)
         g = g[ok] if g is not None else None
         rng = np.random.default_rng(self.random_state)
-        self._seed_ = int(rng.integers(2**32 - 1))
+        self._seed_ = 0
         if self.max_samples is not None and a.size > int(self.max_samples):
             idx = np.sort(rng.choice(a.size, size=int(self.max_samples), replace=False))
             logger.info("Model 2: subsampling %d of %d rows (max_samples)", idx.size, a.size)
@@ -495,6 +495,8 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                         self.threshold_, mse[self.threshold_])
         else:
             self.threshold_ = float(self.threshold)
+        if self.optimizer == "ensemble":  # drawn last: STLSQ fits keep their random stream
+            self._seed_ = int(rng.integers(2**32 - 1))
         self.coef_ = self._stlsq(theta, a, self.threshold_, final=True)
         self.active_terms_ = [n for n, c in zip(self.feature_names_, self.coef_, strict=True)
                               if c != 0]
