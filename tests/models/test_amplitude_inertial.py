@@ -212,3 +212,22 @@ def test_threshold_by_group_k_fold_rejects_the_empty_model() -> None:
     np.testing.assert_array_equal(model.coef_, again.coef_)
     with pytest.raises(ValidationError, match="cv"):
         AmplitudeModel(threshold=None, cv=1).fit(x, u, a, groups=groups)
+
+
+def test_penalty_chosen_with_the_threshold_on_the_folds() -> None:
+    x, u, a = _inertial_rows(1200)
+    groups = np.repeat(np.arange(6), 200)
+    kw = {"threshold": None, "thresholds": (1e-3, 2e-3), "cv": 3, "features": "inertial",
+          "fourier_frequencies": 0, "random_state": 0}
+    # the signal is exact up to 1e-3 rad of noise: a penalty of 100 per row shrinks it
+    # away, so the folds must choose the weak one
+    model = AmplitudeModel(alphas=(1e-6, 100.0), **kw).fit(x, u, a, groups=groups)
+    assert model.alpha_ == 1e-6
+    params, arrays = model.to_artifact()
+    back = AmplitudeModel.from_artifact(json.loads(json.dumps(params)), arrays)
+    assert back.alpha_ == 1e-6 and back.alphas == [1e-6, 100.0]
+    fixed = AmplitudeModel(threshold=2e-3, alpha=0.3, alphas=(1.0,), features="inertial",
+                           fourier_frequencies=0).fit(x, u, a)
+    assert fixed.alpha_ == 0.3                   # a fixed λ keeps the fixed penalty
+    with pytest.raises(ValidationError, match="alphas"):
+        AmplitudeModel(alphas=()).fit(x, u, a)

@@ -132,6 +132,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         opposite sign that no threshold removes (on the training campaign, 0.01
         lowered the validation MSE from 0.0118 to 0.0048 rad^2 at 56 instead of 777
         terms).
+    alphas : sequence of float or None, default None
+        With ``threshold=None``: penalties chosen jointly with λ on the same validation
+        rows or folds (each >= 0); None keeps ``alpha``. The chosen one is ``alpha_``.
     unbias : bool, default True
         STLSQ's final least-squares refit on the kept terms, unpenalised (PySINDy's
         ``unbias``). ``False`` keeps the ridge-shrunk coefficients of the last STLSQ
@@ -188,6 +191,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         Names of the terms with a non-zero coefficient.
     threshold_ : float
         λ used for the final fit.
+    alpha_ : float
+        STLSQ penalty used for the final fit (``alpha``, or the one chosen from
+        ``alphas``).
     validation_mse_ : dict or None
         Validation MSE (rad^2) per threshold when ``threshold=None``.
     n_features_x_, n_features_u_ : int
@@ -210,8 +216,8 @@ class AmplitudeModel(Estimator, ArtifactFiles):
     _fit_advice = "call fit(X, U, A) first"
     # Constructor parameters stored in an artifact (random_state only seeds fit).
     _ARTIFACT_PARAMS: Final = ("threshold", "thresholds", "selection_tolerance", "alpha",
-                               "unbias", "optimizer", "n_models", "library", "degree", "features",
-                               "fourier_frequencies", "cv",
+                               "alphas", "unbias", "optimizer", "n_models", "library",
+                               "degree", "features", "fourier_frequencies", "cv",
                                "include_cos", "max_samples", "max_library_mb",
                                "validation_fraction")
 
@@ -222,6 +228,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         thresholds: Sequence[float] = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2),
         selection_tolerance: float = 0.05,
         alpha: float = 0.01,
+        alphas: Sequence[float] | None = None,
         unbias: bool = True,
         optimizer: str = "stlsq",
         n_models: int = 20,
@@ -240,6 +247,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         self.thresholds = thresholds
         self.selection_tolerance = selection_tolerance
         self.alpha = alpha
+        self.alphas = alphas
         self.unbias = unbias
         self.optimizer = optimizer
         self.n_models = n_models
@@ -273,6 +281,11 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         if isinstance(f, bool) or not isinstance(f, int | np.integer) or f < 0:
             raise ValidationError(f"fourier_frequencies = {f!r} must be an integer >= 0")
         check_positive("alpha", self.alpha, unit="", strict=False)
+        if self.alphas is not None:
+            grid = np.asarray(self.alphas, dtype=np.float64)
+            if grid.ndim != 1 or grid.size == 0 or not np.isfinite(grid).all() or (grid < 0).any():
+                raise ValidationError(f"alphas = {self.alphas!r} must be None or a non-empty "
+                                      "sequence of finite values >= 0")
         if self.threshold is None:
             grid = np.asarray(self.thresholds, dtype=np.float64)
             if grid.ndim != 1 or grid.size == 0 or not np.isfinite(grid).all() or (grid < 0).any():
@@ -349,7 +362,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
 
         rms = np.sqrt(np.mean(theta**2, axis=0))
         keep = rms > 1e-12 * max(float(rms.max()), 1.0)
-        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha) * theta.shape[0],
+        opt = ps.STLSQ(threshold=float(lam), alpha=float(self.alpha_) * theta.shape[0],
                        unbias=bool(self.unbias))
         if final and self.optimizer == "ensemble":
             opt = ps.EnsembleOptimizer(opt, bagging=True, n_models=int(self.n_models))
@@ -458,6 +471,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         theta = self._theta(z)
 
         self.validation_mse_ = None
+        self.alpha_ = float(self.alpha)
         if self.threshold is None:
             if validation is not None:
                 if len(validation) != 3:
@@ -477,22 +491,30 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             else:
                 val = self._split(a.size, g, rng)
                 th_tr, a_tr, th_val, a_val = theta[~val], a[~val], theta[val], a[val]
-            mse = {}
-            if th_tr is None:
-                mse = self._cv_mse(theta, a, g)
-            else:
-                for lam in np.asarray(self.thresholds, dtype=np.float64):
-                    c = self._stlsq(th_tr, a_tr, lam)
-                    mse[float(lam)] = float(np.mean((th_val @ c - a_val) ** 2))
-            self.validation_mse_ = mse
-            # The largest λ (sparsest model) whose validation MSE is within
-            # selection_tolerance of the best: differences smaller than that are noise
-            # of the split, and the sparser model generalises better (a "1-SE"-type rule).
-            best = min(mse.values())
-            self.threshold_ = max(k for k, v in mse.items()
-                                  if v <= best * (1 + self.selection_tolerance))
-            logger.info("Model 2: threshold %.3g chosen by validation (MSE %.3g rad^2)",
-                        self.threshold_, mse[self.threshold_])
+            alphas = [float(self.alpha)] if self.alphas is None else [float(v) for v in
+                                                                      self.alphas]
+            by_alpha: dict[float, dict[float, float]] = {}
+            for alpha in alphas:
+                self.alpha_ = alpha
+                if th_tr is None:
+                    by_alpha[alpha] = self._cv_mse(theta, a, g)
+                else:
+                    by_alpha[alpha] = {
+                        float(lam): float(np.mean((th_val @ self._stlsq(th_tr, a_tr, lam)
+                                                   - a_val) ** 2))
+                        for lam in np.asarray(self.thresholds, dtype=np.float64)}
+            # The largest λ (sparsest model), then the largest penalty, whose validation
+            # MSE is within selection_tolerance of the best: differences smaller than
+            # that are noise of the split, and the sparser, more shrunk model generalises
+            # better (a "1-SE"-type rule).
+            best = min(v for m in by_alpha.values() for v in m.values())
+            ok = [(lam, alpha) for alpha, m in by_alpha.items() for lam, v in m.items()
+                  if v <= best * (1 + self.selection_tolerance)]
+            self.threshold_, self.alpha_ = max(ok)
+            self.validation_mse_ = by_alpha[self.alpha_]
+            logger.info("Model 2: threshold %.3g, penalty %.3g chosen by validation "
+                        "(MSE %.3g rad^2)", self.threshold_, self.alpha_,
+                        self.validation_mse_[self.threshold_])
         else:
             self.threshold_ = float(self.threshold)
         if self.optimizer == "ensemble":  # drawn last: STLSQ fits keep their random stream
@@ -522,9 +544,12 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         check_fitted(self)
         init = {k: getattr(self, k) for k in self._ARTIFACT_PARAMS}
         init["thresholds"] = [float(v) for v in init["thresholds"]]
+        if init["alphas"] is not None:
+            init["alphas"] = [float(v) for v in init["alphas"]]
         params = {"model": "AmplitudeModel", "init": init,
                   "n_features_x": self.n_features_x_, "n_features_u": self.n_features_u_,
                   "feature_names": list(self.feature_names_), "threshold": self.threshold_,
+                  "alpha_selected": self.alpha_,
                   "rmse_rad": self.rmse_, "n_samples": self.n_samples_,
                   "amplitude_max_rad": self.amplitude_max_,
                   "validation_mse": (None if self.validation_mse_ is None else
@@ -602,6 +627,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         model.coef_ = coef
         model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
         model.threshold_ = float(threshold)
+        model.alpha_ = float(params.get("alpha_selected", model.alpha))
         model.rmse_ = float(rmse)
         model.amplitude_max_ = float(a_max)
         model.n_samples_ = n_samples
