@@ -83,13 +83,13 @@ DEFAULT_OPTIMIZER: Final = "stlsq"
 #: SINDy settings that go with each control feature set in the evaluations (explicit
 #: ``model_kwargs`` override them). The inertial set's library drops the sine terms (sin
 #: of an acceleration in m/s^2 has no physical meaning), keeps the ridge-shrunk
-#: coefficients (``unbias=False``) and picks λ and the STLSQ penalty together on a
-#: 5-fold split by run: with 12 training runs one validation split rests on two of them
-#: (docs/models.md).
+#: coefficients (``unbias=False``) and picks λ on a 5-fold split by run: with 12
+#: training runs one validation split rests on two of them. Choosing the STLSQ penalty
+#: on the same folds (``alphas=(0.01, 0.1, 1)``) took 2.7 times as long and moved the
+#: real runs' held-out MSE by 1 % (docs/models.md), so it is not the default.
 MODEL2_SETTINGS: Final = {
     "paper": {},
-    "inertial": {"degree": 2, "fourier_frequencies": 0, "unbias": False, "cv": 5,
-                 "alphas": (0.01, 0.1, 1.0)},
+    "inertial": {"degree": 2, "fourier_frequencies": 0, "unbias": False, "cv": 5},
 }
 #: Bootstrap resamples of the held-out runs for the intervals of leave-one-run-out.
 N_BOOTSTRAP: Final = 2000
