@@ -170,3 +170,24 @@ def test_a_planned_trajectory_executes(pick: Path, tmp_path: Path) -> None:
 
     traj = Trajectory.read(tmp_path / "opt.json")
     assert check_executable(traj, Robot().limits, tolerance=1e-3).executable
+
+
+def test_plan_exports_a_ros2_bag_and_a_goal(pick: Path, tmp_path: Path) -> None:
+    from fosplan.data.ros2 import read_trajectory_bag
+
+    res = _plan(pick, tmp_path / "opt.json")
+    assert res.exit_code == 0, res.output
+    ref = Trajectory.read(tmp_path / "opt.json")
+    res = _plan(pick, tmp_path / "opt.mcap", "--joint-names", "lbr")
+    assert res.exit_code == 0, res.output
+    back, names = read_trajectory_bag(tmp_path / "opt.mcap")
+    assert names[0] == "lbr_A1"
+    np.testing.assert_allclose(back.q, ref.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back.t, ref.t - ref.t[0], rtol=0, atol=1e-9)
+    res = _plan(pick, tmp_path / "opt.mcap")
+    assert res.exit_code == 2 and "--overwrite" in res.output
+    assert _plan(pick, tmp_path / "goal.yaml").exit_code == 0
+    assert "joint_names: [iiwa_joint_1" in (tmp_path / "goal.yaml").read_text()
+    res = _plan(pick, tmp_path / "x.mcap", "--joint-names", "a,b")
+    assert res.exit_code == 2 and "joint names" in res.output
+    assert not (tmp_path / "x.mcap").exists()

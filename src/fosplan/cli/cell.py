@@ -102,8 +102,9 @@ def _check_plan_options(strategy: str, scale: float | None, threshold: float | N
     ValidationError
         Naming the option, its value and the valid choices or range: an unknown
         strategy or FOS model, a scale outside (0, 1], a threshold <= 0 (or below 1
-        without ``--allow-threshold-below-one``), an ``--out`` that is not a .csv or
-        .json file, that exists (without ``--overwrite``) or that is the observation.
+        without ``--allow-threshold-below-one``), an ``--out`` that is not a .csv,
+        .json or .yaml file or a .mcap or .db3 bag folder, that exists (without
+        ``--overwrite``) or that is the observation.
     """
     from fosplan.planning import STRATEGIES
 
@@ -123,7 +124,15 @@ def _check_plan_options(strategy: str, scale: float | None, threshold: float | N
             "with it anyway", field="--threshold")
     if fos_model is not None:
         check_fos_model(fos_model)
-    check_output_file(out, "--out", suffixes=(".csv", ".json"))
+    if out.suffix.lower() in BAG_SUFFIXES:
+        if out.exists() and not (out / "metadata.yaml").is_file():
+            raise ValidationError(f"--out {out} exists and is not a rosbag2 bag; it is not "
+                                  "replaced", field="--out")
+        if not out.parent.is_dir():
+            raise ValidationError(f"--out {out}: its folder {out.parent} does not exist",
+                                  field="--out")
+    else:
+        check_output_file(out, "--out", suffixes=(".csv", ".json", ".yaml", ".mcap", ".db3"))
     if out.resolve() == observation.resolve() or (
             out.exists() and observation.exists() and out.samefile(observation)):
         raise ValidationError(f"--out {out} is the observation file --observation "
@@ -133,13 +142,36 @@ def _check_plan_options(strategy: str, scale: float | None, threshold: float | N
                               field="--out")
 
 
+#: ``--out`` suffixes written as rosbag2 bag folders.
+BAG_SUFFIXES = (".mcap", ".db3")
+
+
+def _write_plan(trajectory, out: Path, joint_names: str, overwrite: bool) -> None:
+    """Write the planned trajectory in the format named by ``out``'s suffix."""
+    suffix = out.suffix.lower()
+    if suffix in BAG_SUFFIXES:
+        from fosplan.data.ros2 import write_trajectory_bag
+
+        write_trajectory_bag(trajectory, out, joint_names=joint_names, overwrite=overwrite)
+    elif suffix == ".yaml":
+        from fosplan.core.io import atomic_write
+        from fosplan.data.ros2 import goal_yaml
+
+        with atomic_write(out) as fh:
+            fh.write(goal_yaml(trajectory, joint_names))
+    else:
+        trajectory.write(out)
+
+
 @reports_errors()
 def plan(
     observation: Annotated[Path, typer.Option(help="observation.json of the held package.")],
     path: Annotated[str, typer.Option(help="Transport task: a shipped name (tau1..tau6) or a "
                                            "task JSON file.")],
-    out: Annotated[Path, typer.Option(help="Trajectory file to write (CSV or JSON; with "
-                                           "per-edge FOS).")],
+    out: Annotated[Path, typer.Option(help="Trajectory to write: CSV or JSON (with per-edge "
+                                           "FOS), a ROS 2 bag folder (.mcap or .db3, one "
+                                           "JointTrajectory message), or a FollowJointTrajectory "
+                                           "goal (.yaml).")],
     model: Annotated[Path | None, typer.Option(
         help="Model folder ('fosplan train'); default: the embedded model.")] = None,
     strategy: Annotated[str, typer.Option(
@@ -164,6 +196,9 @@ def plan(
     ] = False,
     overwrite: Annotated[bool, typer.Option(
         help="Replace an existing --out file (never the --observation file).")] = False,
+    joint_names: Annotated[str, typer.Option(
+        help="Joint names in a ROS 2 export: iiwa (iiwa_joint_1..7), lbr (lbr_A1..A7) or "
+             "seven names separated by commas.")] = "iiwa",
     as_json: JsonOption = False,
 ) -> None:
     """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
@@ -181,6 +216,10 @@ def plan(
     _check_plan_options(strategy, scale, threshold, fos_model, out, observation=observation,
                         overwrite=overwrite, allow_below_one=allow_threshold_below_one)
     z = decision_z(decision) if decision is not None else "keep"
+    if out.suffix.lower() in (*BAG_SUFFIXES, ".yaml"):
+        from fosplan.data.ros2 import joint_names_of
+
+        joint_names_of(joint_names, 7)
     obs = read_observation(observation)
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
     predictor = predictor.with_options(threshold=threshold, conservative_z=z,
@@ -191,7 +230,7 @@ def plan(
     res = plan_transport(Robot(), task, predictor.for_planning(state), strategy=strategy,
                          scale=scale)
     if res.trajectory is not None:
-        res.trajectory.write(out)
+        _write_plan(res.trajectory, out, joint_names, overwrite)
     info = res.to_dict()
     info["fos_model"] = predictor.fos_model
     if res.trajectory is not None:
