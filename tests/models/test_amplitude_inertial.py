@@ -127,8 +127,8 @@ def test_inertial_model_fits_and_round_trips() -> None:
     assert back.features == "inertial"
     np.testing.assert_array_equal(back.predict(x, u), model.predict(x, u))
     # the tensored library's current-waypoint products are the inertial channels
-    assert "a_norm[0]^2" in model.feature_names_ or "a_norm[0] a_norm[0]" in str(
-        model.feature_names_)
+    assert {"a_norm[0]^2", "fx[0] a_norm[0]", "dw_norm[0]^2"} <= set(model.feature_names_)
+    assert "a_norm[1]^2" not in model.feature_names_          # no products across waypoints
 
 
 def test_old_artifacts_without_the_new_parameters_load_as_paper_features() -> None:

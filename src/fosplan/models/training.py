@@ -139,6 +139,20 @@ class StaticSamples:
                                                   groups=self.groups)
 
 
+def _recording_arrays(t, theta, tilt, theta0) -> tuple[np.ndarray, ...]:
+    """(t, θ, Δα, θ0) of one recording, checked: shapes (T,), (T, 4), (T, 4), (4,)."""
+    tt = as_array("t", t, (None,), unit="s")
+    T = tt.shape[0]
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != (T, N_EDGES):
+        raise ShapeError.expected("theta", th.shape, f"({T}, {N_EDGES})")
+    al = as_array("tilt", tilt, (T, N_EDGES), unit="rad")
+    th0 = np.asarray(theta0, dtype=np.float64).reshape(-1)
+    if th0.shape != (N_EDGES,):
+        raise ShapeError.expected("theta0", th0.shape, f"({N_EDGES},)")
+    return tt, th, al, th0
+
+
 def quasi_static_samples(t: np.ndarray, theta: np.ndarray, tilt: np.ndarray,
                          quasi_static: np.ndarray, theta0: np.ndarray, *, group: str,
                          block_s: float = BLOCK_S) -> StaticSamples:
@@ -167,18 +181,11 @@ def quasi_static_samples(t: np.ndarray, theta: np.ndarray, tilt: np.ndarray,
         Length of the time blocks that label the samples for Model 1's cluster
         bootstrap, s: ``"<group>:<block>"``.
     """
-    tt = as_array("t", t, (None,), unit="s")
+    tt, th, al, th0 = _recording_arrays(t, theta, tilt, theta0)
     T = tt.shape[0]
-    th = np.asarray(theta, dtype=np.float64)
-    if th.shape != (T, N_EDGES):
-        raise ShapeError.expected("theta", th.shape, f"({T}, {N_EDGES})")
-    al = as_array("tilt", tilt, (T, N_EDGES), unit="rad")
     qs = np.asarray(quasi_static, dtype=bool)
     if qs.shape != (T,):
         raise ShapeError.expected("quasi_static", qs.shape, f"({T},)")
-    th0 = np.asarray(theta0, dtype=np.float64).reshape(-1)
-    if th0.shape != (N_EDGES,):
-        raise ShapeError.expected("theta0", th0.shape, f"({N_EDGES},)")
     block = np.floor((tt - tt[0]) / block_s).astype(np.int64) if T else np.empty(0, np.int64)
     parts = []
     for j in range(N_EDGES):
@@ -342,15 +349,8 @@ def amplitude_rows_from_arrays(
     """
     if isinstance(stride, bool) or int(stride) < 1:
         raise ValidationError(f"stride = {stride!r} must be an integer >= 1")
-    tt = as_array("t", t, (None,), unit="s")
+    tt, th, al, th0 = _recording_arrays(t, theta, tilt, theta0)
     T = tt.shape[0]
-    th = np.asarray(theta, dtype=np.float64)
-    if th.shape != (T, N_EDGES):
-        raise ShapeError.expected("theta", th.shape, f"({T}, {N_EDGES})")
-    al = as_array("tilt", tilt, (T, N_EDGES), unit="rad")
-    th0 = np.asarray(theta0, dtype=np.float64).reshape(-1)
-    if th0.shape != (N_EDGES,):
-        raise ShapeError.expected("theta0", th0.shape, f"({N_EDGES},)")
     if attached is not None:
         th = np.where(np.asarray(attached, dtype=bool)[:, None], th, np.nan)
     th0_safe = np.where(np.isfinite(th0), th0, 0.0)
