@@ -64,7 +64,7 @@ def test_existing_bag_needs_overwrite_and_bad_names_are_refused(tmp_path) -> Non
 
 
 def test_goal_yaml_holds_the_samples_exactly(tmp_path) -> None:
-    import yaml
+    yaml = pytest.importorskip("yaml")
 
     traj = _trajectory(12)
     goal = yaml.safe_load(goal_yaml(traj, "iiwa"))["trajectory"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dask.distributed import LocalCluster
 from scipy.spatial.transform import Rotation
 
 from fosplan.data import DERATING_STATUSES, VacuumDerating
@@ -66,6 +65,7 @@ def test_same_seed_same_result_in_any_chunking_and_process_count() -> None:
 
 
 def test_dask_local_cluster_gives_the_same_result() -> None:
+    LocalCluster = pytest.importorskip("dask.distributed").LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster:
         got = run_experiments(_specs(), 7, scheduler=cluster.scheduler_address, chunk=2)
@@ -253,3 +253,11 @@ def test_each_thread_runs_chunks_on_its_own_robot() -> None:
     t.start()
     t.join()
     assert seen[0] is not _chunk_robot() and _chunk_robot() is _chunk_robot()
+
+
+def test_a_scheduler_without_dask_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)   # import raises ImportError
+    with pytest.raises(ValidationError, match=r"fosplan\[cluster\]"):
+        run_experiments(_specs()[:1], 7, scheduler="tcp://127.0.0.1:8786")

@@ -111,7 +111,11 @@ def _check_scheduler(address: str) -> None:
     ValidationError
         If Dask cannot read a host and a port (0 to 65535) from ``address``.
     """
-    from distributed.comm import get_address_host_port
+    try:
+        from distributed.comm import get_address_host_port
+    except ImportError:
+        raise ValidationError("--scheduler needs Dask: pip install 'fosplan[cluster]'",
+                              field="--scheduler") from None
 
     try:
         _, port = get_address_host_port(address)

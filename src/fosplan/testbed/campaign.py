@@ -454,6 +454,16 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
     return out
 
 
+def _dask():
+    """Dask's ``Client`` and ``as_completed``, or a ValidationError naming the extra."""
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise ValidationError("a Dask scheduler needs the cluster extra: pip install "
+                              "'fosplan[cluster]'", field="scheduler") from None
+    return Client, as_completed
+
+
 def run_experiments(
     specs: Sequence[ExperimentSpec],
     seed: int,
@@ -488,7 +498,7 @@ def run_experiments(
     done = 0
     results: list[list[Recording]] = [[] for _ in chunks]
     if scheduler is not None:
-        from dask.distributed import Client, as_completed
+        Client, as_completed = _dask()
 
         with Client(scheduler) as client:
             futures = {client.submit(_run_chunk, c, seed, prior, derate, pure=False): i
