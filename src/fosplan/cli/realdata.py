@@ -345,11 +345,11 @@ def amplitude(
         raise ValidationError("--test goes with --train; a --dataset is split by experiment")
     if plot is not None:
         check_output_file(plot, "--plot", suffixes=(".png",))
-    from fosplan.models.amplitude_inputs import CONTROL_FEATURES
+    from fosplan.models.amplitude import CONTROL_FEATURES, OPTIMIZERS
     from fosplan.models.envelope import ENVELOPE_METHODS
 
     for name, value, valid in (("--features", features, CONTROL_FEATURES),
-                               ("--optimizer", optimizer, ("stlsq", "ensemble")),
+                               ("--optimizer", optimizer, OPTIMIZERS),
                                ("--envelope", envelope, ENVELOPE_METHODS)):
         if value not in valid:
             raise ValidationError(f"{name} {value!r}; valid: {', '.join(valid)}",

@@ -59,6 +59,7 @@ __all__ = [
     "CONTROL_FEATURES",
     "INERTIAL_CHANNELS",
     "N_CONTROL_PER_WAYPOINT",
+    "OPTIMIZERS",
     "PACKAGE_FEATURE_NAMES",
     "AmplitudeModel",
     "amplitude_envelope",
@@ -70,6 +71,8 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: Optimizers of :class:`AmplitudeModel` (``optimizer``).
+OPTIMIZERS: Final = ("stlsq", "ensemble")
 #: ``kind`` of a saved :class:`AmplitudeModel` artifact (:mod:`fosplan.data.artifact`).
 AMPLITUDE_ARTIFACT_KIND: Final = "amplitude-model"
 #: Most package features (X columns) and input columns (X and U) of a loaded Model 2:
@@ -272,8 +275,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         channels_of(self.features)
         if not isinstance(self.unbias, bool | np.bool_):
             raise ValidationError(f"unbias = {self.unbias!r} must be True or False")
-        if self.optimizer not in ("stlsq", "ensemble"):
-            raise ValidationError(f"optimizer = {self.optimizer!r}; valid: 'stlsq', 'ensemble'")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValidationError(f"optimizer = {self.optimizer!r}; valid: "
+                                  f"{', '.join(map(repr, OPTIMIZERS))}")
         nm = self.n_models
         if isinstance(nm, bool) or not isinstance(nm, int | np.integer) or not 2 <= nm <= 500:
             raise ValidationError(f"n_models = {nm!r} must be an integer in [2, 500]")
