@@ -813,7 +813,9 @@ def read_c3d_points(path: str | os.PathLike[str]) -> C3DPoints:
             logger.debug("c3d: %s", text)
     except FileFormatError:
         raise
-    except (ValueError, KeyError, IndexError, struct.error, AttributeError, TypeError) as exc:
+    # the c3d package checks the header's magic number with `assert`
+    except (ValueError, KeyError, IndexError, struct.error, AttributeError, TypeError,
+            AssertionError) as exc:
         raise FileFormatError(p, f"not a readable C3D file ({type(exc).__name__}: "
                               f"{' '.join(str(exc).split())[:200]})") from None
     if not frames:
