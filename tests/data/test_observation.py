@@ -58,7 +58,7 @@ def test_the_cloud_is_tied_to_its_observation(tmp_path: Path) -> None:
                           PackageObservation(SPEC, 1.5, point_cloud=rng.normal(size=(50, 3))))
     b = write_observation(tmp_path / "b" / "observation.json",
                           PackageObservation(SPEC, 1.5, point_cloud=rng.normal(size=(50, 3))))
-    assert _doc(a)["version"] == 2 and len(_doc(a)["point_cloud_sha256"]) == 64
+    assert _doc(a)["version"] == 3 and len(_doc(a)["point_cloud_sha256"]) == 64
     (a.parent / "cloud.ply").write_bytes((b.parent / "cloud.ply").read_bytes())
     with pytest.raises(FileFormatError, match=r"cloud.ply: sha256 .* differs from the recorded "
                        ".*another pickup"):

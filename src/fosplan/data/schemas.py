@@ -11,7 +11,8 @@ that name the unit; the JSON Schemas carry them as documentation.
 * :class:`PackageDocument`: a package (``PackageSpec.to_dict``);
 * :class:`PackageFileDocument`: a package file of the virtual cell (a package with an
   optional ``testbed`` section, :class:`HiddenDocument`);
-* :class:`ObservationDocument`: ``observation.json``;
+* :class:`ObservationDocument`: ``observation.json`` (with :class:`PoseDocument` and
+  :class:`CameraIntrinsicsDocument` for its camera);
 * :class:`PickupInstanceDocument`: ``testbed-instance.json`` of a pickup folder.
 
 :func:`validate_document` turns a pydantic error into a
@@ -45,21 +46,33 @@ from fosplan.core.package import (
     MIN_PACKAGE_MASS_KG,
     NAME_PATTERN,
 )
+from fosplan.data.camera import (
+    DEPTH_IMAGE_PATH_PATTERN,
+    DEPTH_SCALE_RANGE_M,
+    MAX_DEPTH_IMAGE_PIXELS,
+    MAX_FOCAL_LENGTH_PX,
+    MAX_FRAME_OFFSET_M,
+    QUATERNION_NORM_TOL,
+    ROTATION_TOL,
+)
 from fosplan.data.pointcloud import POINT_CLOUD_PATH_PATTERN
 from fosplan.errors import FileFormatError
 
 __all__ = [
+    "DEPTH_IMAGE_PATH_PATTERN",
     "OBSERVATION_FORMAT",
     "PICKUP_ID_PATTERN",
     "POINT_CLOUD_PATH_PATTERN",
     "SCHEMA_FILES",
     "SHA256_PATTERN",
     "TESTBED_INSTANCE_FORMAT",
+    "CameraIntrinsicsDocument",
     "HiddenDocument",
     "ObservationDocument",
     "PackageDocument",
     "PackageFileDocument",
     "PickupInstanceDocument",
+    "PoseDocument",
     "json_schemas",
     "validate_document",
     "write_json_schemas",
@@ -161,14 +174,54 @@ class PackageFileDocument(PackageDocument):
     """Pins the hidden parameters of the instance; without it they are drawn from the prior."""
 
 
+class PoseDocument(BaseModel):
+    """A rigid transform as a translation and a unit quaternion (scalar last)."""
+
+    model_config = _CONFIG
+
+    translation_m: Annotated[list[float], _vector(
+        3, f"Translation, m; at most {MAX_FRAME_OFFSET_M:g} m long.")]
+    quaternion_xyzw: Annotated[list[float], _vector(
+        4, f"Rotation as a Hamilton quaternion x, y, z, w; norm 1 within "
+           f"{QUATERNION_NORM_TOL:g} (normalised on reading).")]
+
+
+_MatrixRow = Annotated[list[float], Field(min_length=4, max_length=4)]
+_Matrix = Annotated[list[_MatrixRow], Field(min_length=4, max_length=4)]
+_Transform = Annotated[_Matrix | PoseDocument, Field(
+    description="A rigid transform p_target = R p_source + t: a 4 x 4 homogeneous matrix "
+                "[[R, t], [0, 0, 0, 1]] (t in m; R orthonormal with det +1 within "
+                f"{ROTATION_TOL:g}) or {{translation_m, quaternion_xyzw}}.")]
+
+
+class CameraIntrinsicsDocument(BaseModel):
+    """Pinhole intrinsics of the depth camera (:class:`fosplan.data.camera.CameraIntrinsics`)."""
+
+    model_config = _CONFIG
+
+    fx: Annotated[float, _number("Focal length along image x, px.", exclusive_minimum=0,
+                                 maximum=MAX_FOCAL_LENGTH_PX)]
+    fy: Annotated[float, _number("Focal length along image y, px.", exclusive_minimum=0,
+                                 maximum=MAX_FOCAL_LENGTH_PX)]
+    cx: Annotated[float, _number("Principal point, column, px; in [0, width].", minimum=0)]
+    cy: Annotated[float, _number("Principal point, row, px; in [0, height].", minimum=0)]
+    width: Annotated[int, Field(ge=1, description="Image width, px.")]
+    height: Annotated[int, Field(ge=1, description=(
+        f"Image height, px; width x height at most {MAX_DEPTH_IMAGE_PIXELS} pixels."))]
+    depth_scale: Annotated[float, _number(
+        "Metres per stored depth unit: 0.001 for a PNG in millimetres, 1 for an .npy in "
+        "metres.", minimum=DEPTH_SCALE_RANGE_M[0], maximum=DEPTH_SCALE_RANGE_M[1])]
+
+
 class ObservationDocument(BaseModel):
     """``observation.json``: what a cell knows of a package after pickup."""
 
     model_config = _CONFIG
 
     format: Literal["fosplan-observation"]
-    version: Annotated[int, Field(ge=1, le=2)]
-    """1: without checksums; 2: adds point_cloud_sha256 and pickup_id."""
+    version: Annotated[int, Field(ge=1, le=3)]
+    """1: without checksums; 2: adds point_cloud_sha256 and pickup_id; 3: adds the camera
+    (camera_to_tcp, tcp_to_base, depth_image, depth_image_sha256, camera_intrinsics)."""
     package: PackageDocument
     mass_estimate_kg: Annotated[float, _number(
         "Mass estimated by the robot after pickup, kg; within a factor 2 of the package's "
@@ -179,9 +232,25 @@ class ObservationDocument(BaseModel):
     point_cloud_sha256: Sha256 | None = None
     """sha256 of the point-cloud file (version 2; required with point_cloud)."""
     point_cloud_frame: Literal["tcp", "base", "camera"] = "tcp"
-    """Frame of the point cloud."""
+    """Frame of the point cloud: "camera" needs camera_to_tcp, "base" needs tcp_to_base;
+    a depth image is in the camera frame."""
     pickup_id: Annotated[str | None, Field(default=None, pattern=PICKUP_ID_PATTERN)]
     """Id shared by the files of one pickup folder (version 2)."""
+    camera_to_tcp: _Transform | None = None
+    """Hand-eye calibration: camera-frame points to the TCP frame (version 3; with a
+    camera-frame cloud or a depth image only)."""
+    tcp_to_base: _Transform | None = None
+    """TCP pose in the robot base frame when the cloud was imaged (version 3; with a
+    base-frame cloud only)."""
+    depth_image: Annotated[str | None, Field(
+        default=None, max_length=255, json_schema_extra={"pattern": DEPTH_IMAGE_PATH_PATTERN},
+        description="Depth image relative to this file, without '..': a 16-bit greyscale PNG "
+                    "or an .npy, in units of camera_intrinsics.depth_scale (version 3; "
+                    "instead of point_cloud).")]
+    depth_image_sha256: Sha256 | None = None
+    """sha256 of the depth-image file (version 3; required with depth_image)."""
+    camera_intrinsics: CameraIntrinsicsDocument | None = None
+    """Pinhole intrinsics of the depth image (version 3; required with depth_image)."""
 
 
 class PickupInstanceDocument(BaseModel):
