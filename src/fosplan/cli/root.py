@@ -15,7 +15,7 @@ from typing import Annotated, NoReturn
 import typer
 
 from fosplan import __version__
-from fosplan.cli import campaign, cell, realdata, reporting
+from fosplan.cli import campaign, cell, imports, realdata, reporting
 from fosplan.cli.common import DEBUG_ENV, run_cli
 
 __all__ = ["app", "main"]
@@ -78,6 +78,7 @@ COMMANDS = (
 
 for _name, _command in COMMANDS:
     app.command(_name)(_command)
+app.add_typer(imports.app, name="import")
 
 
 def main(argv: Sequence[str] | None = None) -> NoReturn:
