@@ -8,6 +8,8 @@
 - :mod:`fosplan.data.dataset`: recordings as a versioned Parquet dataset folder.
 - :mod:`fosplan.data.artifact`: versioned model artifacts (JSON + NPZ, never pickle).
 - :mod:`fosplan.data.observation`: ``observation.json``, what a cell knows after pickup.
+- :mod:`fosplan.data.camera`: the pickup camera (:class:`CameraExtrinsics`, the hand-eye
+  transform; :class:`CameraIntrinsics`, the pinhole model) and its depth images.
 - :mod:`fosplan.data.schemas`: the strict schemas of the JSON input files.
 - :mod:`fosplan.data.npz`: bounded reading of ``.npz`` archives.
 
@@ -18,6 +20,7 @@ File formats and the limits every reader enforces are described in
 from __future__ import annotations
 
 from fosplan.data.artifact import ARTIFACT_VERSION, read_artifact, write_artifact
+from fosplan.data.camera import CameraExtrinsics, CameraIntrinsics
 from fosplan.data.derating import DERATING_STATUSES, VacuumDerating, bisect_vacuum
 from fosplan.data.mocap import (
     MOCAP_DIR_ENV,
@@ -35,6 +38,8 @@ __all__ = [
     "DERATING_STATUSES",
     "MOCAP_DIR_ENV",
     "POINT_CLOUD_SUFFIXES",
+    "CameraExtrinsics",
+    "CameraIntrinsics",
     "Dataset",
     "MocapRun",
     "PackageObservation",
