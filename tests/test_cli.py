@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from fosplan import __version__
 from fosplan.cli import app
 from fosplan.robot import Robot
-from fosplan.robot.robot import ACCELERATION_RAMP_TIME_S, DEFAULT_TCP_OFFSET_M
+from fosplan.robot.robot import ACCELERATION_RAMP_TIME_S, DEFAULT_TCP_OFFSET_M, JERK_RAMP_TIME_S
 
 runner = CliRunner()
 #: KUKA LBR iiwa 7 R800 datasheet: joint range +-deg and maximum speed deg/s.
@@ -68,14 +68,16 @@ def test_robot_table() -> None:
     assert result.exit_code == 0, result.output
     # the title names the model and the TCP offset, 0.100 m (see the --json test)
     assert "KUKA LBR iiwa 7 R800 (TCP 0.100 m beyond the flange)" in result.output
-    # one row per joint, in order: datasheet range and speed, and the acceleration that
-    # reaches that speed in the ramp time, to one decimal
+    # one row per joint, in order: datasheet range and speed, the acceleration that
+    # reaches that speed in the ramp time, to one decimal, and the jerk that reaches that
+    # acceleration in the jerk ramp time
     rows = [[c.strip() for c in line.strip().strip("│").split("│")]
             for line in result.output.splitlines() if line.startswith("│")]
     assert [r[0] for r in rows] == [f"iiwa_joint_{i}" for i in range(1, 8)]
     for r, q, v in zip(rows, DATASHEET_RANGE_DEG, DATASHEET_SPEED_DEG_S, strict=True):
         want = (-q, q, v, v / ACCELERATION_RAMP_TIME_S)
-        assert r[1:] == [f"{x:.1f}" for x in want]
+        assert r[1:5] == [f"{x:.1f}" for x in want]
+        assert r[5] == f"{v / ACCELERATION_RAMP_TIME_S / JERK_RAMP_TIME_S:.0f}"
 
 
 def _plane_cloud(tmp_path, angles):
@@ -121,7 +123,7 @@ def test_curvature_errors_are_messages_with_exit_code(tmp_path) -> None:
 
 def test_simulate_errors(tmp_path) -> None:
     result = runner.invoke(app, ["simulate", "--campaign", "holiday", "--out", str(tmp_path)])
-    assert result.exit_code == 2 and "training, evaluation" in result.output
+    assert result.exit_code == 2 and "is not one of 'training', 'evaluation'" in result.output
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("keep me")
     result = runner.invoke(app, ["simulate", "--campaign", "training", "--out",

@@ -191,3 +191,75 @@ def test_plan_exports_a_ros2_bag_and_a_goal(pick: Path, tmp_path: Path) -> None:
     res = _plan(pick, tmp_path / "x.mcap", "--joint-names", "a,b")
     assert res.exit_code == 2 and "joint names" in res.output
     assert not (tmp_path / "x.mcap").exists()
+
+
+# ------------------------------------------------------------------ a second cell, jerk limit
+
+SECOND_CELL = """
+name = "long-tool"
+[robot]
+tcp_offset_m = 0.16
+joint_names = "lbr"
+velocity_limits_deg_s = [85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]
+acceleration_limits_deg_s2 = [300.0, 300.0, 350.0, 300.0, 450.0, 500.0, 500.0]
+jerk_limits_deg_s3 = [2000.0, 2000.0, 2500.0, 2000.0, 3000.0, 3500.0, 3500.0]
+"""
+
+
+def test_a_second_cell_plans_jerk_limited_and_executes(pick: Path, tmp_path: Path) -> None:
+    from fosplan.data.cell_config import read_cell_config
+    from fosplan.data.ros2 import read_trajectory_bag
+    from fosplan.planning.jerk import JERK_WINDOW_S
+
+    cell = tmp_path / "cell.toml"
+    cell.write_text(SECOND_CELL)
+    robot = read_cell_config(cell).build_robot()
+    res = _plan(pick, tmp_path / "j.mcap", "--config", str(cell), "--jerk-limit", "--json")
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    jl = info["jerk_limit"]
+    assert info["cell"] == "long-tool" and jl["status"] == "ok"
+    assert jl["duration_s"] == pytest.approx(info["duration_s"])
+    assert jl["added_s"] > 0 and jl["min_fos"] >= info["threshold"]
+    np.testing.assert_allclose(jl["jerk_limits_rad_s3"], robot.limits.jerk)
+    back, names = read_trajectory_bag(tmp_path / "j.mcap")
+    assert names == tuple(f"lbr_A{i}" for i in range(1, 8))
+    assert back.duration == pytest.approx(info["duration_s"], abs=1e-8)
+    robot.limits.check(back.q, back.qd, back.qdd)  # the second cell's limits
+    res = _plan(pick, tmp_path / "j.json", "--config", str(cell), "--jerk-limit")
+    assert res.exit_code == 0, res.output
+    # the same plan as a file (times not rounded to the bag's nanoseconds): the mean jerk
+    # over every sample interval is within the second cell's jerk limits
+    traj = Trajectory.read(tmp_path / "j.json")
+    mean_jerk = np.abs(np.diff(traj.qdd, axis=0) / np.diff(traj.t)[:, None])
+    assert (mean_jerk <= robot.limits.jerk * (1 + 1e-6)).all()
+    # and its jerk over 1-ms windows stays near them (the quintic between samples)
+    from fosplan.planning.jerk import windowed_peak_jerk
+    assert (windowed_peak_jerk(traj, JERK_WINDOW_S) <= 1.25 * robot.limits.jerk).all()
+    res = runner.invoke(app, ["execute", "--pickup", str(pick), "--trajectory",
+                              str(tmp_path / "j.json"), "--config", str(cell), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["duration_s"] == pytest.approx(info["duration_s"], abs=1e-6)
+
+
+def test_the_embedded_model_is_refused_for_another_gripper(pick: Path, tmp_path: Path) -> None:
+    cell = tmp_path / "cell.toml"
+    cell.write_text("[gripper]\nvacuum_kpa = 60.0\n")
+    res = _plan(pick, tmp_path / "g.json", "--config", str(cell))
+    _one_line_error(res, "cell 'cell'", "60 kPa", "45 kPa", "--model")
+    assert not (tmp_path / "g.json").exists()
+
+
+def test_closed_choices_mirror_the_library() -> None:
+    from fosplan.cli.common import DECISIONS, Campaign, Decision, FosModel, Prior, Strategy
+    from fosplan.models.predictor import FOS_MODELS
+    from fosplan.planning import STRATEGIES
+    from fosplan.testbed import CELL_PRIORS
+    from fosplan.testbed.campaign import CAMPAIGNS
+
+    for enum_type, values in ((Strategy, STRATEGIES), (Decision, DECISIONS),
+                              (FosModel, FOS_MODELS), (Prior, CELL_PRIORS),
+                              (Campaign, CAMPAIGNS)):
+        assert sorted(e.value for e in enum_type) == sorted(values)
+    res = runner.invoke(app, ["plan", "--help"])
+    assert "optimized" in res.output and "lower-bound" in res.output

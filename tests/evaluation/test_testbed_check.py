@@ -84,7 +84,7 @@ def test_bad_arguments_are_refused() -> None:
     with pytest.raises(ValidationError, match="unknown task"):
         run_check(tasks=["tau9"], spread_pickups=2, repeats=1)
     res = CliRunner().invoke(app, ["testbed-check", "--prior", "gentle"])
-    assert res.exit_code == 2 and "choose one of paper, stress" in res.output
+    assert res.exit_code == 2 and "is not one of 'paper', 'stress'" in res.output
 
 
 def test_json_output_of_the_command(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -65,7 +65,7 @@ def test_acceleration_limits_can_be_overridden() -> None:
     np.testing.assert_array_equal(robot.limits.acceleration, acc)
     with pytest.raises(ShapeError, match="acceleration_limits"):
         Robot(acceleration_limits=np.ones(6))
-    with pytest.raises(ValidationError, match=r"acceleration\[2\] = -1 rad/s\^2"):
+    with pytest.raises(ValidationError, match=r"acceleration_limits\[2\] = -1 rad/s\^2"):
         Robot(acceleration_limits=[1, 1, -1, 1, 1, 1, 1])
 
 

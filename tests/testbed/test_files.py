@@ -118,9 +118,9 @@ def test_plan_command_with_the_embedded_model(tmp_path: Path) -> None:
                               "lower-bound", "--fos-model", "paper", "--json"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["min_fos"] < paper["min_fos"]
-    for bad, msg in ((["--strategy", "warp"], "choose one of"), (["--strategy", "uniform"],
+    for bad, msg in ((["--strategy", "warp"], "is not one of"), (["--strategy", "uniform"],
                                                                  "--scale"),
-                     (["--decision", "max"], "--decision 'max'")):
+                     (["--decision", "max"], "'max' is not one of 'mean', 'lower-bound'")):
         res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
                                   str(tmp_path / "x.csv"), *bad])
         assert res.exit_code == 2 and msg in res.output

@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from fosplan.cli.common import (
+    Campaign,
     PriorOption,
     check_fos_model,
     check_output_folder,
@@ -34,7 +35,7 @@ logger = logging.getLogger(__name__)
 
 @reports_errors()
 def simulate(
-    campaign: Annotated[str, typer.Option(help="Experiment campaign: training or evaluation.")],
+    campaign: Annotated[Campaign, typer.Option(help="Experiment campaign.")],
     out: Annotated[Path, typer.Option(help="Dataset folder to write (must not exist).")],
     seed: Annotated[int, seed_option("Root seed of every random stream.")] = 0,
     workers: Annotated[

@@ -12,24 +12,32 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from fosplan.cli.common import (
     INFEASIBLE_EXIT_CODE,
+    ConfigOption,
+    Decision,
+    FosModel,
     JsonOption,
     PriorOption,
+    Strategy,
     check_fos_model,
     check_output_file,
     check_output_folder,
     check_prior,
     check_repeats,
     decision_z,
+    load_cell,
     reports_errors,
     seed_option,
 )
 from fosplan.errors import ValidationError
+
+if TYPE_CHECKING:
+    from fosplan.data.cell_config import CellConfig
 
 __all__ = ["execute", "pickup", "plan", "robot"]
 
@@ -37,11 +45,12 @@ logger = logging.getLogger(__name__)
 
 
 @reports_errors()
-def robot(as_json: JsonOption = False) -> None:
-    """Print the robot model: joint limits (deg, deg/s, deg/s^2) and the TCP offset (m)."""
-    from fosplan.robot import Robot
-
-    info = Robot().describe()
+def robot(config: ConfigOption = None, as_json: JsonOption = False) -> None:
+    """Print the robot model: joint limits (deg, deg/s, deg/s^2, deg/s^3), the TCP offset (m)."""
+    cell = load_cell(config)
+    info = cell.build_robot().describe()
+    info["cell"] = cell.name
+    info["cell_config"] = cell.source
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
@@ -49,7 +58,7 @@ def robot(as_json: JsonOption = False) -> None:
     from rich.table import Table
 
     table = Table(title=f"{info['model']} (TCP {info['tcp_offset_m']:.3f} m beyond the flange)")
-    for col in ("joint", "min deg", "max deg", "vel deg/s", "acc deg/s^2"):
+    for col in ("joint", "min deg", "max deg", "vel deg/s", "acc deg/s^2", "jerk deg/s^3"):
         table.add_column(col, justify="right")
     for j in info["joints"]:
         table.add_row(
@@ -58,6 +67,7 @@ def robot(as_json: JsonOption = False) -> None:
             f"{j['upper_deg']:.1f}",
             f"{j['velocity_deg_s']:.1f}",
             f"{j['acceleration_deg_s2']:.1f}",
+            f"{j['jerk_deg_s3']:.0f}",
         )
     Console().print(table)
 
@@ -69,6 +79,7 @@ def pickup(
     out: Annotated[Path, typer.Option(help="Pickup folder to write.")],
     seed: Annotated[int, seed_option("Seeds the packing state, cloud and mass.")] = 0,
     prior: PriorOption = "paper",
+    config: ConfigOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing pickup folder.")] = False,
     as_json: JsonOption = False,
 ) -> None:
@@ -79,7 +90,8 @@ def pickup(
     check_output_folder(out, overwrite)
     check_prior(prior)
     spec, hidden = read_package_file(package)
-    cell = VirtualCell(prior=prior)
+    cfg = load_cell(config)
+    cell = VirtualCell(cfg.build_robot(), gripper=cfg.gripper, prior=prior)
     pick = cell.pickup(spec, seed, hidden=hidden)
     write_pickup(out, pick, seed=seed, prior=prior)
     info = {"package": spec.name, "mass_estimate_kg": pick.mass_estimate_kg,
@@ -142,11 +154,50 @@ def _check_plan_options(strategy: str, scale: float | None, threshold: float | N
                               field="--out")
 
 
+def _joint_names(names: str, n_joints: int) -> tuple[str, ...]:
+    """``--joint-names``: a set name or comma-separated names, checked."""
+    from fosplan.data.ros2 import joint_names_of
+
+    try:
+        return joint_names_of(names, n_joints)
+    except ValidationError as exc:
+        raise ValidationError(f"--joint-names: {exc}", field="--joint-names") from None
+
+
+def _check_gripper(cfg: CellConfig) -> None:
+    """Refuse the embedded model for a gripper other than the paper cell's.
+
+    The embedded model is fitted on recordings of one gripper (the paper cell's six cups
+    at 45 kPa); a plan for another would apply it outside what it was trained on. A
+    model trained on recordings of the configured gripper (``--model``, or ``model`` in
+    the cell file) is taken as given.
+    """
+    import numpy as np
+
+    from fosplan.core import GripperSpec
+
+    g, paper = cfg.gripper, GripperSpec.paper_cell()
+    same = (g.cup_positions_m.shape == paper.cup_positions_m.shape
+            and np.allclose(g.cup_positions_m, paper.cup_positions_m, rtol=0, atol=1e-9)
+            and abs(g.cup_radius_m - paper.cup_radius_m) < 1e-12
+            and abs(g.vacuum_kpa - paper.vacuum_kpa) < 1e-9)
+    if not same:
+        raise ValidationError(
+            f"cell {cfg.name!r}: its gripper ({g.n_cups} cups of {g.cup_radius_m:g} m at "
+            f"{g.vacuum_kpa:g} kPa) is not the one the embedded model was trained on (the "
+            f"paper cell's {paper.n_cups} cups of {paper.cup_radius_m:g} m at "
+            f"{paper.vacuum_kpa:g} kPa); planning with it would be outside its training "
+            "range. Record transports with this gripper on the cell, "
+            "train a model on them ('fosplan train') and pass it with --model "
+            "or [planning] model", field="--config")
+
+
 #: ``--out`` suffixes written as rosbag2 bag folders.
 BAG_SUFFIXES = (".mcap", ".db3")
 
 
-def _write_plan(trajectory, out: Path, joint_names: str, overwrite: bool) -> None:
+def _write_plan(trajectory, out: Path, joint_names: str | tuple[str, ...],
+                overwrite: bool) -> None:
     """Write the planned trajectory in the format named by ``out``'s suffix."""
     suffix = out.suffix.lower()
     if suffix in BAG_SUFFIXES:
@@ -174,19 +225,19 @@ def plan(
                                            "goal (.yaml).")],
     model: Annotated[Path | None, typer.Option(
         help="Model folder ('fosplan train'); default: the embedded model.")] = None,
-    strategy: Annotated[str, typer.Option(
+    strategy: Annotated[Strategy, typer.Option(
         help="optimized (FOS-constrained), fast (robot limits), uniform (limits x --scale), "
-             "or one refinement: retime, sqp.")] = "optimized",
+             "or one refinement: retime, sqp.")] = Strategy.optimized,
     scale: Annotated[float | None, typer.Option(
         help="Limit scaling in (0, 1] for --strategy uniform.")] = None,
     threshold: Annotated[float | None, typer.Option(
         help="FOS threshold (dimensionless, >= 1 unless --allow-threshold-below-one); "
-             "default: the model's own (1.06 or the trained one for the paper's model, 1.0 "
-             "for the calibrated margin model).")] = None,
-    fos_model: Annotated[str | None, typer.Option(
+             "default: the cell config's, else the model's own (1.06 or the trained one "
+             "for the paper's model, 1.0 for the calibrated margin model).")] = None,
+    fos_model: Annotated[FosModel | None, typer.Option(
         help="paper (Model 3) or margin (measured-margin model with its calibrated "
              "offset); default: the model's own.")] = None,
-    decision: Annotated[str | None, typer.Option(
+    decision: Annotated[Decision | None, typer.Option(
         help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
              "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
              "the model's own.")] = None,
@@ -196,43 +247,54 @@ def plan(
     ] = False,
     overwrite: Annotated[bool, typer.Option(
         help="Replace an existing --out file (never the --observation file).")] = False,
-    joint_names: Annotated[str, typer.Option(
+    joint_names: Annotated[str | None, typer.Option(
         help="Joint names in a ROS 2 export: iiwa (iiwa_joint_1..7), lbr (lbr_A1..A7) or "
-             "seven names separated by commas.")] = "iiwa",
+             "seven names separated by commas; default the cell config's (iiwa).")] = None,
+    jerk_limit: Annotated[bool, typer.Option(
+        "--jerk-limit", help="Follow the plan under the cell's joint jerk limits (Ruckig), "
+                             "re-check its FOS (slowing down if needed) and write that.")
+    ] = False,
+    config: ConfigOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
 
     Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
     written); 2: invalid input. ``min_fos_edge`` in the JSON output is the edge (1-4)
-    of the smallest FOS.
+    of the smallest FOS. With ``--jerk-limit`` the JSON output has ``jerk_limit``:
+    the planned and the written duration, the peak jerk per joint before and after
+    (rad/s^3) against the limits, the slow-down applied and the path deviation.
     """
     from fosplan.data.observation import read_observation
     from fosplan.models.predictor import FOSPredictor, PackageState
     from fosplan.planning import plan as plan_transport
     from fosplan.planning import resolve_task
-    from fosplan.robot import Robot
 
     _check_plan_options(strategy, scale, threshold, fos_model, out, observation=observation,
                         overwrite=overwrite, allow_below_one=allow_threshold_below_one)
     z = decision_z(decision) if decision is not None else "keep"
-    if out.suffix.lower() in (*BAG_SUFFIXES, ".yaml"):
-        from fosplan.data.ros2 import joint_names_of
-
-        joint_names_of(joint_names, 7)
-    obs = read_observation(observation)
+    cfg = load_cell(config)
+    robot_model = cfg.build_robot()
+    names = (cfg.ros_joint_names(robot_model.n_joints) if joint_names is None
+             else _joint_names(joint_names, robot_model.n_joints))
+    model = model if model is not None else cfg.model
+    if model is None:
+        _check_gripper(cfg)
+    obs = read_observation(observation, camera_to_tcp=cfg.camera_to_tcp)
+    threshold = threshold if threshold is not None else cfg.threshold
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
     predictor = predictor.with_options(threshold=threshold, conservative_z=z,
                                        fos_model=fos_model)
-    state = PackageState.from_observation(obs)
+    state = PackageState.from_observation(obs, gripper=cfg.gripper)
     task = resolve_task(path)
     # the predictor carries its threshold (its own, or --threshold); the planner reads it
-    res = plan_transport(Robot(), task, predictor.for_planning(state), strategy=strategy,
-                         scale=scale)
+    res = plan_transport(robot_model, task, predictor.for_planning(state), strategy=strategy,
+                         scale=scale, jerk_limited=jerk_limit)
     if res.trajectory is not None:
-        _write_plan(res.trajectory, out, joint_names, overwrite)
+        _write_plan(res.trajectory, out, names, overwrite)
     info = res.to_dict()
     info["fos_model"] = predictor.fos_model
+    info["cell"] = cfg.name
     if res.trajectory is not None:
         info["out"] = str(out)
     if as_json:
@@ -241,6 +303,11 @@ def plan(
         typer.echo(f"{task.name}, {obs.spec.name}: {info['duration_s']:.3f} s, minimum FOS "
                    f"{info['min_fos']:.3f} (threshold {res.threshold:g}), planned in "
                    f"{1e3 * info['planning_time_s']:.0f} ms ({strategy}); wrote {out}")
+        if res.jerk is not None:
+            jl = res.jerk
+            typer.echo(f"jerk limit: {jl.input_duration_s:.3f} s -> {jl.duration_s:.3f} s "
+                       f"(+{jl.added_s:.3f} s); peak jerk {max(jl.peak_jerk / jl.jerk_limits):.3f}"
+                       f" x the limit (planned: {max(jl.peak_jerk_in / jl.jerk_limits):.1f} x)")
     else:
         typer.secho(f"infeasible: {info['reason']}", err=True, fg=typer.colors.YELLOW)
     if res.trajectory is None:
@@ -253,6 +320,7 @@ def execute(
     trajectory: Annotated[Path, typer.Option(help="Joint trajectory (CSV or JSON).")],
     repeats: Annotated[int, typer.Option(help="Executions of the trajectory.")] = 1,
     seed: Annotated[int, seed_option("Seeds the executions.")] = 0,
+    config: ConfigOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Execute a trajectory on the virtual cell with the picked package, REPEATS times.
@@ -272,7 +340,8 @@ def execute(
     from fosplan.testbed.files import pickup_prior, read_pickup
 
     check_repeats(repeats)
-    cell = VirtualCell(prior=pickup_prior(pickup_dir))
+    cfg = load_cell(config)
+    cell = VirtualCell(cfg.build_robot(), gripper=cfg.gripper, prior=pickup_prior(pickup_dir))
     pick = read_pickup(pickup_dir, cell)
     traj = Trajectory.read(trajectory, limits=cell.robot.limits)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(repeats)]

@@ -17,6 +17,7 @@ file (printed instead with ``--debug`` or ``FOSPLAN_DEBUG=1``).
 
 from __future__ import annotations
 
+import enum
 import functools
 import json
 import logging
@@ -49,8 +50,14 @@ __all__ = [
     "OK_EXIT_CODE",
     "USER_ERRORS",
     "WORKERS_PER_CPU",
+    "Campaign",
+    "ConfigOption",
+    "Decision",
+    "FosModel",
     "JsonOption",
+    "Prior",
     "PriorOption",
+    "Strategy",
     "check_folder_path",
     "check_fos_model",
     "check_output_file",
@@ -60,6 +67,7 @@ __all__ = [
     "check_seed",
     "decision_z",
     "echo_error",
+    "load_cell",
     "max_workers",
     "reports_errors",
     "resolve_workers",
@@ -120,10 +128,72 @@ DECISIONS: Final = ("mean", "lower-bound")
 #: ``--json`` of the commands whose JSON is their ordinary output, machine-readable.
 JsonOption = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
 
+# The closed choices of the options, as enums so that --help lists them and the shell
+# completes them. Their values mirror the library's constants (kept lazy here: the CLI
+# imports no heavy module before a command runs); a test checks they are the same.
+
+
+class Strategy(enum.StrEnum):
+    """``--strategy`` of ``fosplan plan`` (:data:`fosplan.planning.STRATEGIES`)."""
+
+    optimized = "optimized"
+    fast = "fast"
+    uniform = "uniform"
+    retime = "retime"
+    sqp = "sqp"
+
+
+class Decision(enum.StrEnum):
+    """``--decision``: :data:`DECISIONS`."""
+
+    mean = "mean"
+    lower_bound = "lower-bound"
+
+
+class FosModel(enum.StrEnum):
+    """``--fos-model`` (:data:`fosplan.models.predictor.FOS_MODELS`)."""
+
+    paper = "paper"
+    margin = "margin"
+
+
+class Prior(enum.StrEnum):
+    """``--prior`` (:data:`fosplan.testbed.CELL_PRIORS`)."""
+
+    paper = "paper"
+    stress = "stress"
+
+
+class Campaign(enum.StrEnum):
+    """``--campaign`` of ``fosplan simulate`` (:data:`fosplan.testbed.campaign.CAMPAIGNS`)."""
+
+    training = "training"
+    evaluation = "evaluation"
+
+
 #: ``--prior``: the cell prior of the virtual cell.
-PriorOption = Annotated[str, typer.Option(
+PriorOption = Annotated[Prior, typer.Option(
     help="Cell prior of the virtual cell: paper (the paper-faithful default) or stress "
          "(harsher; docs/testbed.md, 'Cell priors').")]
+
+#: ``--config``: the robot cell (``cell.toml``, :mod:`fosplan.data.cell_config`).
+ConfigOption = Annotated[Path | None, typer.Option(
+    "--config", help="Cell config (cell.toml): URDF, TCP offset, joint limits (jerk "
+                     "included), joint names, gripper, threshold, model, camera; default "
+                     "the shipped iiwa 7 cell (docs/robot.md, 'Cell config').")]
+
+
+def load_cell(config: Path | None) -> Any:
+    """The :class:`~fosplan.data.cell_config.CellConfig` of ``--config`` (None: shipped).
+
+    Raises
+    ------
+    FileFormatError
+        An unreadable or invalid cell file (naming the key).
+    """
+    from fosplan.data.cell_config import read_cell_config
+
+    return read_cell_config(config)
 
 
 def _error_document(message: str, *, field: str | None, exit_code: int,

@@ -26,6 +26,9 @@ class JointLimits:
         Symmetric acceleration limits, rad/s^2 (> 0).
     names : tuple of str, optional
         Joint names used in error messages.
+    jerk : ndarray, shape (n,), optional
+        Symmetric jerk limits, rad/s^3 (> 0), used by the jerk-limited output
+        (:mod:`fosplan.planning.jerk`); None when the robot states none.
     """
 
     lower: np.ndarray
@@ -33,13 +36,17 @@ class JointLimits:
     velocity: np.ndarray
     acceleration: np.ndarray
     names: tuple[str, ...] = ()
+    jerk: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         lower = as_array("lower", self.lower, (None,), unit="rad")
         n = lower.shape[0]
         object.__setattr__(self, "lower", lower)
         object.__setattr__(self, "upper", as_array("upper", self.upper, (n,), unit="rad"))
-        for name, unit in (("velocity", "rad/s"), ("acceleration", "rad/s^2")):
+        rates = [("velocity", "rad/s"), ("acceleration", "rad/s^2")]
+        if self.jerk is not None:
+            rates.append(("jerk", "rad/s^3"))
+        for name, unit in rates:
             a = as_array(name, getattr(self, name), (n,), unit=unit)
             if (a <= 0).any():
                 i = int(np.argmax(a <= 0))
@@ -65,7 +72,8 @@ class JointLimits:
         if not 0 < factor <= 1:
             raise ValidationError(f"scale factor = {factor:g} is outside (0, 1]")
         return JointLimits(
-            self.lower, self.upper, self.velocity * factor, self.acceleration * factor, self.names
+            self.lower, self.upper, self.velocity * factor, self.acceleration * factor, self.names,
+            self.jerk,
         )
 
     def check(

@@ -339,6 +339,43 @@ class Trajectory:
             out[order] = (lo, t_lo, hi, t_hi)
         return out
 
+    def peak_jerk(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact largest jerk magnitude of the interpolant per joint, and when.
+
+        On each sample interval the interpolant of :meth:`sample` is a quintic, so its
+        jerk is a quadratic in time; its largest magnitude lies at an end of the
+        interval or at the quadratic's vertex.
+
+        Returns
+        -------
+        peak : ndarray, shape (n,)
+            Largest ``|d^3 q / dt^3|`` per joint, rad/s^3.
+        t_peak : ndarray, shape (n,)
+            A time at which it occurs, s.
+        """
+        n_int, n = len(self) - 1, self.n_joints
+        peak = np.zeros(n)
+        t_peak = np.full(n, self.t[0])
+        for start in range(0, n_int, _EXTREMA_CHUNK):
+            k = np.arange(start, min(start + _EXTREMA_CHUNK, n_int))
+            c, h = self._coefficients(k)  # (K, 6, n), (K, 1)
+            # jerk(s) = (6 c3 + 24 c4 s + 60 c5 s^2) / h^3, s in [0, 1]
+            a0, a1, a2 = 6.0 * c[:, 3], 24.0 * c[:, 4], 60.0 * c[:, 5]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                vertex = np.where(a2 != 0.0, -a1 / (2.0 * a2), 0.0)
+            cand = np.stack([np.zeros_like(a0), np.ones_like(a0), np.clip(vertex, 0.0, 1.0)])
+            val = np.abs(a0 + a1 * cand + a2 * cand**2) / (h**3)[None]  # (3, K, n)
+            i_c = val.argmax(axis=0)  # (K, n)
+            best = np.take_along_axis(val, i_c[None], axis=0)[0]
+            i_k = best.argmax(axis=0)  # (n,)
+            cols = np.arange(n)
+            v = best[i_k, cols]
+            up = v > peak
+            s_best = np.take_along_axis(cand, i_c[None], axis=0)[0][i_k, cols]
+            peak[up] = v[up]
+            t_peak[up] = (self.t[k][i_k] + s_best * h[i_k, 0])[up]
+        return peak, t_peak
+
     def resample(self, dt: float | None = None, *, n: int | None = None) -> Trajectory:
         """A dense copy at a fixed step ``dt`` (s) or with ``n`` evenly spaced samples.
 

@@ -7,6 +7,7 @@ from fosplan.planning.fos import (
     evaluate_fos,
     rest_fos,
 )
+from fosplan.planning.jerk import JerkLimitResult, JerkStatus, jerk_limit
 from fosplan.planning.paths import (
     CartesianPath,
     JointPath,
@@ -42,6 +43,8 @@ __all__ = [
     "AccelerationFOS",
     "CartesianPath",
     "FOSFunction",
+    "JerkLimitResult",
+    "JerkStatus",
     "JointPath",
     "JointPathResult",
     "LateralLoadFOS",
@@ -62,6 +65,7 @@ __all__ = [
     "TransportTask",
     "check_limits",
     "evaluate_fos",
+    "jerk_limit",
     "joint_path",
     "list_tasks",
     "load_task",

@@ -70,6 +70,7 @@ from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
 from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos, threshold_of
+from fosplan.planning.jerk import JerkLimitResult, jerk_limit
 from fosplan.planning.limit_check import check_executed
 from fosplan.planning.paths import JointPath, TransportTask, joint_path
 from fosplan.planning.retime import RefineStatus, RetimeResult, retime
@@ -150,6 +151,9 @@ class PlanResult:
         "retime" or "sqp").
     refinement : RetimeResult or SQPResult or None
         The refinement's own result (iterations, horizons, FOS evaluations).
+    jerk : JerkLimitResult or None
+        With ``jerk_limited=True``: the jerk-limited following of the planned
+        trajectory (then ``trajectory`` is its output, FOS re-checked); else None.
     """
 
     status: PlanStatus
@@ -165,6 +169,7 @@ class PlanResult:
     refined_with: str = ""
     meets_threshold: bool = False
     refinement: RetimeResult | SQPResult | None = None
+    jerk: JerkLimitResult | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, PlanStatus):
@@ -187,13 +192,15 @@ class PlanResult:
         ``threshold``, ``duration_s``, ``min_fos``, ``min_fos_time_s``,
         ``min_fos_edge`` (the edge 1-4, as every message names edges; None without a
         trajectory; ``min_fos_at`` holds the 0-based column of ``trajectory.fos``),
-        ``meets_threshold``, ``planning_time_s``, ``iterations``, ``refined_with``.
+        ``meets_threshold``, ``planning_time_s``, ``iterations``, ``refined_with``, and
+        with a jerk limit ``jerk_limit`` (:meth:`JerkLimitResult.to_dict`).
         """
         def num(x: float) -> float | None:
             return None if not math.isfinite(x) else float(x)
 
         t_min, edge = self.min_fos_at
-        return {
+        extra = {} if self.jerk is None else {"jerk_limit": self.jerk.to_dict()}
+        return extra | {
             "status": self.status.value, "reason": self.reason, "strategy": self.strategy,
             "threshold": float(self.threshold), "duration_s": num(self.duration_s),
             "min_fos": num(self.min_fos), "min_fos_time_s": num(t_min),
@@ -220,6 +227,7 @@ def plan(
     dt: float = DEFAULT_DT_S,
     retime_options: Mapping[str, Any] | None = None,
     sqp_options: Mapping[str, Any] | None = None,
+    jerk_limited: bool = False,
 ) -> PlanResult:
     """Plan a transport whose predicted FOS stays >= ``threshold`` (Fig. 7 of the paper).
 
@@ -250,6 +258,11 @@ def plan(
         Keyword arguments for :func:`~fosplan.planning.retime.retime` /
         :func:`~fosplan.planning.sqp.sqp` (``threshold``, ``initial`` and
         ``initial_fos`` are set here).
+    jerk_limited : bool, default False
+        Follow the planned trajectory under the robot's jerk limits
+        (:func:`fosplan.planning.jerk.jerk_limit`, ``robot.limits.jerk``) and return
+        that; for the FOS strategies its FOS is re-checked (slowed down until it meets
+        the threshold, else INFEASIBLE).
 
     Returns
     -------
@@ -288,26 +301,39 @@ def plan(
 
     def finish(status: PlanStatus, reason: str, traj: Trajectory | None = None, *,
                iterations: int = 0, refined_with: str = "",
-               refinement: RetimeResult | SQPResult | None = None) -> PlanResult:
+               refinement: RetimeResult | SQPResult | None = None,
+               jerk: JerkLimitResult | None = None) -> PlanResult:
+        if traj is not None and jerk_limited and jerk is None:
+            checked_fos = strategy not in ("fast", "uniform")
+            jerk = jerk_limit(traj, robot.limits, fos=fos if checked_fos else None,
+                              threshold=threshold)
+            if not jerk.ok or jerk.trajectory is None:
+                return finish(PlanStatus.INFEASIBLE, f"{reason}; jerk limit: {jerk.reason}",
+                              iterations=iterations, refined_with=refined_with,
+                              refinement=refinement, jerk=jerk)
+            traj = jerk.trajectory
+            if traj.fos is None:
+                traj = traj.with_fos(evaluate_fos(fos, traj.t, traj.q, traj.qd, traj.qdd))
+            reason = f"{reason}; {jerk.reason}"
         elapsed = time.perf_counter() - t_start
         level = logging.DEBUG if status is PlanStatus.OK else logging.INFO
         logger.log(level, "plan (%s): %s: %s", strategy, status.value, reason)
         if traj is None:
             return PlanResult(status, reason, None, strategy, threshold,
                               planning_time_s=elapsed, iterations=iterations,
-                              refined_with=refined_with, refinement=refinement)
+                              refined_with=refined_with, refinement=refinement, jerk=jerk)
         executed = check_executed(traj, robot.limits)
         if not executed.executable:  # every timing checks it: a safety net, not a path
             return finish(PlanStatus.INFEASIBLE, f"the planned trajectory fails the "
                           f"execution check: {executed.problems[0]}",
                           iterations=iterations, refined_with=refined_with,
-                          refinement=refinement)
+                          refinement=refinement, jerk=jerk)
         F = np.asarray(traj.fos)
         k, j = np.unravel_index(int(np.argmin(F)), F.shape)
         m = float(F[k, j])
         return PlanResult(status, reason, traj, strategy, threshold, m,
                           (float(traj.t[k]), int(j)), traj.duration, elapsed, iterations,
-                          refined_with, m >= threshold, refinement)
+                          refined_with, m >= threshold, refinement, jerk)
 
     # The geometric path.
     if _is_path(task_or_path):

@@ -11,14 +11,16 @@ import itertools
 import logging
 import math
 import operator
+import os
 from importlib import resources
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from fosplan.core.checks import as_array, check_finite, check_positive
+from fosplan.core.io import read_bounded_bytes
 from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
 from fosplan.errors import FileFormatError, ShapeError, ValidationError
@@ -28,6 +30,10 @@ __all__ = [
     "ACCELERATION_RAMP_TIME_S",
     "DEFAULT_TCP_OFFSET_M",
     "IIWA7_ACCELERATION_LIMITS_DEG_S2",
+    "IIWA7_FLANGE_FRAME",
+    "IIWA7_JERK_LIMITS_DEG_S3",
+    "JERK_RAMP_TIME_S",
+    "MAX_URDF_BYTES",
     "Robot",
 ]
 
@@ -35,6 +41,10 @@ logger = logging.getLogger(__name__)
 
 #: Package resource holding the shipped URDF.
 URDF_RESOURCE = "iiwa7.urdf"
+
+#: Largest URDF read, bytes: 10 MB (the shipped one is 9 kB; a description with inline
+#: meshes is not a kinematic model).
+MAX_URDF_BYTES: Final = 10_000_000
 
 #: Distance from the flange face to the suction-cup face along flange z, m.
 DEFAULT_TCP_OFFSET_M = 0.10
@@ -47,40 +57,94 @@ ACCELERATION_RAMP_TIME_S = 0.25
 #: (98, 98, 100, 130, 140, 180, 180 deg/s) divided by ACCELERATION_RAMP_TIME_S.
 IIWA7_ACCELERATION_LIMITS_DEG_S2 = (392.0, 392.0, 400.0, 520.0, 560.0, 720.0, 720.0)
 
-_FLANGE_FRAME = "iiwa_flange"
+#: Time in which each joint's acceleration goes from 0 to its limit, s. KUKA publishes no
+#: jerk limits either; 0.1 s is fosplan's choice (docs/robot.md), used only when a
+#: jerk-limited output is asked for (``fosplan plan --jerk-limit``).
+JERK_RAMP_TIME_S = 0.1
+
+#: Joint jerk limits, deg/s^3: IIWA7_ACCELERATION_LIMITS_DEG_S2 / JERK_RAMP_TIME_S.
+IIWA7_JERK_LIMITS_DEG_S3 = tuple(a / JERK_RAMP_TIME_S for a in IIWA7_ACCELERATION_LIMITS_DEG_S2)
+
+#: Flange frame of the shipped URDF.
+IIWA7_FLANGE_FRAME = "iiwa_flange"
+
 _TCP_FRAME = "tcp"
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def _load_model() -> pin.Model:
-    """Parse the shipped URDF into a pinocchio model."""
-    source = resources.files("fosplan.robot").joinpath(URDF_RESOURCE)
+def _load_model(urdf: str | os.PathLike[str] | None) -> tuple[pin.Model, str]:
+    """Parse the shipped URDF, or the file ``urdf``, into a pinocchio model.
+
+    Returns the model and where it came from (for messages and ``describe``).
+    """
+    if urdf is None:
+        source = resources.files("fosplan.robot").joinpath(URDF_RESOURCE)
+        where = f"fosplan.robot/{URDF_RESOURCE}"
+        try:
+            xml = source.read_text(encoding="utf-8")
+        except OSError as exc:  # a broken installation
+            raise FileFormatError(where, f"cannot read the robot description: {exc}") from None
+    else:
+        where = str(urdf)
+        raw = read_bounded_bytes(urdf, MAX_URDF_BYTES, "robot description (URDF)")
+        try:
+            xml = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise FileFormatError(where, f"is not UTF-8 text: {exc}") from None
     try:
-        xml = source.read_text(encoding="utf-8")
-    except OSError as exc:  # a broken installation
-        raise FileFormatError(str(source), f"cannot read the robot description: {exc}") from None
-    try:
-        return pin.buildModelFromXML(xml)
+        return pin.buildModelFromXML(xml), where
     except (RuntimeError, ValueError) as exc:
-        raise FileFormatError(str(source), f"not a valid URDF: {exc}") from None
+        raise FileFormatError(where, f"not a valid URDF: {exc}") from None
+
+
+def _limit_array(name: str, value: ArrayLike | None, n: int, unit: str,
+                 default: np.ndarray | None, where: str) -> np.ndarray:
+    """A per-joint rate limit: ``value`` if given, else ``default``; positive and finite."""
+    if value is None:
+        if default is None or not (np.isfinite(default).all() and (default > 0).all()):
+            raise ValidationError(
+                f"{where} gives no positive {name} limit for every joint ({default}); "
+                f"pass {name}_limits ({unit}, shape ({n},))")
+        return np.asarray(default, dtype=np.float64)
+    a = as_array(f"{name}_limits", value, (n,), unit=unit)
+    if (a <= 0).any():
+        i = int(np.argmax(a <= 0))
+        raise ValidationError(f"{name}_limits[{i}] = {a[i]:g} {unit} must be > 0 {unit}")
+    return a
 
 
 class Robot:
-    """KUKA LBR iiwa 7 R800 with a suction gripper, kinematics by pinocchio.
+    """A 7-joint arm with a suction gripper, kinematics by pinocchio (default: KUKA iiwa 7).
 
     The TCP frame sits ``tcp_offset_m`` along flange z (the suction-cup face) and has
     the flange's orientation: its z axis points out of the suction face. A level package
     held from above therefore has TCP rotation ``Rx(180 deg)`` (rpy ``[180, 0, 0]`` deg,
-    extrinsic xyz) in the base frame. At the zero configuration the arm stands straight up
-    along base z and the TCP is at ``z = 1.266 m + tcp_offset_m``.
+    extrinsic xyz) in the base frame. For the shipped iiwa 7 R800, at the zero
+    configuration the arm stands straight up along base z and the TCP is at
+    ``z = 1.266 m + tcp_offset_m``.
 
     Parameters
     ----------
     tcp_offset_m : float, default 0.10
         Distance from the flange face to the suction-cup face along flange z, m (>= 0).
-    acceleration_limits : array_like, shape (7,), optional
-        Joint acceleration limits, rad/s^2. Default: ``IIWA7_ACCELERATION_LIMITS_DEG_S2``
-        converted to rad/s^2 (datasheet velocity limit reached in 0.25 s).
+    acceleration_limits : array_like, shape (n,), optional
+        Joint acceleration limits, rad/s^2. Default for the shipped URDF:
+        ``IIWA7_ACCELERATION_LIMITS_DEG_S2`` converted to rad/s^2 (datasheet velocity
+        limit reached in 0.25 s); for another URDF: its velocity limits divided by
+        ``ACCELERATION_RAMP_TIME_S``.
+    urdf : path-like, optional
+        Robot description to load instead of the shipped iiwa 7 (read bounded,
+        :data:`MAX_URDF_BYTES`; only its kinematics and limits are used).
+    flange_frame : str, default "iiwa_flange"
+        The URDF frame the TCP is offset from.
+    velocity_limits : array_like, shape (n,), optional
+        Joint velocity limits, rad/s; default the URDF's.
+    jerk_limits : array_like, shape (n,), optional
+        Joint jerk limits, rad/s^3; default the acceleration limits divided by
+        ``JERK_RAMP_TIME_S`` (for the shipped URDF, ``IIWA7_JERK_LIMITS_DEG_S3``).
+    name : str, optional
+        Name in messages and ``describe()``; default "KUKA LBR iiwa 7 R800" for the
+        shipped URDF, else the URDF's robot name.
 
     Notes
     -----
@@ -93,12 +157,21 @@ class Robot:
         *,
         tcp_offset_m: float = DEFAULT_TCP_OFFSET_M,
         acceleration_limits: ArrayLike | None = None,
+        urdf: str | os.PathLike[str] | None = None,
+        flange_frame: str = IIWA7_FLANGE_FRAME,
+        velocity_limits: ArrayLike | None = None,
+        jerk_limits: ArrayLike | None = None,
+        name: str | None = None,
     ) -> None:
         self._tcp_offset_m = check_positive("tcp_offset_m", tcp_offset_m, unit="m", strict=False)
-        model = _load_model()
-        flange_id = model.getFrameId(_FLANGE_FRAME)
+        model, where = _load_model(urdf)
+        self._urdf_source = where
+        self._flange_frame = str(flange_frame)
+        flange_id = model.getFrameId(self._flange_frame)
         if flange_id >= len(model.frames):
-            raise FileFormatError(URDF_RESOURCE, f"has no frame named {_FLANGE_FRAME!r}")
+            frames = [str(f.name) for f in model.frames][:40]
+            raise FileFormatError(where, f"has no frame named {self._flange_frame!r} "
+                                         f"(flange_frame); its frames: {frames}")
         flange = model.frames[flange_id]
         # TCP = flange translated by tcp_offset_m along flange z, same orientation.
         placement = flange.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, self._tcp_offset_m]))
@@ -108,19 +181,29 @@ class Robot:
         self._model = model
         self._data = model.createData()
         self._n = int(model.nq)
-        self._joint_names = tuple(str(name) for name in list(model.names)[1:])
+        if self._n < 1 or self._n != int(model.nv):
+            raise FileFormatError(where, f"has nq = {self._n}, nv = {int(model.nv)}: fosplan "
+                                         "needs revolute or prismatic joints only (nq = nv >= 1)")
+        self._joint_names = tuple(str(n) for n in list(model.names)[1:])
+        self._name = (str(name) if name is not None
+                      else "KUKA LBR iiwa 7 R800" if urdf is None else str(model.name))
 
-        if acceleration_limits is None:
+        vel = _limit_array("velocity", velocity_limits, self._n, "rad/s",
+                           np.array(model.velocityLimit, dtype=np.float64), where)
+        if acceleration_limits is None and urdf is None and velocity_limits is None:
             acc = np.deg2rad(np.asarray(IIWA7_ACCELERATION_LIMITS_DEG_S2, dtype=np.float64))
         else:
-            acc = as_array("acceleration_limits", acceleration_limits, (self._n,), unit="rad/s^2")
-        self._limits = JointLimits(
-            lower=np.array(model.lowerPositionLimit, dtype=np.float64),
-            upper=np.array(model.upperPositionLimit, dtype=np.float64),
-            velocity=np.array(model.velocityLimit, dtype=np.float64),
-            acceleration=acc,
-            names=self._joint_names,
-        )
+            acc = _limit_array("acceleration", acceleration_limits, self._n, "rad/s^2",
+                               vel / ACCELERATION_RAMP_TIME_S, where)
+        jerk = _limit_array("jerk", jerk_limits, self._n, "rad/s^3", acc / JERK_RAMP_TIME_S,
+                            where)
+        lower = np.array(model.lowerPositionLimit, dtype=np.float64)
+        upper = np.array(model.upperPositionLimit, dtype=np.float64)
+        if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
+            raise FileFormatError(where, "gives a joint without finite position limits "
+                                         "(continuous joints are not supported)")
+        self._limits = JointLimits(lower=lower, upper=upper, velocity=vel, acceleration=acc,
+                                   names=self._joint_names, jerk=jerk)
         self._reach_centre_m, self._reach_m = self._reach_sphere()
         logger.debug(
             "loaded %s: %d joints, tcp offset %.4f m", model.name, self._n, self._tcp_offset_m
@@ -140,7 +223,7 @@ class Robot:
 
     @property
     def n_joints(self) -> int:
-        """Number of joints (7)."""
+        """Number of joints (7 for the iiwa)."""
         return self._n
 
     @property
@@ -150,7 +233,7 @@ class Robot:
 
     @property
     def limits(self) -> JointLimits:
-        """Position (rad), velocity (rad/s) and acceleration (rad/s^2) limits."""
+        """Position (rad), velocity (rad/s), acceleration (rad/s^2) and jerk (rad/s^3) limits."""
         return self._limits
 
     @property
@@ -160,8 +243,13 @@ class Robot:
 
     @property
     def urdf_source(self) -> str:
-        """Where the robot description comes from (package resource path)."""
-        return f"fosplan.robot/{URDF_RESOURCE}"
+        """Where the robot description comes from (package resource or file path)."""
+        return self._urdf_source
+
+    @property
+    def name(self) -> str:
+        """The robot's name (messages, ``describe()``)."""
+        return self._name
 
     @property
     def reach_m(self) -> float:
@@ -174,7 +262,7 @@ class Robot:
         return self._model
 
     def __repr__(self) -> str:
-        return f"Robot({self._model.name!r}, tcp_offset_m={self._tcp_offset_m:g})"
+        return f"Robot({self._name!r}, tcp_offset_m={self._tcp_offset_m:g})"
 
     # ------------------------------------------------------------------ validation
 
@@ -524,10 +612,10 @@ class Robot:
         -------
         dict
             Keys ``model``, ``urdf``, ``n_joints``, ``tcp_frame``, ``tcp_offset_m``,
-            ``reach_m``, ``acceleration_limits_note`` and ``joints`` (one dict per joint
-            with ``name``, ``lower_deg``, ``upper_deg``, ``velocity_deg_s``,
-            ``acceleration_deg_s2``, ``lower_rad``, ``upper_rad``, ``velocity_rad_s``,
-            ``acceleration_rad_s2``).
+            ``reach_m``, ``acceleration_limits_note``, ``jerk_limits_note`` and ``joints``
+            (one dict per joint with ``name``, ``lower_deg``, ``upper_deg``,
+            ``velocity_deg_s``, ``acceleration_deg_s2``, ``jerk_deg_s3``, ``lower_rad``,
+            ``upper_rad``, ``velocity_rad_s``, ``acceleration_rad_s2``, ``jerk_rad_s3``).
         """
         lim = self._limits
         joints = []
@@ -539,22 +627,28 @@ class Robot:
                     "upper_deg": math.degrees(lim.upper[j]),
                     "velocity_deg_s": math.degrees(lim.velocity[j]),
                     "acceleration_deg_s2": math.degrees(lim.acceleration[j]),
+                    "jerk_deg_s3": math.degrees(lim.jerk[j]) if lim.jerk is not None else None,
                     "lower_rad": float(lim.lower[j]),
                     "upper_rad": float(lim.upper[j]),
                     "velocity_rad_s": float(lim.velocity[j]),
                     "acceleration_rad_s2": float(lim.acceleration[j]),
+                    "jerk_rad_s3": float(lim.jerk[j]) if lim.jerk is not None else None,
                 }
             )
         return {
-            "model": "KUKA LBR iiwa 7 R800",
+            "model": self._name,
             "urdf": self.urdf_source,
             "n_joints": self._n,
-            "tcp_frame": f"{_TCP_FRAME}: {self._tcp_offset_m:g} m along {_FLANGE_FRAME} z",
+            "tcp_frame": f"{_TCP_FRAME}: {self._tcp_offset_m:g} m along {self._flange_frame} z",
             "tcp_offset_m": self._tcp_offset_m,
             "reach_m": self._reach_m,
             "acceleration_limits_note": (
                 "not published by KUKA; datasheet velocity limit reached in "
                 f"{ACCELERATION_RAMP_TIME_S:g} s (docs/robot.md)"
+            ),
+            "jerk_limits_note": (
+                "not published by KUKA; acceleration limit reached in "
+                f"{JERK_RAMP_TIME_S:g} s (docs/robot.md)"
             ),
             "joints": joints,
         }
