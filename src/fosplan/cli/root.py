@@ -30,7 +30,7 @@ app = typer.Typer(
         "threshold on every package edge."
     ),
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 
