@@ -123,7 +123,9 @@ def test_curvature_errors_are_messages_with_exit_code(tmp_path) -> None:
 
 def test_simulate_errors(tmp_path) -> None:
     result = runner.invoke(app, ["simulate", "--campaign", "holiday", "--out", str(tmp_path)])
-    assert result.exit_code == 2 and "is not one of 'training', 'evaluation'" in result.output
+    # a usage error in typer's box, wrapped at the terminal width: compare words
+    words = " ".join(result.output.replace("│", " ").split())
+    assert result.exit_code == 2 and "is not one of 'training', 'evaluation'" in words
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("keep me")
     result = runner.invoke(app, ["simulate", "--campaign", "training", "--out",

@@ -84,7 +84,8 @@ def test_bad_arguments_are_refused() -> None:
     with pytest.raises(ValidationError, match="unknown task"):
         run_check(tasks=["tau9"], spread_pickups=2, repeats=1)
     res = CliRunner().invoke(app, ["testbed-check", "--prior", "gentle"])
-    assert res.exit_code == 2 and "is not one of 'paper', 'stress'" in res.output
+    words = " ".join(res.output.replace("│", " ").split())  # typer's wrapped usage box
+    assert res.exit_code == 2 and "is not one of 'paper', 'stress'" in words
 
 
 def test_json_output_of_the_command(monkeypatch: pytest.MonkeyPatch) -> None:

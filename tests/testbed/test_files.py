@@ -123,7 +123,8 @@ def test_plan_command_with_the_embedded_model(tmp_path: Path) -> None:
                      (["--decision", "max"], "'max' is not one of 'mean', 'lower-bound'")):
         res = runner.invoke(app, ["plan", "--observation", obs, "--path", "tau1", "--out",
                                   str(tmp_path / "x.csv"), *bad])
-        assert res.exit_code == 2 and msg in res.output
+        words = " ".join(res.output.replace("│", " ").split())  # typer's wrapped box
+        assert res.exit_code == 2 and msg in words
 
 
 # ------------------------------------------------------------------ a pickup folder is a unit
