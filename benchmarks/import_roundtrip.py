@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fosplan.data.c3d import AxisMarkers, C3DImport, RunInfo, import_c3d, write_c3d, write_mocap_run
+from fosplan.data.c3d import AxisMarkers, C3DImport, import_c3d, write_c3d
 from fosplan.data.mocap import find_mocap_dir, list_mocap_runs, read_mocap_run
+from fosplan.data.mocap.build import RunInfo, write_mocap_run
 from fosplan.data.rosbag_import import BagTopics, import_rosbag, write_mocap_bag
 
 logger = logging.getLogger("import_roundtrip")

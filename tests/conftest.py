@@ -65,3 +65,65 @@ def _still_mocap_run(folder: Path, n: int, markers: int, name: str = "LMMHL") ->
 def write_still_mocap_run():
     """Writer of a synthetic still-tool MoCap run: ``(folder, n, markers, name) -> npz``."""
     return _still_mocap_run
+
+
+class SyntheticMocap:
+    """A MoCap run with analytic motion, for the recording importers' round trips.
+
+    The tool oscillates along ``AMP`` at ``FREQ`` (well below the importers' 25 Hz
+    low-pass) and turns at ``OMEGA`` about world z, carrying a rigid sagging grid of
+    36 envelope markers; the cup sits at ``cup_tool`` in the tool frame, as in the
+    real runs.
+    """
+
+    rate = 240.0
+    amp = np.array([0.15, 0.05, 0.10])  # m
+    freq = 0.5  # Hz
+    omega = np.array([0.0, 0.0, 0.4])  # rad/s, constant, about world z
+    cup_tool = np.array([0.02, -0.139, 0.0])  # m
+
+    @staticmethod
+    def info(name: str = "SYNTH"):
+        """The run information a recording does not hold (RunInfo)."""
+        from fosplan.data.mocap.build import RunInfo
+
+        return RunInfo(name=name, envelope_mass_kg=0.022, inner_object_mass_kg=0.426194,
+                       envelope_dims_m=(0.254, 0.3048), inner_object_diameter_m=0.16,
+                       levels={"package_size": "low", "object_size": "medium",
+                               "object_mass": "medium", "velocity": "high",
+                               "final_orientation": "low"}, source="synthetic test run")
+
+    def run(self, n: int = 480, *, rng: np.random.Generator, occlude: float = 0.2,
+            name: str = "SYNTH"):
+        """A run of ``n`` frames; ``occlude`` of the envelope markers hidden at random."""
+        from scipy.spatial.transform import Rotation
+
+        from fosplan.data.mocap import MocapRun
+
+        t = np.arange(n) / self.rate
+        w = 2 * np.pi * self.freq
+        p0 = np.array([0.2, 0.4, -0.45])
+        pos = p0 + self.amp * np.sin(w * t)[:, None]
+        vel = self.amp * w * np.cos(w * t)[:, None]
+        acc = -self.amp * w**2 * np.sin(w * t)[:, None]
+        rot = Rotation.from_rotvec(t[:, None] * self.omega)
+        gx, gz = np.meshgrid(np.linspace(-0.12, 0.12, 6), np.linspace(-0.12, 0.12, 6))
+        grid = np.c_[gx.ravel(), -0.14 - 0.3 * (gx.ravel() ** 2 + gz.ravel() ** 2), gz.ravel()]
+        seen = rng.random((n, grid.shape[0])) >= occlude
+        markers = [rot[i].apply(grid[seen[i]]) + pos[i] for i in range(n)]
+        obj = pos + rot.apply(np.array([0.0, -0.17, 0.0]))
+        meta = self.info(name).metadata(t, self.rate, "synthetic")
+        return MocapRun(
+            name=name, t=t, tool_pos=pos, tool_quat_xyzw=rot.as_quat(),
+            tool_vel=np.c_[vel, np.tile(self.omega, (n, 1))],
+            tool_acc=np.c_[acc, np.zeros((n, 3))],
+            object_pos=obj, object_vel=np.zeros((n, 3)), object_acc=np.zeros((n, 3)),
+            marker_xyz=np.concatenate(markers),
+            marker_offsets=np.r_[0, np.cumsum(seen.sum(axis=1))].astype(np.int64),
+            suction_cup_pos0=pos[0] + rot[0].apply(self.cup_tool), metadata=meta)
+
+
+@pytest.fixture(scope="session")
+def synthetic_mocap() -> SyntheticMocap:
+    """Builder of analytic MoCap runs (:class:`SyntheticMocap`)."""
+    return SyntheticMocap()

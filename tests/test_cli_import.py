@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -12,15 +11,10 @@ from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
 from fosplan.cli.root import main
-from fosplan.data.c3d import RunInfo, write_c3d, write_mocap_run
+from fosplan.data.c3d import write_c3d
 from fosplan.data.mocap import MocapRun, list_mocap_runs, read_mocap_run
+from fosplan.data.mocap.build import RunInfo, write_mocap_run
 from fosplan.data.rosbag_import import BagTopics, write_mocap_bag
-
-_spec = importlib.util.spec_from_file_location(
-    "c3d_tests", Path(__file__).parent / "data" / "test_c3d.py")
-_c3d_tests = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_c3d_tests)
-_info, CUP_TOOL = _c3d_tests._info, _c3d_tests.CUP_TOOL
 
 
 def run_cli(args: list[str]) -> tuple[int, str, str]:
@@ -34,7 +28,7 @@ def run_cli(args: list[str]) -> tuple[int, str, str]:
     return int(code or 0), out, err
 
 
-def tilting_run(name: str, rate_rad_s: float, n: int = 360) -> MocapRun:
+def tilting_run(synthetic_mocap, name: str, rate_rad_s: float, n: int = 360) -> MocapRun:
     """A still tool rolling slowly about its x axis (quasi-static after 0.25 s), carrying a
     rigid sagging grid of markers: Model 1 has samples at varying tilt."""
     t = np.arange(n) / 240.0
@@ -43,33 +37,33 @@ def tilting_run(name: str, rate_rad_s: float, n: int = 360) -> MocapRun:
     gx, gz = np.meshgrid(np.linspace(-0.12, 0.12, 7), np.linspace(-0.12, 0.12, 7))
     grid = np.c_[gx.ravel(), -0.14 - 0.3 * (gx.ravel() ** 2 + gz.ravel() ** 2), gz.ravel()]
     markers = np.concatenate([rot[i].apply(grid) + pos[i] for i in range(n)])
-    info = _info(name)
+    info = synthetic_mocap.info(name)
     zeros = np.zeros((n, 3))
     return MocapRun(name=name, t=t, tool_pos=pos, tool_quat_xyzw=rot.as_quat(),
                     tool_vel=np.c_[zeros, np.tile([rate_rad_s, 0, 0], (n, 1))],
                     tool_acc=np.zeros((n, 6)), object_pos=pos, object_vel=zeros,
                     object_acc=zeros, marker_xyz=markers,
                     marker_offsets=np.arange(0, grid.shape[0] * n + 1, grid.shape[0]),
-                    suction_cup_pos0=pos[0] + rot[0].apply(CUP_TOOL),
+                    suction_cup_pos0=pos[0] + rot[0].apply(synthetic_mocap.cup_tool),
                     metadata=info.metadata(t, 240.0, "synthetic"))
 
 
-def _info_file(folder: Path, name: str) -> Path:
+def _info_file(synthetic_mocap, folder: Path, name: str) -> Path:
     f = folder / f"{name}.info.json"
-    f.write_text(json.dumps(_info(name).metadata(np.arange(2.0), 1.0, "synthetic")))
+    f.write_text(json.dumps(synthetic_mocap.info(name).metadata(np.arange(2.0), 1.0, "synthetic")))
     return f
 
 
 @pytest.fixture(scope="module")
-def imported(tmp_path_factory) -> dict[str, Path]:
+def imported(synthetic_mocap, tmp_path_factory) -> dict[str, Path]:
     """Three tilting runs as originals, imported from C3D and imported from bags by the CLI."""
     d = tmp_path_factory.mktemp("import")
     for sub in ("orig", "c3d", "bag", "files"):
         (d / sub).mkdir()
     for name, rate in (("TILTA", 0.3), ("TILTB", -0.2), ("TILTC", 0.25)):
-        run = tilting_run(name, rate)
+        run = tilting_run(synthetic_mocap, name, rate)
         write_mocap_run(run, d / "orig")
-        info = _info_file(d / "files", name)
+        info = _info_file(synthetic_mocap, d / "files", name)
         c3d = write_c3d(run, d / "files" / f"{name}.c3d")
         code, out, err = run_cli(["import", "c3d", str(c3d), "--out", str(d / "c3d"),
                                   "--info", str(info), "--envelope", "ENV*", "--object",
@@ -77,7 +71,7 @@ def imported(tmp_path_factory) -> dict[str, Path]:
         assert code == 0, err
         assert json.loads(out)["frames"] == run.n_frames
         bag = write_mocap_bag(run, d / "files" / f"{name}.db3")
-        offset = [f"{x:.17g}" for x in CUP_TOOL]
+        offset = [f"{x:.17g}" for x in synthetic_mocap.cup_tool]
         code, out, err = run_cli(["import", "rosbag", str(bag), "--out", str(d / "bag"),
                                   "--info", str(info), "--cup-offset", *offset])
         assert code == 0, err

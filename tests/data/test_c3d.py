@@ -18,65 +18,21 @@ from fosplan.data.c3d import (
     AxisMarkers,
     C3DImport,
     RigidBodyMarkers,
-    RunInfo,
     ToolPose,
-    derive_tool_motion,
     fill_pose_gaps,
     import_c3d,
     kabsch,
     read_c3d_points,
-    read_run_info,
     write_c3d,
-    write_mocap_run,
 )
-from fosplan.data.mocap import MocapRun, read_mocap_run
+from fosplan.data.mocap import read_mocap_run
+from fosplan.data.mocap.build import RunInfo, derive_tool_motion, read_run_info, write_mocap_run
 from fosplan.errors import FileFormatError, ValidationError
 from fosplan.perception.mocap import mocap_curvature_series
 
 logger = logging.getLogger(__name__)
 
 RATE = 240.0
-AMP = np.array([0.15, 0.05, 0.10])  # m
-FREQ = 0.5  # Hz: well below the 25 Hz low-pass
-OMEGA = np.array([0.0, 0.0, 0.4])  # rad/s, constant, about world z
-CUP_TOOL = np.array([0.02, -0.139, 0.0])  # m, as in the real runs
-
-
-def _info(name: str = "SYNTH") -> RunInfo:
-    return RunInfo(name=name, envelope_mass_kg=0.022, inner_object_mass_kg=0.426194,
-                   envelope_dims_m=(0.254, 0.3048), inner_object_diameter_m=0.16,
-                   levels={"package_size": "low", "object_size": "medium",
-                           "object_mass": "medium", "velocity": "high",
-                           "final_orientation": "low"}, source="synthetic test run")
-
-
-def synthetic_run(n: int = 480, *, rng: np.random.Generator, occlude: float = 0.2,
-                  name: str = "SYNTH") -> MocapRun:
-    """A run with analytic motion; ``occlude`` of the envelope markers hidden at random."""
-    t = np.arange(n) / RATE
-    w = 2 * np.pi * FREQ
-    p0 = np.array([0.2, 0.4, -0.45])
-    pos = p0 + AMP * np.sin(w * t)[:, None]
-    vel = AMP * w * np.cos(w * t)[:, None]
-    acc = -AMP * w**2 * np.sin(w * t)[:, None]
-    rot = Rotation.from_rotvec(t[:, None] * OMEGA)
-    gx, gz = np.meshgrid(np.linspace(-0.12, 0.12, 6), np.linspace(-0.12, 0.12, 6))
-    grid = np.c_[gx.ravel(), -0.14 - 0.3 * (gx.ravel() ** 2 + gz.ravel() ** 2), gz.ravel()]
-    seen = rng.random((n, grid.shape[0])) >= occlude
-    markers = [rot[i].apply(grid[seen[i]]) + pos[i] for i in range(n)]
-    obj_off = np.array([0.0, -0.17, 0.0])
-    obj = pos + rot.apply(obj_off)
-    info = _info(name)
-    meta = info.metadata(t, RATE, "synthetic")
-    return MocapRun(
-        name=name, t=t, tool_pos=pos, tool_quat_xyzw=rot.as_quat(),
-        tool_vel=np.c_[vel, np.tile(OMEGA, (n, 1))], tool_acc=np.c_[acc, np.zeros((n, 3))],
-        object_pos=obj, object_vel=np.zeros((n, 3)), object_acc=np.zeros((n, 3)),
-        marker_xyz=np.concatenate(markers),
-        marker_offsets=np.r_[0, np.cumsum(seen.sum(axis=1))].astype(np.int64),
-        suction_cup_pos0=pos[0] + rot[0].apply(CUP_TOOL), metadata=meta)
-
-
 WRITTEN = C3DImport(tool=AxisMarkers("TOOL_O", "TOOL_X", "TOOL_Y"), envelope="ENV*",
                     object_label="OBJECT", cup_label="CUP")
 
@@ -113,10 +69,11 @@ def _write_points(path, labels, xyz, *, units="mm", rate=RATE):
 
 
 @pytest.mark.parametrize("units", ["mm", "m"])
-def test_synthetic_round_trip_recovers_poses_markers_and_derivatives(tmp_path, units):
-    run = synthetic_run(rng=np.random.default_rng(0))
+def test_synthetic_round_trip_recovers_poses_markers_and_derivatives(synthetic_mocap, tmp_path,
+                                                                    units):
+    run = synthetic_mocap.run(rng=np.random.default_rng(0))
     f = write_c3d(run, tmp_path / "synth.c3d", units=units)
-    back = import_c3d(f, _info(), WRITTEN)
+    back = import_c3d(f, synthetic_mocap.info(), WRITTEN)
     # C3D stores float32: |x| < 1 m in m or < 1000 mm in mm is resolved to ~6e-8 m
     err = {k: float(np.max(np.abs(getattr(back, k) - getattr(run, k))))
            for k in ("t", "tool_pos", "object_pos", "marker_xyz", "suction_cup_pos0")}
@@ -134,9 +91,10 @@ def test_synthetic_round_trip_recovers_poses_markers_and_derivatives(tmp_path, u
     assert np.max(np.abs(back.tool_acc[mid, 3:])) < 5e-2
 
 
-def test_imported_run_is_valid_on_disk_and_read_by_the_curvature_extraction(tmp_path):
-    run = synthetic_run(rng=np.random.default_rng(1))
-    back = import_c3d(write_c3d(run, tmp_path / "s.c3d"), _info(), WRITTEN)
+def test_imported_run_is_valid_on_disk_and_read_by_the_curvature_extraction(synthetic_mocap,
+                                                                            tmp_path):
+    run = synthetic_mocap.run(rng=np.random.default_rng(1))
+    back = import_c3d(write_c3d(run, tmp_path / "s.c3d"), synthetic_mocap.info(), WRITTEN)
     npz = write_mocap_run(back, tmp_path / "runs")
     again = read_mocap_run(npz)
     assert again.n_frames == run.n_frames
@@ -148,8 +106,8 @@ def test_imported_run_is_valid_on_disk_and_read_by_the_curvature_extraction(tmp_
     assert np.nanmax(np.abs(a.theta[a.ok] - b.theta[b.ok])) < 1e-5  # rad
 
 
-def test_refuses_to_overwrite_a_run(tmp_path):
-    run = synthetic_run(n=48, rng=np.random.default_rng(2))
+def test_refuses_to_overwrite_a_run(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=48, rng=np.random.default_rng(2))
     write_mocap_run(run, tmp_path)
     with pytest.raises(FileFormatError, match="exists"):
         write_mocap_run(run, tmp_path)
@@ -181,23 +139,23 @@ def test_real_run_round_trip(tmp_path, mocap_dir):
 # ------------------------------------------------------------------ tool pose
 
 
-def test_rigid_body_fit_with_a_layout_equals_the_axis_markers(tmp_path):
-    run = synthetic_run(n=120, rng=np.random.default_rng(3))
+def test_rigid_body_fit_with_a_layout_equals_the_axis_markers(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=120, rng=np.random.default_rng(3))
     f = write_c3d(run, tmp_path / "s.c3d")
     layout = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]])
     rigid = C3DImport(tool=RigidBodyMarkers(("TOOL_O", "TOOL_X", "TOOL_Y"), layout_m=layout),
                       envelope="ENV*", cup_label="CUP")
-    back = import_c3d(f, _info(), rigid)
+    back = import_c3d(f, synthetic_mocap.info(), rigid)
     assert np.max(np.abs(back.tool_pos - run.tool_pos)) < 1e-6
     assert _quat_error(back.tool_quat_xyzw, run.tool_quat_xyzw) < 1e-5
 
 
-def test_rigid_body_without_layout_is_world_aligned_at_the_first_frame(tmp_path):
-    run = synthetic_run(n=120, rng=np.random.default_rng(4))
+def test_rigid_body_without_layout_is_world_aligned_at_the_first_frame(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=120, rng=np.random.default_rng(4))
     f = write_c3d(run, tmp_path / "s.c3d")
     opts = C3DImport(tool=RigidBodyMarkers(("TOOL_O", "TOOL_X", "TOOL_Y", "CUP"),
                                            origin="TOOL_O"), envelope="ENV*")
-    back = import_c3d(f, _info(), opts)
+    back = import_c3d(f, synthetic_mocap.info(), opts)
     assert np.max(np.abs(back.tool_pos - run.tool_pos)) < 1e-6
     # R_fit(i) = R(i) R(0)^-1: the tool frame is the world frame at frame 0
     want = run.tool_rotation() * run.tool_rotation()[0].inv()
@@ -216,8 +174,8 @@ def test_kabsch_recovers_a_known_transform():
     assert rms < 1e-12
 
 
-def test_occluded_tool_frames_are_bridged_and_long_gaps_refused(tmp_path):
-    run = synthetic_run(n=240, rng=np.random.default_rng(6))
+def test_occluded_tool_frames_are_bridged_and_long_gaps_refused(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=240, rng=np.random.default_rng(6))
     rot = run.tool_rotation()
     tracks = np.stack([run.tool_pos, run.tool_pos + rot.apply([0.1, 0, 0]),
                        run.tool_pos + rot.apply([0, 0.1, 0])], axis=1)
@@ -228,14 +186,14 @@ def test_occluded_tool_frames_are_bridged_and_long_gaps_refused(tmp_path):
     labels = ["TOOL_O", "TOOL_X", "TOOL_Y", "", "*1", "*2", "*3"]
     _write_points(tmp_path / "g.c3d", labels, xyz, units="m")
     opts = C3DImport(tool=AxisMarkers("TOOL_O", "TOOL_X", "TOOL_Y"), cup_offset_m=(0, 0, 0))
-    back = import_c3d(tmp_path / "g.c3d", _info(), opts)
+    back = import_c3d(tmp_path / "g.c3d", synthetic_mocap.info(), opts)
     assert back.metadata["import"]["tool_frames_filled"] == 10
     # slerp between poses 11 frames apart at 0.4 rad/s is exact for a constant rate
     assert _quat_error(back.tool_quat_xyzw, run.tool_quat_xyzw) < 1e-5
     counts = back.marker_counts
     assert counts[50] == 3 and np.all(np.delete(counts, 50) == 4)  # unlabelled included
     with pytest.raises(ValidationError, match=r"gap of .* exceeds"):
-        import_c3d(tmp_path / "g.c3d", _info(),
+        import_c3d(tmp_path / "g.c3d", synthetic_mocap.info(),
                    C3DImport(tool=opts.tool, max_gap_s=0.02))
 
 
@@ -258,12 +216,12 @@ def test_derived_angular_velocity_of_a_constant_rate_is_exact():
 # ------------------------------------------------------------------ errors
 
 
-def test_missing_label_lists_the_labels(tmp_path):
-    run = synthetic_run(n=24, rng=np.random.default_rng(7))
+def test_missing_label_lists_the_labels(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=24, rng=np.random.default_rng(7))
     f = write_c3d(run, tmp_path / "s.c3d")
     opts = C3DImport(tool=AxisMarkers("TCP", "TOOL_X", "TOOL_Y"))
     with pytest.raises(FileFormatError, match=r"no point labelled 'TCP'; the labels are .*'CUP'"):
-        import_c3d(f, _info(), opts)
+        import_c3d(f, synthetic_mocap.info(), opts)
 
 
 def test_unknown_units_and_garbage_are_file_errors(tmp_path):
@@ -278,12 +236,12 @@ def test_unknown_units_and_garbage_are_file_errors(tmp_path):
         read_c3d_points(tmp_path / "c.c3d")
 
 
-def test_run_info_from_json_names_what_is_missing(tmp_path):
+def test_run_info_from_json_names_what_is_missing(synthetic_mocap, tmp_path):
     f = tmp_path / "info.json"
     f.write_text(json.dumps({"envelope_mass_kg": 0.02}))
     with pytest.raises(FileFormatError, match="lacks name, inner_object_mass_kg"):
         read_run_info(f)
-    good = {k: v for k, v in _info().metadata(np.arange(3.0), 1.0, "x").items()}
+    good = {k: v for k, v in synthetic_mocap.info().metadata(np.arange(3.0), 1.0, "x").items()}
     f.write_text(json.dumps(good))
     info = read_run_info(f, name="OTHER")
     assert info.name == "OTHER" and info.levels["velocity"] == "high"

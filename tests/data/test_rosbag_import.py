@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from pathlib import Path
 
@@ -10,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fosplan.data.c3d import RunInfo, write_mocap_run
 from fosplan.data.mocap import read_mocap_run
+from fosplan.data.mocap.build import RunInfo, write_mocap_run
 from fosplan.data.pointcloud import read_point_cloud
 from fosplan.data.rosbag_import import (
     MARKER_ARRAY,
@@ -25,13 +24,6 @@ from fosplan.perception.mocap import mocap_curvature_series
 
 logger = logging.getLogger(__name__)
 
-_spec = importlib.util.spec_from_file_location("c3d_tests", Path(__file__).with_name(
-    "test_c3d.py"))
-_c3d_tests = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_c3d_tests)
-synthetic_run, _info = _c3d_tests.synthetic_run, _c3d_tests._info
-CUP_TOOL = _c3d_tests.CUP_TOOL
-
 TOPICS = BagTopics(object="/object/pose", pickup_cloud="/pickup/points")
 
 
@@ -43,12 +35,13 @@ def _max_errors(a, b) -> dict[str, float]:
 @pytest.mark.parametrize(("suffix", "markers"), [(".mcap", POINT_CLOUD2),
                                                  (".db3", MARKER_ARRAY),
                                                  (".bag", POINT_CLOUD2)])
-def test_synthetic_round_trip(tmp_path, suffix, markers):
-    run = synthetic_run(n=240, rng=np.random.default_rng(10))
+def test_synthetic_round_trip(synthetic_mocap, tmp_path, suffix, markers):
+    run = synthetic_mocap.run(n=240, rng=np.random.default_rng(10))
     cloud = run.markers(0)
     bag = write_mocap_bag(run, tmp_path / f"run{suffix}", topics=TOPICS, marker_type=markers,
                           pickup_cloud=cloud)
-    got = import_rosbag(bag, _info(), TOPICS, cup_offset_m=tuple(CUP_TOOL))
+    got = import_rosbag(bag, synthetic_mocap.info(), TOPICS,
+                        cup_offset_m=tuple(synthetic_mocap.cup_tool))
     back = got.run
     err = _max_errors(back, run)
     logger.info("bag round trip %s/%s: max errors %s", suffix, markers, err)
@@ -78,7 +71,7 @@ def _tf_bag(path: Path, run, *, parent="world", child="tool", extra_child="camer
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from fosplan.data.rosbag_import import _header, _make, _point_cloud2
+    from fosplan.data.rosbag_import import make_header, make_message, point_cloud2_message
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
@@ -91,32 +84,32 @@ def _tf_bag(path: Path, run, *, parent="world", child="tool", extra_child="camer
             trs = []
             for name, p, q in ((child, run.tool_pos[i], run.tool_quat_xyzw[i]),
                                (extra_child, np.zeros(3), np.array([0, 0, 0, 1.0]))):
-                tr = _make(ts, "geometry_msgs/msg/Transform",
-                           translation=_make(ts, "geometry_msgs/msg/Vector3", x=p[0], y=p[1],
-                                             z=p[2]),
-                           rotation=_make(ts, "geometry_msgs/msg/Quaternion", x=q[0], y=q[1],
-                                          z=q[2], w=q[3]))
-                trs.append(_make(ts, "geometry_msgs/msg/TransformStamped",
-                                 header=_header(ts, t, parent), child_frame_id=name,
-                                 transform=tr))
-            w.write(c_tf, ns, ts.serialize_cdr(_make(ts, "tf2_msgs/msg/TFMessage",
-                                                     transforms=trs), "tf2_msgs/msg/TFMessage"))
-            js = _make(ts, "sensor_msgs/msg/JointState", header=_header(ts, t, ""),
-                       name=["j1", "j2"], position=np.array([t, 2 * t]),
-                       velocity=np.zeros(0), effort=np.zeros(0))
+                trans = make_message(ts, "geometry_msgs/msg/Vector3", x=p[0], y=p[1], z=p[2])
+                rot = make_message(ts, "geometry_msgs/msg/Quaternion", x=q[0], y=q[1], z=q[2],
+                                   w=q[3])
+                tr = make_message(ts, "geometry_msgs/msg/Transform", translation=trans,
+                                  rotation=rot)
+                trs.append(make_message(ts, "geometry_msgs/msg/TransformStamped",
+                                        header=make_header(ts, t, parent), child_frame_id=name,
+                                        transform=tr))
+            tf = make_message(ts, "tf2_msgs/msg/TFMessage", transforms=trs)
+            w.write(c_tf, ns, ts.serialize_cdr(tf, "tf2_msgs/msg/TFMessage"))
+            js = make_message(ts, "sensor_msgs/msg/JointState", header=make_header(ts, t, ""),
+                              name=["j1", "j2"], position=np.array([t, 2 * t]),
+                              velocity=np.zeros(0), effort=np.zeros(0))
             w.write(c_js, ns, ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
             if i % 2 == 0:  # markers at half the rate, 1 ms late
                 tm = t + 1e-3
                 w.write(c_mk, round(tm * 1e9), ts.serialize_cdr(
-                    _point_cloud2(ts, run.markers(i), tm, parent), POINT_CLOUD2))
+                    point_cloud2_message(ts, run.markers(i), tm, parent), POINT_CLOUD2))
 
 
-def test_tf_topic_joint_states_and_resampling(tmp_path):
-    run = synthetic_run(n=120, rng=np.random.default_rng(11), occlude=0.0)
+def test_tf_topic_joint_states_and_resampling(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=120, rng=np.random.default_rng(11), occlude=0.0)
     _tf_bag(tmp_path / "tf.mcap", run)
     topics = BagTopics(pose="/tf", tf_parent="world", tf_child="/tool",
                        joint_states="/joint_states")
-    got = import_rosbag(tmp_path / "tf.mcap", _info(), topics)
+    got = import_rosbag(tmp_path / "tf.mcap", synthetic_mocap.info(), topics)
     back = got.run
     assert np.max(np.abs(back.tool_pos - run.tool_pos)) < 1e-12
     # markers come every other frame: those frames get them, the others none
@@ -128,23 +121,23 @@ def test_tf_topic_joint_states_and_resampling(tmp_path):
     assert np.allclose(jp[:, 0], 10.0 + run.t, atol=1e-6)
     assert back.metadata["import"]["joint_names"] == ("j1", "j2")
     with pytest.raises(ValidationError, match="TFMessage: name the tool pose's parent"):
-        import_rosbag(tmp_path / "tf.mcap", _info(), BagTopics(pose="/tf"))
+        import_rosbag(tmp_path / "tf.mcap", synthetic_mocap.info(), BagTopics(pose="/tf"))
     with pytest.raises(FileFormatError, match="no tool pose with parent 'world' and child 'x'"):
-        import_rosbag(tmp_path / "tf.mcap", _info(),
+        import_rosbag(tmp_path / "tf.mcap", synthetic_mocap.info(),
                       BagTopics(pose="/tf", tf_parent="world", tf_child="x"))
 
 
-def test_missing_topic_lists_the_topics(tmp_path):
-    run = synthetic_run(n=24, rng=np.random.default_rng(12))
+def test_missing_topic_lists_the_topics(synthetic_mocap, tmp_path):
+    run = synthetic_mocap.run(n=24, rng=np.random.default_rng(12))
     bag = write_mocap_bag(run, tmp_path / "r.mcap")
     with pytest.raises(FileFormatError, match=r"no topic '/mocap/markers' for the envelope "
                        r"markers; the bag holds /envelope/markers \(sensor_msgs/msg/PointCloud2"
                        r"\), /tool/pose \(geometry_msgs/msg/PoseStamped\)"):
-        import_rosbag(bag, _info(), BagTopics(markers="/mocap/markers"))
+        import_rosbag(bag, synthetic_mocap.info(), BagTopics(markers="/mocap/markers"))
     with pytest.raises(FileFormatError, match="has type sensor_msgs/msg/PointCloud2; expected"):
-        import_rosbag(bag, _info(), BagTopics(pose="/envelope/markers"))
+        import_rosbag(bag, synthetic_mocap.info(), BagTopics(pose="/envelope/markers"))
     with pytest.raises(FileFormatError, match="not a rosbag2 bag"):
-        import_rosbag(tmp_path, _info())
+        import_rosbag(tmp_path, synthetic_mocap.info())
     with pytest.raises(ValidationError, match="exists"):
         write_mocap_bag(run, bag)
 

@@ -21,8 +21,8 @@ from fosplan.cli.common import JsonOption, check_folder_path, reports_errors
 from fosplan.errors import ValidationError
 
 if TYPE_CHECKING:
-    from fosplan.data.c3d import RunInfo
     from fosplan.data.mocap import MocapRun
+    from fosplan.data.mocap.build import RunInfo
 
 __all__ = ["LEVEL_LETTERS", "app", "c3d", "rosbag"]
 
@@ -73,7 +73,7 @@ def _run_info(source: Path, info: Path | None, *, name: str | None, envelope_mas
               object_diameter: float | None, levels: str | None) -> RunInfo:
     """The run information: ``--info`` with the options laid over it."""
     from fosplan.core.io import read_json_file
-    from fosplan.data.c3d import RunInfo
+    from fosplan.data.mocap.build import RunInfo
 
     doc: dict[str, Any] = dict(read_json_file(info, what="run information")) if info else {}
     if not isinstance(doc, dict):
@@ -172,8 +172,8 @@ def c3d(
         C3DImport,
         RigidBodyMarkers,
         import_c3d,
-        write_mocap_run,
     )
+    from fosplan.data.mocap.build import write_mocap_run
 
     run_info = _run_info(file, info, name=name, envelope_mass=envelope_mass,
                          object_mass=object_mass, envelope_dims=envelope_dims,
@@ -230,7 +230,7 @@ def rosbag(
     as_json: JsonOption = False,
 ) -> None:
     """Import a ROS bag (tool pose, envelope markers, ...) as a MoCap run."""
-    from fosplan.data.c3d import write_mocap_run
+    from fosplan.data.mocap.build import write_mocap_run
     from fosplan.data.rosbag_import import BagTopics, import_rosbag
 
     run_info = _run_info(bag, info, name=name, envelope_mass=envelope_mass,

@@ -19,7 +19,7 @@ SQLite3 storage) or a ROS 1 ``.bag`` file. The topics (:class:`BagTopics`):
 Times come from the message headers (the bag's receive times where a header stamp is
 zero). Every position is taken in the tool pose's parent frame; a marker message in
 another frame is an error. Velocities and accelerations are derived as for C3D
-(:func:`fosplan.data.c3d.derive_tool_motion`). :func:`write_mocap_bag` writes a run as
+(:func:`fosplan.data.mocap.build.derive_tool_motion`). :func:`write_mocap_bag` writes a run as
 such a bag (for round trips and tests).
 """
 
@@ -36,8 +36,8 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core.io import make_temp_dir, replace_dir
-from fosplan.data.c3d import LOWPASS_CUTOFF_HZ, RunInfo, assemble_run
 from fosplan.data.mocap import MocapRun
+from fosplan.data.mocap.build import LOWPASS_CUTOFF_HZ, RunInfo, assemble_run
 from fosplan.errors import FileFormatError, ValidationError
 
 __all__ = [
@@ -47,6 +47,9 @@ __all__ = [
     "ImportedBag",
     "decode_point_cloud2",
     "import_rosbag",
+    "make_header",
+    "make_message",
+    "point_cloud2_message",
     "write_mocap_bag",
 ]
 
@@ -431,7 +434,7 @@ _ARRAYS: Final = ("t", "tool_pos", "tool_quat_xyzw", "tool_vel", "tool_acc", "ob
 # ----------------------------------------------------------------- writing bags
 
 
-def _make(ts, msgtype: str, **given: Any) -> Any:
+def make_message(ts, msgtype: str, **given: Any) -> Any:
     """A message of ``msgtype`` with ``given`` fields and defaults for the rest."""
     cls = ts.types[msgtype]
     kwargs = {}
@@ -456,44 +459,48 @@ def _make(ts, msgtype: str, **given: Any) -> Any:
             dt = ann.rsplit("np.", 1)[-1].rstrip("]")
             kwargs[name] = np.zeros(0, dtype=np.dtype(dt))
         else:
-            kwargs[name] = _make(ts, ann.replace("__", "/"))
+            kwargs[name] = make_message(ts, ann.replace("__", "/"))
     return cls(**kwargs)
 
 
-def _header(ts, t_s: float, frame: str) -> Any:
+def make_header(ts, t_s: float, frame: str) -> Any:
+    """A ``std_msgs/msg/Header`` stamped ``t_s`` (s) in ``frame``."""
     sec = int(np.floor(t_s))
     nsec = min(round((t_s - sec) * 1e9), 999_999_999)
     fields = ts.types["builtin_interfaces/msg/Time"].__dataclass_fields__
-    stamp = _make(ts, "builtin_interfaces/msg/Time", sec=sec,
-                  **({"nanosec": nsec} if "nanosec" in fields else {"nsec": nsec}))
-    return _make(ts, "std_msgs/msg/Header", stamp=stamp, frame_id=frame)
+    stamp = make_message(ts, "builtin_interfaces/msg/Time", sec=sec,
+                         **({"nanosec": nsec} if "nanosec" in fields else {"nsec": nsec}))
+    return make_message(ts, "std_msgs/msg/Header", stamp=stamp, frame_id=frame)
 
 
-def _point_cloud2(ts, pts: np.ndarray, t_s: float, frame: str) -> Any:
-    pf = [_make(ts, "sensor_msgs/msg/PointField", name=s, offset=4 * j, datatype=7, count=1)
+def point_cloud2_message(ts, pts: np.ndarray, t_s: float, frame: str) -> Any:
+    """A ``sensor_msgs/msg/PointCloud2`` of the points ``pts`` (K, 3), m, as float32 x y z."""
+    pf = [make_message(ts, "sensor_msgs/msg/PointField", name=s, offset=4 * j, datatype=7, count=1)
           for j, s in enumerate("xyz")]
     data = np.ascontiguousarray(pts, dtype="<f4").view(np.uint8).reshape(-1)
-    return _make(ts, POINT_CLOUD2, header=_header(ts, t_s, frame), height=1,
-                 width=int(pts.shape[0]), fields=pf, is_bigendian=False, point_step=12,
-                 row_step=12 * int(pts.shape[0]), data=data, is_dense=True)
+    return make_message(ts, POINT_CLOUD2, header=make_header(ts, t_s, frame), height=1,
+                        width=int(pts.shape[0]), fields=pf, is_bigendian=False, point_step=12,
+                        row_step=12 * int(pts.shape[0]), data=data, is_dense=True)
 
 
 def _pose_msg(ts, t_s: float, frame: str, p: np.ndarray, q: np.ndarray) -> Any:
-    pose = _make(ts, "geometry_msgs/msg/Pose",
-                 position=_make(ts, "geometry_msgs/msg/Point", x=p[0], y=p[1], z=p[2]),
-                 orientation=_make(ts, "geometry_msgs/msg/Quaternion", x=q[0], y=q[1],
-                                   z=q[2], w=q[3]))
-    return _make(ts, POSE_STAMPED, header=_header(ts, t_s, frame), pose=pose)
+    position = make_message(ts, "geometry_msgs/msg/Point", x=p[0], y=p[1], z=p[2])
+    orientation = make_message(ts, "geometry_msgs/msg/Quaternion", x=q[0], y=q[1], z=q[2],
+                               w=q[3])
+    pose = make_message(ts, "geometry_msgs/msg/Pose", position=position,
+                        orientation=orientation)
+    return make_message(ts, POSE_STAMPED, header=make_header(ts, t_s, frame), pose=pose)
 
 
 def _marker_array(ts, pts: np.ndarray, t_s: float, frame: str) -> Any:
-    header = _header(ts, t_s, frame)
-    ident = _make(ts, "geometry_msgs/msg/Quaternion", w=1.0)
-    markers = [_make(ts, MARKER, header=header, ns="envelope", id=j, type=2, action=0,
-                     pose=_make(ts, "geometry_msgs/msg/Pose", orientation=ident,
-                                position=_make(ts, "geometry_msgs/msg/Point", x=x, y=y, z=z)))
+    header = make_header(ts, t_s, frame)
+    ident = make_message(ts, "geometry_msgs/msg/Quaternion", w=1.0)
+    point = "geometry_msgs/msg/Point"
+    markers = [make_message(ts, MARKER, header=header, ns="envelope", id=j, type=2, action=0,
+                            pose=make_message(ts, "geometry_msgs/msg/Pose", orientation=ident,
+                                              position=make_message(ts, point, x=x, y=y, z=z)))
                for j, (x, y, z) in enumerate(pts.tolist())]
-    return _make(ts, MARKER_ARRAY, markers=markers)
+    return make_message(ts, MARKER_ARRAY, markers=markers)
 
 
 def write_mocap_bag(run: MocapRun, path: str | os.PathLike[str], *,
@@ -559,12 +566,12 @@ def write_mocap_bag(run: MocapRun, path: str | os.PathLike[str], *,
             c_pose = conn(topics.pose, POSE_STAMPED)
             c_mark = conn(topics.markers, marker_type)
             c_obj = conn(topics.object, POSE_STAMPED) if topics.object else None
-            make_markers = _point_cloud2 if marker_type == POINT_CLOUD2 else _marker_array
+            make_markers = point_cloud2_message if marker_type == POINT_CLOUD2 else _marker_array
             if pickup_cloud is not None and topics.pickup_cloud:
                 c_pick = conn(topics.pickup_cloud, POINT_CLOUD2)
                 writer.write(c_pick, round(float(t[0]) * 1e9),
-                             encode(_point_cloud2(ts, np.asarray(pickup_cloud), t[0], frame_id),
-                                    POINT_CLOUD2))
+                             encode(point_cloud2_message(ts, np.asarray(pickup_cloud), t[0],
+                                                         frame_id), POINT_CLOUD2))
             ident = np.array([0.0, 0.0, 0.0, 1.0])
             for i in range(run.n_frames):
                 ns = round(float(t[i]) * 1e9)
