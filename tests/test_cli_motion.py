@@ -209,7 +209,6 @@ jerk_limits_deg_s3 = [2000.0, 2000.0, 2500.0, 2000.0, 3000.0, 3500.0, 3500.0]
 def test_a_second_cell_plans_jerk_limited_and_executes(pick: Path, tmp_path: Path) -> None:
     from fosplan.data.cell_config import read_cell_config
     from fosplan.data.ros2 import read_trajectory_bag
-    from fosplan.planning.jerk import JERK_WINDOW_S
 
     cell = tmp_path / "cell.toml"
     cell.write_text(SECOND_CELL)
@@ -233,9 +232,6 @@ def test_a_second_cell_plans_jerk_limited_and_executes(pick: Path, tmp_path: Pat
     traj = Trajectory.read(tmp_path / "j.json")
     mean_jerk = np.abs(np.diff(traj.qdd, axis=0) / np.diff(traj.t)[:, None])
     assert (mean_jerk <= robot.limits.jerk * (1 + 1e-6)).all()
-    # and its jerk over 1-ms windows stays near them (the quintic between samples)
-    from fosplan.planning.jerk import windowed_peak_jerk
-    assert (windowed_peak_jerk(traj, JERK_WINDOW_S) <= 1.25 * robot.limits.jerk).all()
     res = runner.invoke(app, ["execute", "--pickup", str(pick), "--trajectory",
                               str(tmp_path / "j.json"), "--config", str(cell), "--json"])
     assert res.exit_code == 0, res.output

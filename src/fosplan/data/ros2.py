@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 
@@ -31,6 +31,7 @@ __all__ = [
     "TRAJECTORY_TOPIC",
     "goal_yaml",
     "joint_names_of",
+    "joint_trajectory_points",
     "read_trajectory_bag",
     "write_trajectory_bag",
 ]
@@ -84,12 +85,47 @@ def _typestore():
     return get_typestore(Stores.ROS2_HUMBLE)
 
 
-def _duration(ts, seconds: float):
+def _split_seconds(seconds: float) -> tuple[int, int]:
+    """``builtin_interfaces/Duration`` of ``seconds``: whole seconds and nanoseconds."""
     sec = int(np.floor(seconds))
     nsec = round((seconds - sec) * 1e9)
     if nsec >= 1_000_000_000:
         sec, nsec = sec + 1, nsec - 1_000_000_000
+    return sec, nsec
+
+
+def _duration(ts, seconds: float):
+    sec, nsec = _split_seconds(seconds)
     return ts.types["builtin_interfaces/msg/Duration"](sec=sec, nanosec=nsec)
+
+
+def joint_trajectory_points(trajectory: Trajectory) -> list[dict[str, Any]]:
+    """The ``trajectory_msgs/JointTrajectoryPoint`` of every sample, as plain data.
+
+    What the bag, the action goal and the planning service carry: one point per sample
+    with the exact float64 values of the trajectory.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The plan (T samples, n joints).
+
+    Returns
+    -------
+    list of dict, length T
+        ``positions`` (rad), ``velocities`` (rad/s), ``accelerations`` (rad/s^2), each a
+        list of n floats, and ``time_from_start`` ``{"sec": int, "nanosec": int}``
+        counted from the first sample (rounded to the nearest nanosecond).
+    """
+    t0 = float(trajectory.t[0])
+    q, qd, qdd = (np.asarray(a, dtype=np.float64).tolist()
+                  for a in (trajectory.q, trajectory.qd, trajectory.qdd))
+    points: list[dict[str, Any]] = []
+    for i, ti in enumerate(np.asarray(trajectory.t, dtype=np.float64).tolist()):
+        sec, nsec = _split_seconds(ti - t0)
+        points.append({"positions": q[i], "velocities": qd[i], "accelerations": qdd[i],
+                       "time_from_start": {"sec": sec, "nanosec": nsec}})
+    return points
 
 
 def _message(trajectory: Trajectory, joint_names: tuple[str, ...], ts):
@@ -227,18 +263,15 @@ def goal_yaml(trajectory: Trajectory, joint_names: str | tuple[str, ...] = "iiwa
     significant digits, so the goal holds exactly the evaluated samples.
     """
     names = joint_names_of(joint_names, trajectory.q.shape[1])
-    t0 = float(trajectory.t[0])
 
-    def vec(v: np.ndarray) -> str:
+    def vec(v: list[float]) -> str:
         return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
     lines = ["trajectory:", "  joint_names: [" + ", ".join(names) + "]", "  points:"]
-    for i in range(trajectory.t.shape[0]):
-        s = float(trajectory.t[i]) - t0
-        sec = int(np.floor(s))
-        nsec = min(round((s - sec) * 1e9), 999_999_999)
-        lines += [f"  - positions: {vec(trajectory.q[i])}",
-                  f"    velocities: {vec(trajectory.qd[i])}",
-                  f"    accelerations: {vec(trajectory.qdd[i])}",
-                  f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}"]
+    for p in joint_trajectory_points(trajectory):
+        stamp = p["time_from_start"]
+        lines += [f"  - positions: {vec(p['positions'])}",
+                  f"    velocities: {vec(p['velocities'])}",
+                  f"    accelerations: {vec(p['accelerations'])}",
+                  f"    time_from_start: {{sec: {stamp['sec']}, nanosec: {stamp['nanosec']}}}"]
     return "\n".join(lines) + "\n"

@@ -196,7 +196,7 @@ def _stretched(traj: Trajectory, factor: float) -> Trajectory:
 
 
 def _switch_times(profiles: list[Any], duration: float) -> np.ndarray:
-    """Times (s) in [0, duration] at which any joint's jerk changes in one segment."""
+    """Sorted times (s) in [0, duration] at which any joint's jerk changes in a segment."""
     out = [0.0, duration]
     for prof in profiles:
         t0 = 0.0
@@ -205,12 +205,7 @@ def _switch_times(profiles: list[Any], duration: float) -> np.ndarray:
             out.extend(t0 + np.cumsum(brake.t))
             t0 += brake.duration
         out.extend(t0 + np.cumsum(prof.t))
-    ts = np.clip(np.asarray(out, dtype=np.float64), 0.0, duration)
-    ts.sort()
-    keep = np.concatenate([[True], np.diff(ts) > _MERGE_S])
-    ts = ts[keep]
-    ts[-1] = duration
-    return ts
+    return np.sort(np.clip(np.asarray(out, dtype=np.float64), 0.0, duration))
 
 
 #: Gauss-Legendre nodes and weights on [0, 1], 3 points: exact for quintics.
