@@ -237,3 +237,12 @@ def test_error_mapping_prints_the_message_and_exits_2(capsys) -> None:
     with pytest.raises(typer.Exit):
         reports_errors(ValueError)(command)(ValueError("singular matrix"))
     assert "error: singular matrix" in capsys.readouterr().err
+
+
+def test_simulate_refuses_a_bad_cell_file_before_running(tmp_path) -> None:
+    bad = tmp_path / "cell.toml"
+    bad.write_text("[robot]\ntcp_offset_m = -1.0\n")
+    result = runner.invoke(app, ["simulate", "--campaign", "training", "--out",
+                                 str(tmp_path / "ds"), "--config", str(bad)])
+    assert result.exit_code == 2 and "tcp_offset_m = -1 m" in result.output
+    assert not (tmp_path / "ds").exists()

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from fosplan.data import DERATING_STATUSES, VacuumDerating
-from fosplan.errors import ValidationError
+from fosplan.errors import FosplanError, ValidationError
 from fosplan.planning import joint_path, list_tasks, load_task, time_optimal
 from fosplan.robot import Robot
 from fosplan.testbed.campaign import (
@@ -25,7 +25,7 @@ from fosplan.testbed.campaign import (
     SPEEDS,
     ExperimentSpec,
     _cached_trajectory,
-    _chunk_robot,
+    _chunk_cell,
     _task_path,
     _trajectory,
     build_campaign,
@@ -178,7 +178,7 @@ def test_generated_tasks_are_reachable_new_and_inside_the_workspace() -> None:
 
 
 def test_generated_trajectories_respect_the_joint_limits() -> None:
-    robot = _chunk_robot()  # the campaign's own caches: later tests reuse the timings
+    robot = _chunk_cell()[0]  # the campaign's own caches: later tests reuse the timings
     lim = robot.limits
     for name in generated_task_names(N_GENERATED):
         path = _task_path(name, robot)
@@ -249,10 +249,10 @@ def test_each_thread_runs_chunks_on_its_own_robot() -> None:
     import threading
 
     seen = []
-    t = threading.Thread(target=lambda: seen.append(_chunk_robot()))
+    t = threading.Thread(target=lambda: seen.append(_chunk_cell()[0]))
     t.start()
     t.join()
-    assert seen[0] is not _chunk_robot() and _chunk_robot() is _chunk_robot()
+    assert seen[0] is not _chunk_cell()[0] and _chunk_cell()[0] is _chunk_cell()[0]
 
 
 def test_a_scheduler_without_dask_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -261,3 +261,31 @@ def test_a_scheduler_without_dask_names_the_extra(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setitem(sys.modules, "dask.distributed", None)   # import raises ImportError
     with pytest.raises(ValidationError, match=r"fosplan\[cluster\]"):
         run_experiments(_specs()[:1], 7, scheduler="tcp://127.0.0.1:8786")
+
+
+def test_a_cell_file_sets_the_robot_and_gripper_of_the_campaign(tmp_path) -> None:
+    from importlib import resources
+
+    specs = _specs()[:3]
+    # the shipped cell, named explicitly, is the default: the same recordings
+    shipped = tmp_path / "shipped.toml"
+    shipped.write_text(resources.files("fosplan.data").joinpath("cells/iiwa7.toml")
+                       .read_text())
+    default = run_experiments(specs, 7, derate=True)
+    _same(default, run_experiments(specs, 7, derate=True, cell_config=shipped))
+    # a weaker vacuum holds less: every transport needs a larger share of its supply
+    weak = tmp_path / "weak.toml"
+    weak.write_text("[gripper]\nvacuum_kpa = 30.0\n")
+    weaker = run_experiments(specs, 7, derate=True, cell_config=weak)
+    for a, b in zip(default, weaker, strict=True):
+        assert b.derating.critical_fraction >= a.derating.critical_fraction
+    assert any(b.derating.critical_fraction > a.derating.critical_fraction
+               for a, b in zip(default, weaker, strict=True))
+    with pytest.raises(FosplanError, match="colour"):
+        run_experiments(specs, 7, cell_config=_bad(tmp_path))
+
+
+def _bad(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("colour = 1\n")
+    return p

@@ -15,11 +15,13 @@ import typer
 
 from fosplan.cli.common import (
     Campaign,
+    ConfigOption,
     PriorOption,
     check_fos_model,
     check_output_folder,
     check_prior,
     decision_z,
+    load_cell,
     reports_errors,
     resolve_workers,
     seed_option,
@@ -53,10 +55,15 @@ def simulate(
         help="Measure every experiment's margin by vacuum derating (bisection of the "
              "critical vacuum fraction between 30 % and 100 %; docs/campaigns.md).")] = False,
     prior: PriorOption = "paper",
+    config: ConfigOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable summary.")] = False,
 ) -> None:
-    """Run a campaign of the paper's experiment families on the virtual cell."""
+    """Run a campaign of the paper's experiment families on the virtual cell.
+
+    With ``--config`` the cell runs that cell file's robot and gripper, so that a model
+    trained on the dataset (``fosplan train``) knows that gripper.
+    """
     import time
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
@@ -69,6 +76,7 @@ def simulate(
                               field="--campaign")
     check_prior(prior)
     check_output_folder(out, overwrite)
+    cell_name = load_cell(config).name
     workers = resolve_workers(workers)
     if scheduler is not None:
         _check_scheduler(scheduler)
@@ -83,11 +91,13 @@ def simulate(
 
         recs = run_campaign(campaign, seed, workers=workers, scheduler=scheduler,
                             progress=progress, paths=with_paths, prior=prior,
-                            generated=with_generated, derate=derate)
+                            generated=with_generated, derate=derate,
+                            cell_config=config)
     write_dataset(out, recs, overwrite=overwrite,
                   metadata={"campaign": campaign, "seed": seed, "source": "virtual cell",
                             "paths_family": with_paths, "generated_family": with_generated,
-                            "derating": derate, "prior": prior})
+                            "derating": derate, "prior": prior,
+                            "cell": cell_name})
     elapsed = time.perf_counter() - t0
     summary = {"campaign": campaign, "experiments": len(recs),
                "dropped": int(sum(r.dropped for r in recs)), "out": str(out),

@@ -187,7 +187,8 @@ def _check_gripper(cfg: CellConfig) -> None:
             f"{g.vacuum_kpa:g} kPa) is not the one the embedded model was trained on (the "
             f"paper cell's {paper.n_cups} cups of {paper.cup_radius_m:g} m at "
             f"{paper.vacuum_kpa:g} kPa); planning with it would be outside its training "
-            "range. Record transports with this gripper on the cell, "
+            "range. Record transports with this gripper (on the cell, or 'fosplan simulate "
+            "--config' on the virtual one), "
             "train a model on them ('fosplan train') and pass it with --model "
             "or [planning] model", field="--config")
 

@@ -47,12 +47,14 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from fosplan.core import PackageSpec, Trajectory
+from fosplan.core import GripperSpec, PackageSpec, Trajectory
 from fosplan.core.moves import joint_quintic, quintic_duration
+from fosplan.data.cell_config import read_cell_config
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
 from fosplan.planning import TransportTask, joint_path, list_tasks, load_task, uniform
@@ -407,16 +409,23 @@ def _duration_estimate(spec: ExperimentSpec, robot: Robot) -> float:
 _THREAD = threading.local()
 
 
-def _chunk_robot() -> Robot:
-    """The robot of every chunk a thread runs, so that its path and timing caches hold.
+def _chunk_cell(cell: str | None = None) -> tuple[Robot, GripperSpec]:
+    """The robot and gripper of every chunk a thread runs, so that its caches hold.
 
-    One per thread: a Robot's kinematics scratch data (pinocchio's ``Data``) must not be
-    shared by threads running chunks at once (a Dask worker with several threads).
+    One robot per thread and cell file: a Robot's kinematics scratch data (pinocchio's
+    ``Data``) must not be shared by threads running chunks at once (a Dask worker with
+    several threads). ``cell`` is a ``cell.toml`` path (None: the shipped cell).
     """
-    robot = getattr(_THREAD, "robot", None)
-    if robot is None:
-        robot = _THREAD.robot = Robot()
-    return robot
+    cells = getattr(_THREAD, "cells", None)
+    if cells is None:
+        cells = _THREAD.cells = {}
+    if cell not in cells:
+        if cell is None:
+            cells[cell] = (Robot(), GripperSpec.paper_cell())
+        else:
+            cfg = read_cell_config(cell)
+            cells[cell] = (cfg.build_robot(), cfg.gripper)
+    return cells[cell]
 
 
 @lru_cache(maxsize=512)
@@ -425,14 +434,18 @@ def _cached_trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
 
 
 def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
-               prior: str = DEFAULT_CELL_PRIOR, derate: bool = False) -> list[Recording]:
+               prior: str = DEFAULT_CELL_PRIOR, derate: bool = False,
+               cell_config: str | None = None) -> list[Recording]:
     """Run experiments in one batch (a worker's unit of work) on the cell prior ``prior``.
 
     ``derate`` measures every experiment's margin by vacuum derating
-    (:meth:`VirtualCell.run_batch`). The joint paths and timed trajectories are cached
-    per process: TOPP-RA runs once per (move, speed) and worker, not once per chunk.
+    (:meth:`VirtualCell.run_batch`); ``cell_config`` names the ``cell.toml`` of the
+    robot and gripper (None: the shipped cell). The joint paths and timed trajectories
+    are cached per process: TOPP-RA runs once per (move, speed) and worker, not once per
+    chunk.
     """
-    cell = VirtualCell(_chunk_robot(), prior=prior)
+    robot, gripper = _chunk_cell(cell_config)
+    cell = VirtualCell(robot, gripper=gripper, prior=prior)
     packages = table_one()
     pickups, trajectories, rngs = [], [], []
     for s in specs:
@@ -474,6 +487,7 @@ def run_experiments(
     chunk: int = CHUNK,
     prior: str = DEFAULT_CELL_PRIOR,
     derate: bool = False,
+    cell_config: str | os.PathLike[str] | None = None,
 ) -> list[Recording]:
     """Run experiments in chunks of ``chunk``, locally or on a Dask cluster.
 
@@ -483,7 +497,9 @@ def run_experiments(
     (a chunk integrates for its longest trajectory), the longest first. ``prior`` names the
     cell prior (:mod:`fosplan.testbed.priors`); ``derate`` measures every experiment's
     margin by vacuum derating (``Recording.derating``; it draws no random number, so
-    the recordings are otherwise the same).
+    the recordings are otherwise the same). ``cell_config`` is a ``cell.toml``
+    (:mod:`fosplan.data.cell_config`) whose robot and gripper the cell runs (None: the
+    shipped cell); on a Dask cluster every worker must be able to read it and its URDF.
     """
     if not isinstance(derate, bool):
         raise ValidationError(f"derate = {derate!r} must be a bool")
@@ -491,7 +507,10 @@ def run_experiments(
     given = list(specs)
     # A chunk integrates for its longest trajectory: chunk experiments of similar
     # length together, longest first (the last chunks to finish are then short).
-    robot = _chunk_robot()
+    cfg = None if cell_config is None else str(Path(cell_config).resolve())
+    if cfg is not None:
+        read_cell_config(cfg).build_robot()  # refuse a bad file before any worker starts
+    robot = _chunk_cell(cfg)[0]
     order = sorted(range(len(given)), key=lambda i: -_duration_estimate(given[i], robot))
     specs = [given[i] for i in order]
     chunks = [specs[i:i + chunk] for i in range(0, len(specs), chunk)]
@@ -501,7 +520,7 @@ def run_experiments(
         Client, as_completed = _dask()
 
         with Client(scheduler) as client:
-            futures = {client.submit(_run_chunk, c, seed, prior, derate, pure=False): i
+            futures = {client.submit(_run_chunk, c, seed, prior, derate, cfg, pure=False): i
                        for i, c in enumerate(chunks)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
@@ -509,7 +528,7 @@ def run_experiments(
                 progress(done, len(specs))
     elif workers <= 1:
         for i, c in enumerate(chunks):
-            results[i] = _run_chunk(c, seed, prior, derate)
+            results[i] = _run_chunk(c, seed, prior, derate, cfg)
             done += len(c)
             progress(done, len(specs))
     else:
@@ -518,7 +537,7 @@ def run_experiments(
         # deadlocks the child.
         with ProcessPoolExecutor(max_workers=workers,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
-            futs = [pool.submit(_run_chunk, c, seed, prior, derate) for c in chunks]
+            futs = [pool.submit(_run_chunk, c, seed, prior, derate, cfg) for c in chunks]
             for i, f in enumerate(futs):
                 results[i] = f.result()
                 done += len(chunks[i])
@@ -539,6 +558,7 @@ def run_campaign(
     prior: str = DEFAULT_CELL_PRIOR,
     generated: bool = False,
     derate: bool = False,
+    cell_config: str | os.PathLike[str] | None = None,
 ) -> list[Recording]:
     """Run campaign ``name`` on the virtual cell.
 
@@ -563,6 +583,8 @@ def run_campaign(
     derate : bool, default False
         Measure every experiment's margin by vacuum derating: each recording's
         ``derating`` is then a :class:`~fosplan.data.VacuumDerating` (None otherwise).
+    cell_config : path-like, optional
+        ``cell.toml`` of the robot and gripper (default: the shipped cell).
 
     Returns
     -------
@@ -577,13 +599,15 @@ def run_campaign(
         raise ValidationError(f"workers = {workers} must be >= 1")
     first = build_campaign(name, paths=paths, generated=generated)
     recs = run_experiments(first, int(seed), workers=workers, scheduler=scheduler,
-                           progress=progress, prior=prior, derate=derate)
+                           progress=progress, prior=prior, derate=derate,
+                           cell_config=cell_config)
     outcomes = {r.experiment_id: r.dropped for r in recs}
     boundary = [s for s in build_campaign(name, outcomes, paths=paths, generated=generated)
                 if s.family == "boundary"]
     if boundary:
         recs += run_experiments(boundary, int(seed), workers=workers, scheduler=scheduler,
-                                progress=progress, prior=prior, derate=derate)
+                                progress=progress, prior=prior, derate=derate,
+                                cell_config=cell_config)
     logger.info("campaign %s: %d experiments, %d dropped", name, len(recs),
                 sum(r.dropped for r in recs))
     return recs
