@@ -34,6 +34,8 @@ from fosplan.testbed.pendulum import (
     swing_dynamics,
     swing_energy,
 )
+from fosplan.testbed.swing_kernel import KERNELS, integrate_rk2
+from fosplan.testbed.swing_kernel import available as kernel_available
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
@@ -148,7 +150,7 @@ METHODS: Final = ("rk2", "rk4")
 def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
                    substeps: int = DEFAULT_SUBSTEPS, n_steps: int | None = None,
                    initial: np.ndarray | None = None, method: str = "rk2",
-                   store_every: int = 1) -> SwingTrajectory:
+                   store_every: int = 1, kernel: str = "auto") -> SwingTrajectory:
     """Integrate the swing of a batch, one vectorised step for all experiments.
 
     Parameters
@@ -172,6 +174,11 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
         the model's own uncertainty, at half the cost of RK4 (docs/testbed.md).
     store_every : int, default 1
         Keep every k-th state (the cell keeps one per MoCap frame).
+    kernel : {"auto", "numba", "numpy"}, default "auto"
+        Back end of the midpoint rule: the compiled kernel of
+        :mod:`fosplan.testbed.swing_kernel` (same arithmetic, parallel over experiments)
+        or the numpy reference; "auto" takes the kernel when numba is installed. RK4
+        always runs in numpy.
 
     Returns
     -------
@@ -186,6 +193,10 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
             raise ValidationError(f"{name} = {v!r} must be a positive integer")
     if method not in METHODS:
         raise ValidationError(f"method = {method!r}; valid: {', '.join(METHODS)}")
+    if kernel not in KERNELS:
+        raise ValidationError(f"kernel = {kernel!r}; valid: {', '.join(KERNELS)}")
+    if kernel == "numba" and not kernel_available():
+        raise ValidationError("kernel = 'numba' needs numba installed (pip install numba)")
     substeps, every = int(substeps), int(store_every)
     dt = 1.0 / (drive.rate_hz * substeps)
     if dt > 1e-3 + 1e-12:
@@ -212,6 +223,9 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
     hot = _hot_samples(drive, P.p0)
     last_k = hot.shape[0] - 1
     frac = np.arange(per_sample + 1) / per_sample
+    if method == "rk2" and kernel != "numpy" and kernel_available():
+        store = integrate_rk2(hot, P, np.stack([a, b, ad, bd]), total, every, per_sample, h)
+        return _finish(store, dt * every)
 
     def at(i: int) -> np.ndarray:
         """Drive at fine index i (linear between samples, held after the last)."""
@@ -249,10 +263,15 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
         bd = bd + h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
     store[-1, :4] = a, b, ad, bd
     store[-1, 4:] = np.stack(swing_accelerations(a, b, ad, bd, at(2 * total), P))
+    return _finish(store, dt * every)
+
+
+def _finish(store: np.ndarray, dt_stored: float) -> SwingTrajectory:
+    """Check the stored states (N, 6, B) and wrap them (one experiment per row)."""
     if not np.isfinite(store).all():
         bad = np.unique(np.argwhere(~np.isfinite(store))[:, 2])
         raise ValidationError(f"the swing of experiment(s) {bad[:5].tolist()} diverged; check "
                               "their parameters (stiffness, inertia) and the drive")
     view = store.transpose(2, 0, 1)  # (B, N, 6)
-    return SwingTrajectory(dt * every, readonly(view[:, :, 0:2]), readonly(view[:, :, 2:4]),
+    return SwingTrajectory(dt_stored, readonly(view[:, :, 0:2]), readonly(view[:, :, 2:4]),
                            readonly(view[:, :, 4:6]))
