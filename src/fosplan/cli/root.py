@@ -15,7 +15,7 @@ from typing import Annotated, NoReturn
 import typer
 
 from fosplan import __version__
-from fosplan.cli import campaign, cell, imports, realdata, reporting
+from fosplan.cli import campaign, cell, imports, realdata, reporting, serve
 from fosplan.cli.common import DEBUG_ENV, run_cli
 
 __all__ = ["app", "main"]
@@ -74,6 +74,7 @@ COMMANDS = (
     ("execute", cell.execute),
     ("demo", reporting.demo),
     ("testbed-check", reporting.testbed_check),
+    ("serve", serve.serve),
 )
 
 for _name, _command in COMMANDS:
