@@ -18,10 +18,10 @@ from fosplan.testbed import (
     ToolDrive,
     simulate_swing,
     swing_energy,
-    swing_kernel,
 )
+from fosplan.testbed.swing import kernel_available
 
-pytestmark = pytest.mark.skipif(not swing_kernel.available(), reason="numba not installed")
+pytestmark = pytest.mark.skipif(not kernel_available(), reason="numba not installed")
 
 
 def _batch(B: int, rng: np.random.Generator) -> SwingParameters:

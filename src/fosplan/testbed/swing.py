@@ -18,6 +18,7 @@ The model's inputs and equations (:class:`SwingParameters`, :class:`ToolDrive`,
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from dataclasses import dataclass
 from typing import Final
@@ -34,15 +35,15 @@ from fosplan.testbed.pendulum import (
     swing_dynamics,
     swing_energy,
 )
-from fosplan.testbed.swing_kernel import KERNELS, integrate_rk2
-from fosplan.testbed.swing_kernel import available as kernel_available
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
+    "KERNELS",
     "METHODS",
     "SwingParameters",
     "SwingTrajectory",
     "ToolDrive",
+    "kernel_available",
     "simulate_swing",
     "static_equilibrium",
     "swing_energy",
@@ -143,6 +144,15 @@ def _hot_samples(drive: ToolDrive, p0: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([c0, w, e], axis=1))
 
 
+#: Integrator back ends of :func:`simulate_swing`.
+KERNELS: Final = ("auto", "numba", "numpy")
+
+
+def kernel_available() -> bool:
+    """True when numba is installed (the compiled kernel of :mod:`.swing_kernel` can run)."""
+    return importlib.util.find_spec("numba") is not None
+
+
 #: Integration schemes of :func:`simulate_swing`.
 METHODS: Final = ("rk2", "rk4")
 
@@ -224,6 +234,8 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
     last_k = hot.shape[0] - 1
     frac = np.arange(per_sample + 1) / per_sample
     if method == "rk2" and kernel != "numpy" and kernel_available():
+        from fosplan.testbed.swing_kernel import integrate_rk2
+
         store = integrate_rk2(hot, P, np.stack([a, b, ad, bd]), total, every, per_sample, h)
         return _finish(store, dt * every)
 

@@ -5,140 +5,124 @@ numpy step at a time: each step is a few dozen array operations on B numbers, so
 the cell's batches (tens to a few hundred experiments) the time goes to numpy's call
 overhead, not to arithmetic. The two swing angles of one experiment need about 200
 floating-point operations per evaluation; this module integrates every experiment's
-whole transport in one compiled loop instead, parallel over experiments.
+whole transport in one compiled loop instead (the campaign runs batches in parallel
+processes). The functions are compiled on first use and cached on disk by numba, so a
+new process loads them instead of compiling them again.
 
 The arithmetic is that of :func:`fosplan.testbed.pendulum.swing_accelerations`,
 term for term and in the same order, and the drive is interpolated the same way, so
 the states agree with the numpy reference to round-off (tested to 1e-9 rad). The numpy
-path stays the reference (``kernel="numpy"``) and is used when numba is not installed.
+path stays the reference (``kernel="numpy"``) and is used when numba is not installed;
+this module needs numba, so :mod:`.swing` imports it only then.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Final
+from typing import Any
 
+import numba
 import numpy as np
 
-__all__ = ["KERNELS", "available", "integrate_rk2"]
+__all__ = ["integrate_rk2"]
 
 logger = logging.getLogger(__name__)
 
-#: Integrator back ends of :func:`fosplan.testbed.swing.simulate_swing`.
-KERNELS: Final = ("auto", "numba", "numpy")
 
-_COMPILED: dict[str, Any] = {}
+@numba.njit(cache=True, fastmath=False)
+def _accel(a, b, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
+           L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free, inv_mb):  # pragma: no cover
+    """(ä, b̈) of one pendulum: :func:`fosplan.testbed.pendulum.swing_accelerations`."""
+    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+    ux, uz = sa * cb, ca * cb
+    ssb, csb = sa * sb, ca * sb
+    vx = uz * ad - ssb * bd
+    vy = cb * bd
+    vz = -ux * ad - csb * bd
+    q2 = ad * ad + bd * bd
+    abd = ad * bd
+    abd2 = abd + abd
+    wu = wx * ux + wy * sb + wz * uz
+    w2 = wx * wx + wy * wy + wz * wz
+    tx = ((ey * uz - ez * sb) + wx * wu - ux * w2 + 2.0 * (wy * vz - wz * vy) - ux * q2
+          - csb * abd2)
+    ty = (ez * ux - ex * uz) + wy * wu - sb * w2 + 2.0 * (wz * vx - wx * vz) - sb * bd * bd
+    tz = ((ex * sb - ey * ux) + wz * wu - uz * w2 + 2.0 * (wx * vy - wy * vx) - uz * q2
+          + ssb * abd2)
+    fx, fy, fz = c0x + L * tx, c0y + L * ty, c0z + L * tz
+    x1, z1 = wx * ca - wz * sa, wx * sa + wz * ca
+    Wx, Wy, Wz = x1, wy * cb - z1 * sb, wy * sb + z1 * cb
+    x1, z1 = ex * ca - ez * sa, ex * sa + ez * ca
+    Ex, Ey, Ez = x1, ey * cb - z1 * sb, ey * sb + z1 * cb
+    ory, orz = ad * cb, ad * sb
+    Ox, Oy, Oz = Wx - bd, Wy + ory, Wz + orz
+    bx = Ex - (ory * Wz - orz * Wy)
+    by = Ey - (orz * Wx + bd * Wz) - abd * sb
+    bz = Ez + (bd * Wy + ory * Wx) + abd * cb
+    IOx, IOy, IOz = Ix * Ox, Iy * Oy, Iz * Oz
+    qa = (-mL * (uz * fx - ux * fz) - cb * (Iy * by + (Oz * IOx - Ox * IOz))
+          - sb * (Iz * bz + (Ox * IOy - Oy * IOx)) - kx * a - cx * ad)
+    qb = (mL * (ssb * fx - cb * fy + csb * fz) + (Ix * bx + (Oy * IOz - Oz * IOy))
+          - ky * b - cy * bd)
+    ma = mLLy * (cb * cb) + Iz * (sb * sb)
+    return qa / ma * free, qb * inv_mb
 
 
-def available() -> bool:
-    """True when numba imports (the compiled kernel can run)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _build() -> Any:
-    """Compile (once per process, cached on disk by numba) the batch integrator."""
-    if "rk2" in _COMPILED:
-        return _COMPILED["rk2"]
-    import numba
-
-    @numba.njit(cache=True, fastmath=False, inline="always")
-    def accel(a, b, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
-              L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free, inv_mb):  # pragma: no cover
-        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-        ux, uz = sa * cb, ca * cb
-        ssb, csb = sa * sb, ca * sb
-        vx = uz * ad - ssb * bd
-        vy = cb * bd
-        vz = -ux * ad - csb * bd
-        q2 = ad * ad + bd * bd
-        abd = ad * bd
-        abd2 = abd + abd
-        wu = wx * ux + wy * sb + wz * uz
-        w2 = wx * wx + wy * wy + wz * wz
-        tx = ((ey * uz - ez * sb) + wx * wu - ux * w2 + 2.0 * (wy * vz - wz * vy) - ux * q2
-              - csb * abd2)
-        ty = (ez * ux - ex * uz) + wy * wu - sb * w2 + 2.0 * (wz * vx - wx * vz) - sb * bd * bd
-        tz = ((ex * sb - ey * ux) + wz * wu - uz * w2 + 2.0 * (wx * vy - wy * vx) - uz * q2
-              + ssb * abd2)
-        fx, fy, fz = c0x + L * tx, c0y + L * ty, c0z + L * tz
-        x1, z1 = wx * ca - wz * sa, wx * sa + wz * ca
-        Wx, Wy, Wz = x1, wy * cb - z1 * sb, wy * sb + z1 * cb
-        x1, z1 = ex * ca - ez * sa, ex * sa + ez * ca
-        Ex, Ey, Ez = x1, ey * cb - z1 * sb, ey * sb + z1 * cb
-        ory, orz = ad * cb, ad * sb
-        Ox, Oy, Oz = Wx - bd, Wy + ory, Wz + orz
-        bx = Ex - (ory * Wz - orz * Wy)
-        by = Ey - (orz * Wx + bd * Wz) - abd * sb
-        bz = Ez + (bd * Wy + ory * Wx) + abd * cb
-        IOx, IOy, IOz = Ix * Ox, Iy * Oy, Iz * Oz
-        qa = (-mL * (uz * fx - ux * fz) - cb * (Iy * by + (Oz * IOx - Ox * IOz))
-              - sb * (Iz * bz + (Ox * IOy - Oy * IOx)) - kx * a - cx * ad)
-        qb = (mL * (ssb * fx - cb * fy + csb * fz) + (Ix * bx + (Oy * IOz - Oz * IOy))
-              - ky * b - cy * bd)
-        ma = mLLy * (cb * cb) + Iz * (sb * sb)
-        return qa / ma * free, qb * inv_mb
-
-    @numba.njit(cache=True, fastmath=False, parallel=True)
-    def run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
-        n_k, _, n_b = hot.shape
-        last_k = n_k - 1
-        n_store = total // every + 1
-        store = np.empty((n_store, 6, n_b))
-        h2 = h / 2.0
-        for j in numba.prange(n_b):
-            L, Ix, Iy, Iz = const[0, j], const[1, j], const[2, j], const[3, j]
-            mL, kx, ky, cx, cy = const[4, j], const[5, j], const[6, j], const[7, j], const[8, j]
-            mLLy, free, inv_mb = const[9, j], const[10, j], const[11, j]
-            a, b, ad, bd = state[0, j], state[1, j], state[2, j], state[3, j]
-            d = np.empty(9)
-            dm = np.empty(9)
-            for n in range(total + 1):
-                for which in range(2):
-                    i = 2 * n + which
-                    k = i // per_sample
-                    r = i - k * per_sample
-                    out = d if which == 0 else dm
-                    if k >= last_k:
-                        for c in range(9):
-                            out[c] = hot[last_k, c, j]
-                    elif r == 0:
-                        for c in range(9):
-                            out[c] = hot[k, c, j]
-                    else:
-                        f = r / per_sample
-                        for c in range(9):
-                            y0 = hot[k, c, j]
-                            out[c] = y0 + f * (hot[k + 1, c, j] - y0)
-                    if n == total:
-                        break
-                k1a, k1b = accel(a, b, ad, bd, d[0], d[1], d[2], d[3], d[4], d[5], d[6],
-                                 d[7], d[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free,
-                                 inv_mb)
+@numba.njit(cache=True, fastmath=False)
+def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
+    """The midpoint rule of every experiment of the batch, one after the other."""
+    n_k, _, n_b = hot.shape
+    last_k = n_k - 1
+    n_store = total // every + 1
+    store = np.empty((n_store, 6, n_b))
+    h2 = h / 2.0
+    for j in range(n_b):
+        L, Ix, Iy, Iz = const[0, j], const[1, j], const[2, j], const[3, j]
+        mL, kx, ky, cx, cy = const[4, j], const[5, j], const[6, j], const[7, j], const[8, j]
+        mLLy, free, inv_mb = const[9, j], const[10, j], const[11, j]
+        a, b, ad, bd = state[0, j], state[1, j], state[2, j], state[3, j]
+        d = np.empty(9)
+        dm = np.empty(9)
+        for n in range(total + 1):
+            for which in range(2):
+                i = 2 * n + which
+                k = i // per_sample
+                r = i - k * per_sample
+                out = d if which == 0 else dm
+                if k >= last_k:
+                    for c in range(9):
+                        out[c] = hot[last_k, c, j]
+                elif r == 0:
+                    for c in range(9):
+                        out[c] = hot[k, c, j]
+                else:
+                    f = r / per_sample
+                    for c in range(9):
+                        y0 = hot[k, c, j]
+                        out[c] = y0 + f * (hot[k + 1, c, j] - y0)
                 if n == total:
-                    s = n_store - 1
-                    store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
-                    store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
                     break
-                if n % every == 0:
-                    s = n // every
-                    store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
-                    store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
-                a2, b2 = a + h2 * ad, b + h2 * bd
-                ad2, bd2 = ad + h2 * k1a, bd + h2 * k1b
-                k2a, k2b = accel(a2, b2, ad2, bd2, dm[0], dm[1], dm[2], dm[3], dm[4], dm[5],
-                                 dm[6], dm[7], dm[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy,
-                                 free, inv_mb)
-                a, b = a + h * ad2, b + h * bd2
-                ad, bd = ad + h * k2a, bd + h * k2b
-        return store
-
-    _COMPILED["rk2"] = run
-    return run
+            k1a, k1b = _accel(a, b, ad, bd, d[0], d[1], d[2], d[3], d[4], d[5], d[6],
+                              d[7], d[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free,
+                              inv_mb)
+            if n == total:
+                s = n_store - 1
+                store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
+                store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
+                break
+            if n % every == 0:
+                s = n // every
+                store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
+                store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
+            a2, b2 = a + h2 * ad, b + h2 * bd
+            ad2, bd2 = ad + h2 * k1a, bd + h2 * k1b
+            k2a, k2b = _accel(a2, b2, ad2, bd2, dm[0], dm[1], dm[2], dm[3], dm[4], dm[5],
+                              dm[6], dm[7], dm[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy,
+                              free, inv_mb)
+            a, b = a + h * ad2, b + h * bd2
+            ad, bd = ad + h * k2a, bd + h * k2b
+    return store
 
 
 def integrate_rk2(hot: np.ndarray, constants: Any, state: np.ndarray, total: int, every: int,
@@ -166,7 +150,6 @@ def integrate_rk2(hot: np.ndarray, constants: Any, state: np.ndarray, total: int
     P = constants
     const = np.ascontiguousarray(np.stack([P.L, P.Ix, P.Iy, P.Iz, P.mL, P.kx, P.ky, P.cx,
                                            P.cy, P.mLLy, P.free, P.inv_mb]), dtype=np.float64)
-    run = _build()
-    return run(np.ascontiguousarray(hot, dtype=np.float64), const,
+    return _run(np.ascontiguousarray(hot, dtype=np.float64), const,
                np.ascontiguousarray(state, dtype=np.float64), int(total), int(every),
                int(per_sample), float(h))
