@@ -17,6 +17,7 @@ __all__ = [
     "FosplanError",
     "JointLimitError",
     "NotFittedError",
+    "ServiceBusyError",
     "ShapeError",
     "ValidationError",
 ]
@@ -96,3 +97,20 @@ class ArtifactError(FileFormatError):
 
 class NotFittedError(FosplanError, ValueError, AttributeError):
     """An estimator was used before ``fit`` (scikit-learn's contract, made explicit)."""
+
+
+class ServiceBusyError(FosplanError):
+    """A service cannot answer now: overloaded, out of time, or a worker was lost.
+
+    Parameters
+    ----------
+    message : str
+        What happened and what to do.
+    status : int, default 503
+        The HTTP status it maps to: 503 (busy, retry later) or 504 (the request's
+        deadline passed).
+    """
+
+    def __init__(self, message: str, status: int = 503) -> None:
+        super().__init__(message)
+        self.status = status

@@ -120,3 +120,13 @@ def test_a_cell_file_is_read_bounded(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError):
         read_cell_config(tmp_path)
     assert isinstance(CellConfig.default(), CellConfig)
+
+
+def test_the_embedded_model_rule_names_both_grippers(tmp_path: Path) -> None:
+    from fosplan.errors import ValidationError
+
+    read_cell_config(None).require_paper_gripper()  # the shipped cell passes
+    cfg = read_cell_config(_write(tmp_path, "[gripper]\ncup_radius_m = 0.01\n"))
+    assert not cfg.has_paper_gripper
+    with pytest.raises(ValidationError, match=r"0\.01 m at 45 kPa.*0\.012 m at 45 kPa"):
+        cfg.require_paper_gripper()

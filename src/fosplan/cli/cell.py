@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -35,9 +35,6 @@ from fosplan.cli.common import (
     seed_option,
 )
 from fosplan.errors import ValidationError
-
-if TYPE_CHECKING:
-    from fosplan.data.cell_config import CellConfig
 
 __all__ = ["execute", "pickup", "plan", "robot"]
 
@@ -164,35 +161,6 @@ def _joint_names(names: str, n_joints: int) -> tuple[str, ...]:
         raise ValidationError(f"--joint-names: {exc}", field="--joint-names") from None
 
 
-def _check_gripper(cfg: CellConfig) -> None:
-    """Refuse the embedded model for a gripper other than the paper cell's.
-
-    The embedded model is fitted on recordings of one gripper (the paper cell's six cups
-    at 45 kPa); a plan for another would apply it outside what it was trained on. A
-    model trained on recordings of the configured gripper (``--model``, or ``model`` in
-    the cell file) is taken as given.
-    """
-    import numpy as np
-
-    from fosplan.core import GripperSpec
-
-    g, paper = cfg.gripper, GripperSpec.paper_cell()
-    same = (g.cup_positions_m.shape == paper.cup_positions_m.shape
-            and np.allclose(g.cup_positions_m, paper.cup_positions_m, rtol=0, atol=1e-9)
-            and abs(g.cup_radius_m - paper.cup_radius_m) < 1e-12
-            and abs(g.vacuum_kpa - paper.vacuum_kpa) < 1e-9)
-    if not same:
-        raise ValidationError(
-            f"cell {cfg.name!r}: its gripper ({g.n_cups} cups of {g.cup_radius_m:g} m at "
-            f"{g.vacuum_kpa:g} kPa) is not the one the embedded model was trained on (the "
-            f"paper cell's {paper.n_cups} cups of {paper.cup_radius_m:g} m at "
-            f"{paper.vacuum_kpa:g} kPa); planning with it would be outside its training "
-            "range. Record transports with this gripper (on the cell, or 'fosplan simulate "
-            "--config' on the virtual one), "
-            "train a model on them ('fosplan train') and pass it with --model "
-            "or [planning] model", field="--config")
-
-
 #: ``--out`` suffixes written as rosbag2 bag folders.
 BAG_SUFFIXES = (".mcap", ".db3")
 
@@ -280,7 +248,7 @@ def plan(
              else _joint_names(joint_names, robot_model.n_joints))
     model = model if model is not None else cfg.model
     if model is None:
-        _check_gripper(cfg)
+        cfg.require_paper_gripper()
     obs = read_observation(observation, camera_to_tcp=cfg.camera_to_tcp)
     threshold = threshold if threshold is not None else cfg.threshold
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()

@@ -248,6 +248,41 @@ class CellConfig:
         logger.debug("cell %s: %r", self.name, robot)
         return robot
 
+    @property
+    def has_paper_gripper(self) -> bool:
+        """True when the gripper is the paper cell's (:meth:`GripperSpec.paper_cell`)."""
+        g, paper = self.gripper, GripperSpec.paper_cell()
+        return (g.cup_positions_m.shape == paper.cup_positions_m.shape
+                and bool(np.allclose(g.cup_positions_m, paper.cup_positions_m, rtol=0,
+                                     atol=1e-9))
+                and abs(g.cup_radius_m - paper.cup_radius_m) < 1e-12
+                and abs(g.vacuum_kpa - paper.vacuum_kpa) < 1e-9)
+
+    def require_paper_gripper(self, *, field: str = "--config") -> None:
+        """Refuse the embedded model for a gripper other than the one it was trained on.
+
+        The embedded model is fitted on recordings of one gripper (the paper cell's six
+        cups at 45 kPa); planning for another would apply it outside what it was
+        trained on. A model trained on recordings of the configured gripper is taken as
+        given, so callers check this only when they plan with the embedded model.
+
+        Raises
+        ------
+        ValidationError
+            Naming the configured and the paper cell's gripper and what to do.
+        """
+        if self.has_paper_gripper:
+            return
+        g, paper = self.gripper, GripperSpec.paper_cell()
+        raise ValidationError(
+            f"cell {self.name!r}: its gripper ({g.n_cups} cups of {g.cup_radius_m:g} m at "
+            f"{g.vacuum_kpa:g} kPa) is not the one the embedded model was trained on (the "
+            f"paper cell's {paper.n_cups} cups of {paper.cup_radius_m:g} m at "
+            f"{paper.vacuum_kpa:g} kPa); planning with it would be outside its training "
+            "range. Record transports with this gripper (on the cell, or 'fosplan simulate "
+            "--config' on the virtual one), train a model on them ('fosplan train') and "
+            "pass it with --model or [planning] model", field=field)
+
     def ros_joint_names(self, n_joints: int) -> tuple[str, ...]:
         """The controller's joint names for ``n_joints`` joints (``[robot] joint_names``)."""
         names = self.document.robot.joint_names

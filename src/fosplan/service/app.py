@@ -40,12 +40,12 @@ from pydantic import ValidationError as PydanticValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from fosplan import __version__
-from fosplan.errors import FosplanError, ValidationError
+from fosplan.errors import FosplanError, ServiceBusyError, ValidationError
 from fosplan.service.auth import TokenCheck
 from fosplan.service.context import CellContext
 from fosplan.service.jobs import JobOutcome
 from fosplan.service.limits import BodySizeLimit
-from fosplan.service.pool import PlanningPool, ServiceBusyError
+from fosplan.service.pool import PlanningPool
 from fosplan.service.schemas import (
     ErrorResponse,
     FosRequest,

@@ -21,7 +21,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from fosplan.core import GripperSpec, PackageSpec
+from fosplan.core import PackageSpec
 from fosplan.core.io import MAX_MANIFEST_BYTES, read_json_file
 from fosplan.data.artifact import MANIFEST_FILE
 from fosplan.data.cell_config import CellConfig, read_cell_config
@@ -30,7 +30,7 @@ from fosplan.models.predictor import FOSPredictor, PackageState, default_model_d
 from fosplan.planning import JointPath, joint_path, list_tasks, load_task, plan
 from fosplan.robot import Robot
 
-__all__ = ["WAYPOINT_PATHS_KEPT", "CellContext", "ModelInfo", "check_gripper"]
+__all__ = ["WAYPOINT_PATHS_KEPT", "CellContext", "ModelInfo"]
 
 logger = logging.getLogger(__name__)
 
@@ -78,32 +78,6 @@ class ModelInfo:
                    fosplan_version=str(manifest.get("fosplan_version", "")),
                    source="embedded" if model_dir is None else folder.name,
                    report=dict(report) if isinstance(report, dict) else {})
-
-
-def check_gripper(cfg: CellConfig) -> None:
-    """Refuse the embedded model for a gripper other than the one it was trained on.
-
-    The rule of ``fosplan plan``: the embedded model is fitted on the paper cell's six
-    cups at 45 kPa; a cell with another gripper must pass a model trained on its own
-    recordings (``--model``, or ``model`` in its cell file).
-
-    Raises
-    ------
-    ValidationError
-        Naming the configured and the paper cell's gripper.
-    """
-    g, paper = cfg.gripper, GripperSpec.paper_cell()
-    same = (g.cup_positions_m.shape == paper.cup_positions_m.shape
-            and np.allclose(g.cup_positions_m, paper.cup_positions_m, rtol=0, atol=1e-9)
-            and abs(g.cup_radius_m - paper.cup_radius_m) < 1e-12
-            and abs(g.vacuum_kpa - paper.vacuum_kpa) < 1e-9)
-    if not same:
-        raise ValidationError(
-            f"cell {cfg.name!r}: its gripper ({g.n_cups} cups of {g.cup_radius_m:g} m at "
-            f"{g.vacuum_kpa:g} kPa) is not the one the embedded model was trained on "
-            f"({paper.n_cups} cups of {paper.cup_radius_m:g} m at {paper.vacuum_kpa:g} kPa); "
-            "train a model on this cell's recordings and pass it with --model",
-            field="--config")
 
 
 def _constant_fos(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
@@ -163,7 +137,7 @@ class CellContext:
         robot = cfg.build_robot()
         model = model if model is not None else cfg.model
         if model is None:
-            check_gripper(cfg)
+            cfg.require_paper_gripper()
         predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
         if cfg.threshold is not None:
             predictor = predictor.with_options(threshold=cfg.threshold)

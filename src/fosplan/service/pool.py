@@ -28,33 +28,17 @@ from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Final
 
-from fosplan.errors import FosplanError
+from fosplan.errors import ServiceBusyError
 from fosplan.service import jobs
 from fosplan.service.context import CellContext
 from fosplan.service.settings import ServiceSettings
 
-__all__ = ["REFINE_NICENESS", "Lane", "PlanningPool", "ServiceBusyError"]
+__all__ = ["REFINE_NICENESS", "Lane", "PlanningPool"]
 
 logger = logging.getLogger(__name__)
 
 #: Niceness added to refinement workers (Linux: 0 normal, 19 lowest).
 REFINE_NICENESS: Final = 10
-
-
-class ServiceBusyError(FosplanError):
-    """The service cannot answer now: overloaded, out of time, or a worker was lost.
-
-    Parameters
-    ----------
-    message : str
-        What happened and what to do.
-    status : int
-        503 (busy, retry later) or 504 (the request's deadline passed).
-    """
-
-    def __init__(self, message: str, status: int = 503) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 class Lane:
