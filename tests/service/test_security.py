@@ -61,18 +61,20 @@ def test_oversize_body_without_a_length_is_413(small) -> None:
     assert r.status_code == 413
 
 
-def test_request_over_its_timeout_is_504(small, p11) -> None:
-    # a tiny, valid body: the encoded cloud of 50 points keeps it under the 4 KiB limit
-    import base64
+@pytest.fixture(scope="module")
+def hasty(cell_context):
+    """A service whose requests time out after 1 microsecond."""
+    app = create_app(ServiceSettings(pool="thread", workers=1, timeout_s=1e-6),
+                     context=cell_context)
+    with TestClient(app) as c:
+        yield c
 
-    import numpy as np
 
-    doc = dict(p11[0])
-    pts = np.frombuffer(base64.b64decode(doc["point_cloud"]["data_b64"]), "<f8")[:150]
-    doc["point_cloud"] = {"encoding": "float64-le",
-                          "data_b64": base64.b64encode(pts.tobytes()).decode()}
-    r = small.post("/v1/plan", json={"observation": doc, "path": "tau1"})
-    assert r.status_code == 504
+def test_request_over_its_timeout_is_504(hasty, p11) -> None:
+    # a complete, valid request: planning it takes milliseconds, a thousand times the
+    # timeout, so the deadline passes first whatever the machine's load
+    r = hasty.post("/v1/plan", json={"observation": p11[0], "path": "tau1"})
+    assert r.status_code == 504, r.text
     assert "timeout" in r.json()["message"]
 
 
