@@ -7,6 +7,7 @@ axis. All quantities are in the robot base frame, SI units (m, rad, s).
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import logging
 import math
@@ -33,6 +34,7 @@ __all__ = [
     "IIWA7_FLANGE_FRAME",
     "IIWA7_JERK_LIMITS_DEG_S3",
     "JERK_RAMP_TIME_S",
+    "KINEMATICS",
     "MAX_URDF_BYTES",
     "Robot",
 ]
@@ -64,6 +66,9 @@ JERK_RAMP_TIME_S = 0.1
 
 #: Joint jerk limits, deg/s^3: IIWA7_ACCELERATION_LIMITS_DEG_S2 / JERK_RAMP_TIME_S.
 IIWA7_JERK_LIMITS_DEG_S3 = tuple(a / JERK_RAMP_TIME_S for a in IIWA7_ACCELERATION_LIMITS_DEG_S2)
+
+#: Back ends of :meth:`Robot.tcp_motion` (the constructor's ``kinematics``).
+KINEMATICS: Final = ("auto", "pinocchio", "kernel")
 
 #: Flange frame of the shipped URDF.
 IIWA7_FLANGE_FRAME = "iiwa_flange"
@@ -145,6 +150,10 @@ class Robot:
     name : str, optional
         Name in messages and ``describe()``; default "KUKA LBR iiwa 7 R800" for the
         shipped URDF, else the URDF's robot name.
+    kinematics : {"auto", "pinocchio", "kernel"}, default "auto"
+        Back end of :meth:`tcp_motion`: the compiled chain recursion of
+        :mod:`fosplan.robot.chain_kernel` (a serial chain of revolute joints, numba
+        installed; "auto" takes it when it applies) or pinocchio, the reference.
 
     Notes
     -----
@@ -162,7 +171,10 @@ class Robot:
         velocity_limits: ArrayLike | None = None,
         jerk_limits: ArrayLike | None = None,
         name: str | None = None,
+        kinematics: str = "auto",
     ) -> None:
+        if kinematics not in KINEMATICS:
+            raise ValidationError(f"kinematics = {kinematics!r}; valid: {', '.join(KINEMATICS)}")
         self._tcp_offset_m = check_positive("tcp_offset_m", tcp_offset_m, unit="m", strict=False)
         model, where = _load_model(urdf)
         self._urdf_source = where
@@ -178,6 +190,7 @@ class Robot:
         self._tcp_id = model.addFrame(
             pin.Frame(_TCP_FRAME, flange.parentJoint, flange_id, placement, pin.FrameType.OP_FRAME)
         )
+        self._tcp_parent = int(flange.parentJoint)
         self._model = model
         self._data = model.createData()
         self._n = int(model.nq)
@@ -205,6 +218,10 @@ class Robot:
         self._limits = JointLimits(lower=lower, upper=upper, velocity=vel, acceleration=acc,
                                    names=self._joint_names, jerk=jerk)
         self._reach_centre_m, self._reach_m = self._reach_sphere()
+        self._chain = self._serial_chain() if kinematics != "pinocchio" else None
+        if kinematics == "kernel" and self._chain is None:
+            raise ValidationError("kinematics = 'kernel' needs numba and a serial chain of "
+                                  f"revolute joints; {where} is not one (or numba is missing)")
         logger.debug(
             "loaded %s: %d joints, tcp offset %.4f m", model.name, self._n, self._tcp_offset_m
         )
@@ -461,6 +478,13 @@ class Robot:
         (Q, V, A), _ = self._joint_arrays(
             ("q", q, "rad"), ("qd", qd, "rad/s"), ("qdd", qdd, "rad/s^2")
         )
+        if self._chain is not None:
+            from fosplan.robot.chain_kernel import chain_motion
+
+            pos, rot, twist, accel = chain_motion(*self._chain, Q, V, A)
+            return TcpMotion(position=pos, rotation=rot, linear_velocity=twist[:, :3],
+                             angular_velocity=twist[:, 3:], linear_acceleration=accel[:, :3],
+                             angular_acceleration=accel[:, 3:])
         model, data, fid = self._model, self._data, self._tcp_id
         fk, place = pin.forwardKinematics, pin.updateFramePlacement
         vel, acc = pin.getFrameVelocity, pin.getFrameClassicalAcceleration
@@ -491,6 +515,36 @@ class Robot:
         J = pin.computeFrameJacobian(model, data, q, fid, _LWA)
         M = pin.updateFramePlacement(model, data, fid)
         return M.translation.copy(), M.rotation.copy(), J
+
+    def _serial_chain(self) -> tuple[np.ndarray, ...] | None:
+        """The chain arrays of :func:`~fosplan.robot.chain_kernel.chain_motion`, or None.
+
+        None unless numba is installed, every joint is a revolute one (one position,
+        one velocity) and the child of the previous one, and the TCP hangs on the last.
+        """
+        if importlib.util.find_spec("numba") is None:
+            return None
+        model = self._model
+        n = self._n
+        if model.njoints != n + 1 or self._tcp_parent != n:
+            return None
+        data = model.createData()
+        q0 = pin.neutral(model)
+        rot_x, pos_x, axes = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3))
+        for i in range(1, n + 1):
+            joint = model.joints[i]
+            if model.parents[i] != i - 1 or joint.nq != 1 or joint.nv != 1:
+                return None
+            S = pin.computeJointJacobian(model, data, q0, i)[:, joint.idx_v]
+            if np.abs(S[:3]).max() > 1e-12 or abs(np.linalg.norm(S[3:]) - 1.0) > 1e-12:
+                return None  # not a revolute joint about a unit axis
+            placement = model.jointPlacements[i]
+            rot_x[i - 1], pos_x[i - 1] = placement.rotation, placement.translation
+            axes[i - 1] = S[3:]
+        tcp = model.frames[self._tcp_id].placement
+        return (np.ascontiguousarray(rot_x), np.ascontiguousarray(pos_x),
+                np.ascontiguousarray(axes), np.ascontiguousarray(tcp.rotation),
+                np.ascontiguousarray(tcp.translation))
 
     def _reach_sphere(self) -> tuple[np.ndarray, float]:
         """Shoulder centre (joint 2 origin, on the joint 1 axis) and reach to the TCP, m.
