@@ -34,6 +34,7 @@ Markdown section of ``benchmarks/results.md``.
 
 from __future__ import annotations
 
+import copy
 import logging
 import statistics
 import time
@@ -409,9 +410,117 @@ def swing_rows(repeats: int) -> list[dict[str, object]]:
     return rows
 
 
+#: Waypoints of the predicted trajectory and edges per waypoint: 800 GPR queries.
+WAYPOINTS = 200
+EDGES = 4
+#: The package of the prediction and planning anchors: a Table V package whose
+#: time-optimal tau1 plan the embedded model accepts unrefined (first pickup, seed 2).
+PACKAGE = "P12"
+
+
+def _embedded():
+    from fosplan.evaluation.table5 import package_pickups
+    from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.robot import Robot
+    from fosplan.testbed import VirtualCell, table_one
+
+    robot = Robot()
+    predictor = FOSPredictor.default()
+    pick = package_pickups(VirtualCell(robot), table_one()[PACKAGE], 1, 2, PACKAGE)[0]
+    return robot, predictor, PackageState.from_observation(pick.observation)
+
+
+def fos_rows(repeats: int) -> list[dict[str, object]]:
+    """The embedded FOS chain and its GPR against a bare scikit-learn GPR predict.
+
+    The bare GPR has Model 3's kernel (``C · RQ + White`` with the embedded
+    hyperparameters, held fixed) and as many training points as the embedded model,
+    drawn at random in its 4 standardized features; it predicts 800 random points.
+    """
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from timing import row, time_call  # benchmarks/timing.py
+
+    from fosplan.planning import min_jerk_move
+
+    robot, predictor, state = _embedded()
+    q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), robot.limits)
+    t = np.linspace(0.0, traj.duration, WAYPOINTS)
+    q, qd, qdd = traj.sample(t)
+    chain = predictor.for_planning(state)
+    gp = predictor.fos
+    rng = np.random.default_rng(2)
+    x_train = rng.standard_normal((gp.n_train_, 4))
+    y_train = 1.0 + 0.3 * rng.standard_normal(gp.n_train_)
+    bare = GaussianProcessRegressor(kernel=gp.kernel_, optimizer=None,
+                                    normalize_y=False).fit(x_train, y_train)
+    z = rng.standard_normal((WAYPOINTS * EDGES, 4))
+    x = z * gp.x_scale_ + gp.x_mean_           # the same points in the embedded model's units
+    t_chain = time_call(lambda: chain(t, q, qd, qdd), repeats)
+    t_gp = time_call(lambda: gp.predict(x), repeats)
+    t_gp_std = time_call(lambda: gp.predict(x, return_std=True), repeats)
+    t_bare = time_call(lambda: bare.predict(z), repeats)
+    t_bare_std = time_call(lambda: bare.predict(z, return_std=True), repeats)
+    n = f"{WAYPOINTS * EDGES} points, {gp.n_train_} training points"
+    return [
+        row(f"anchor FOS: embedded predictor ({predictor.fos_model} model), {WAYPOINTS} "
+            f"samples x {EDGES} edges (TCP motion + Models 1-3)", t_chain,
+            ratio_to_sklearn=_ratio(t_chain, t_bare)),
+        row(f"anchor FOS: embedded Model 3 GPR mean, {n}", t_gp,
+            ratio_to_sklearn=_ratio(t_gp, t_bare)),
+        row(f"anchor FOS: embedded Model 3 GPR mean + std, {n}", t_gp_std,
+            ratio_to_sklearn=_ratio(t_gp_std, t_bare_std)),
+        row(f"anchor FOS: scikit-learn GaussianProcessRegressor.predict (mean), {n}", t_bare),
+        row(f"anchor FOS: scikit-learn GaussianProcessRegressor.predict (mean + std), {n}",
+            t_bare_std),
+    ]
+
+
+def planning_rows(repeats: int) -> list[dict[str, object]]:
+    """plan() on tau1 against one bare TOPP-RA solve with the same limits, grid and path."""
+    from timing import row, time_call  # benchmarks/timing.py
+    from toppra.algorithm import TOPPRA
+
+    from fosplan.planning import joint_path, plan
+    from fosplan.planning.timing import DEFAULT_GRID_POINTS
+    from fosplan.planning.topp import joint_limit_constraints
+
+    robot, predictor, state = _embedded()
+    path = joint_path(robot, "tau1").path
+    fos = predictor.for_planning(state)
+    s0, s1 = (float(v) for v in path.path_interval)
+    grid = np.linspace(s0, s1, DEFAULT_GRID_POINTS)
+
+    def bare():
+        # the solver setup of fosplan.planning.topp.solve_rest_to_rest, rest to rest
+        return TOPPRA(joint_limit_constraints(robot.limits), path, gridpoints=grid,
+                      solver_wrapper="seidel",
+                      parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
+
+    t_bare = time_call(bare, repeats)
+    rows = []
+    # plan() keeps the time-optimal timing of a path object while it lives (a cell plans
+    # the same paths for every package): "path seen" reuses it, "new path object" times
+    # a shallow copy of the path each call, so that TOPP-RA runs every time.
+    for strategy in ("fast", "optimized"):
+        res = plan(robot, path, fos, strategy=strategy)
+        for label, make in (("path seen", lambda: path), ("new path object",
+                                                          lambda: copy.copy(path))):
+            times = time_call(lambda s=strategy, m=make: plan(robot, m(), fos, strategy=s),
+                              repeats)
+            rows.append(row(f"anchor planning: plan(tau1, {PACKAGE}, strategy={strategy!r}, "
+                            f"embedded model), {label}", times,
+                            ratio_to_toppra=_ratio(times, t_bare), duration_s=res.duration_s,
+                            refined_with=res.refined_with or "-", status=res.status.value))
+    rows.append(row(f"anchor planning: bare toppra TOPPRA.compute_trajectory, tau1, "
+                    f"{DEFAULT_GRID_POINTS} grid points, joint v/a limits", t_bare,
+                    duration_s=float(bare().duration)))
+    return rows
+
+
 def run(repeats: int = 5) -> list[dict[str, object]]:
-    """Every anchor row (see the module docstring)."""
-    return swing_rows(repeats)
+    """Every anchor row (see the module docstring), in one process."""
+    return swing_rows(repeats) + fos_rows(repeats) + planning_rows(repeats)
 
 
 if __name__ == "__main__":
