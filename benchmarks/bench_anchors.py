@@ -47,6 +47,23 @@ from fosplan.testbed.swing import SwingParameters, ToolDrive, simulate_swing
 
 logger = logging.getLogger(__name__)
 
+#: run.py writes these rows as their own section of results.md.
+SECTION_TITLE = "Anchors: fosplan against independent tools, measured in one run"
+SECTION_TEXT = """
+`benchmarks/bench_anchors.py`, one process, `OMP_NUM_THREADS=1`, every pair timed one
+after the other. `ratio_to_*` is the median of the row over the median of its anchor
+(below 1: fosplan is faster). Swing agreement: MuJoCo's RK4 at 2.4 kHz against the
+testbed's RK4 at the same step (the equations) and against the cell's midpoint rule at
+1.2 kHz with the drive sampled at 240 Hz (equations plus the cell's integrator); the
+check pendulum starts at (a, b) = (0.3, -0.2) rad; its time column is the check's own
+run time. The MuJoCo model of the driven swing has 8 joints (6 of the base, see the
+module docstring); the tool-fixed row (2 joints) is MuJoCo's cost floor for this
+pendulum. FOS: the chain row includes the TCP motion of the 200 samples; the GPR rows
+predict the same 800 points with the same kernel and training-set size. Planning:
+`plan()` keeps a path's time-optimal timing while the path object lives ("path seen",
+the cell's case); "new path object" runs TOPP-RA every call.
+"""
+
 #: Step of the reference integrations (MuJoCo RK4 and testbed RK4), s.
 REFERENCE_DT_S = 1.0 / 2400.0
 #: The cell's integrator: 240 Hz MoCap frames, 5 midpoint steps each (1.2 kHz).
@@ -344,7 +361,7 @@ def swing_rows(repeats: int) -> list[dict[str, object]]:
         t0 = time.perf_counter()
         ag = agreement(motion)
         rows.append(row(f"anchor swing: {ag.case}, {AGREEMENT_S:g} s, testbed vs MuJoCo "
-                        "RK4 2.4 kHz (max |Δangle|)", [time.perf_counter() - t0],
+                        "RK4 2.4 kHz (max abs angle difference)", [time.perf_counter() - t0],
                         max_diff_rk4_2400hz_rad=ag.reference_rad,
                         max_diff_cell_rk2_1200hz_rad=ag.cell_rad,
                         max_angle_rad=ag.amplitude_rad))

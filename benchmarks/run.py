@@ -3,7 +3,10 @@
 Each module exposes ``run(repeats: int) -> list[dict]`` whose rows carry at least
 ``benchmark``, ``median_s``, ``min_s`` and ``repeats``; extra keys become a notes
 column. All rows of one table come from the same run, so ratios between them are
-meaningful; absolute times on a shared 2-core machine are not.
+meaningful; absolute times on a shared 2-core machine are not. A module that defines
+``SECTION_TITLE`` (and optionally ``SECTION_TEXT``, Markdown) gets its own section and
+table after the main one. The header records the command and the load averages
+(``os.getloadavg``) at the start and at the end of the run.
 
 Usage: ``python benchmarks/run.py [--out FILE] [--repeats N] [--only NAME]``
 """
@@ -27,6 +30,7 @@ def _load(path: Path):
     spec = importlib.util.spec_from_file_location(path.stem, path)
     mod = importlib.util.module_from_spec(spec)
     assert spec.loader is not None
+    sys.modules[path.stem] = mod  # dataclasses look their module up by name
     spec.loader.exec_module(mod)
     return mod
 
@@ -37,6 +41,23 @@ def _fmt(x: object) -> str:
     return str(x)
 
 
+def _loadavg() -> str:
+    try:
+        return " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:  # not available on this platform
+        return "n/a"
+
+
+def _table(rows: list[dict]) -> str:
+    lines = ["| benchmark | median (s) | min (s) | repeats | notes |", "|---|---|---|---|---|"]
+    for r in rows:
+        notes = ", ".join(f"{k}={_fmt(v)}" for k, v in r.items()
+                          if k not in ("benchmark", "median_s", "min_s", "repeats"))
+        lines.append(f"| {r['benchmark']} | {_fmt(r['median_s'])} | {_fmt(r['min_s'])} | "
+                     f"{r['repeats']} | {notes} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "results.md")
@@ -45,25 +66,34 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     sys.path.insert(0, str(HERE))  # the modules share benchmarks/timing.py
+    command = " ".join(["python benchmarks/run.py", *(sys.argv[1:] if argv is None else argv)])
+    started, load_start = _dt.datetime.now(), _loadavg()
     rows: list[dict] = []
+    sections: list[str] = []
     for path in sorted(HERE.glob("bench_*.py")):
         if args.only and args.only not in path.stem:
             continue
         logger.info("running %s", path.name)
-        rows.extend(_load(path).run(repeats=args.repeats))
+        mod = _load(path)
+        got = mod.run(repeats=args.repeats)
+        title = getattr(mod, "SECTION_TITLE", None)
+        if title is None:
+            rows.extend(got)
+        else:
+            text = getattr(mod, "SECTION_TEXT", "").strip()
+            sections.append(f"## {title}\n\n" + (f"{text}\n\n" if text else "") + _table(got))
+    elapsed = (_dt.datetime.now() - started).total_seconds()
     header = (
-        f"# fosplan benchmarks\n\n{_dt.datetime.now().isoformat(timespec='seconds')}, "
+        f"# fosplan benchmarks\n\n{started.isoformat(timespec='seconds')}, "
         f"Python {platform.python_version()}, {platform.machine()}, "
-        f"{os.cpu_count()} CPUs. Medians of {args.repeats} repeats unless a row says otherwise.\n\n"
-        "| benchmark | median (s) | min (s) | repeats | notes |\n|---|---|---|---|---|\n"
+        f"{os.cpu_count()} CPUs ({platform.platform()}). Command: `{command}` "
+        f"({elapsed:.0f} s). Load average (1 / 5 / 15 min) at the start {load_start}, "
+        f"at the end {_loadavg()}. The machine is shared: other jobs may have run during "
+        "the measurement, so absolute times vary between runs; ratios between rows of "
+        f"one run hold better. Medians of {args.repeats} repeats unless a row says "
+        "otherwise.\n\n"
     )
-    lines = []
-    for r in rows:
-        notes = ", ".join(f"{k}={_fmt(v)}" for k, v in r.items()
-                          if k not in ("benchmark", "median_s", "min_s", "repeats"))
-        lines.append(f"| {r['benchmark']} | {_fmt(r['median_s'])} | {_fmt(r['min_s'])} | "
-                     f"{r['repeats']} | {notes} |")
-    text = header + "\n".join(lines) + "\n"
+    text = header + "\n".join(([_table(rows)] if rows else []) + sections)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(text)
     tmp.replace(args.out)
