@@ -33,6 +33,7 @@ from fosplan.testbed.campaign import (
     generated_task_names,
     generated_tasks,
     run_experiments,
+    useful_workers,
 )
 
 
@@ -53,8 +54,10 @@ def _same(r1, r2) -> None:
         assert a.observation.mass_estimate_kg == b.observation.mass_estimate_kg
 
 
-def test_same_seed_same_result_in_any_chunking_and_process_count() -> None:
+def test_same_seed_same_result_in_any_chunking_and_process_count(monkeypatch) -> None:
     one = run_experiments(_specs(), 7, workers=1)
+    # four experiments would run in this process; a free start makes two processes run them
+    monkeypatch.setattr("fosplan.testbed.campaign.WORKER_STARTUP_S", 0.0)
     _same(one, run_experiments(_specs(), 7, workers=2, chunk=1))
     _same(one, run_experiments(list(reversed(_specs())), 7, chunk=3)[::-1])
     other = run_experiments(_specs(), 8)
@@ -289,3 +292,15 @@ def _bad(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text("colour = 1\n")
     return p
+
+
+def test_worker_processes_are_used_only_when_they_pay() -> None:
+    from fosplan.testbed.campaign import WORKER_STARTUP_S
+
+    # P processes take start + W / P against W in one: worth it once W (1 - 1/P) > start
+    assert useful_workers(4, 0.5 * WORKER_STARTUP_S) == 1
+    assert useful_workers(2, 2.0 * WORKER_STARTUP_S) == 1  # saves exactly the start
+    assert useful_workers(2, 2.1 * WORKER_STARTUP_S) == 2
+    assert useful_workers(4, 1.4 * WORKER_STARTUP_S) == 4  # 1.4 (1 - 1/4) = 1.05 > 1
+    assert useful_workers(4, 1.3 * WORKER_STARTUP_S) == 1  # 1.3 (1 - 1/4) = 0.975 < 1
+    assert useful_workers(1, 100 * WORKER_STARTUP_S) == 1

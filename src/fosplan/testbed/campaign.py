@@ -48,6 +48,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -74,6 +75,7 @@ __all__ = [
     "generated_tasks",
     "run_campaign",
     "run_experiments",
+    "useful_workers",
 ]
 
 logger = logging.getLogger(__name__)
@@ -477,6 +479,42 @@ def _dask():
     return Client, as_completed
 
 
+#: Recorded time after a transport ends, s (the cell's settle time), in the estimates.
+SETTLE_ESTIMATE_S: Final = 0.5
+#: Execution cost of the virtual cell per second of transport, s: 5.5 ms (measured on
+#: the training campaign in one warm process on a 2-core machine; 6.7 ms with vacuum
+#: derating). Only used to decide whether worker processes pay for their start.
+EXECUTION_S_PER_TRANSPORT_S: Final = 0.0055
+#: What a spawned worker process costs before its first result, s: importing fosplan
+#: (about 3.5 s when two start at once on two cores), loading the compiled kernels and
+#: solving the campaign moves' inverse kinematics (measured about 5 s in all).
+WORKER_STARTUP_S: Final = 5.0
+
+
+def useful_workers(workers: int, work_s: float) -> int:
+    """How many local worker processes pay for their start on ``work_s`` of execution.
+
+    ``P`` processes finish in about ``WORKER_STARTUP_S + work_s / P``, one process in
+    ``work_s``; the largest ``P <= workers`` that saves more than the start-up time is
+    returned, else 1 (run in this process).
+
+    Parameters
+    ----------
+    workers : int
+        Processes asked for (>= 1).
+    work_s : float
+        Estimated execution time in one process, s.
+
+    Returns
+    -------
+    int
+    """
+    for p in range(int(workers), 1, -1):
+        if work_s - work_s / p > WORKER_STARTUP_S:
+            return p
+    return 1
+
+
 def run_experiments(
     specs: Sequence[ExperimentSpec],
     seed: int,
@@ -491,7 +529,10 @@ def run_experiments(
 ) -> list[Recording]:
     """Run experiments in chunks of ``chunk``, locally or on a Dask cluster.
 
-    The result does not depend on ``workers``, ``scheduler`` or ``chunk``: every
+    ``workers`` is the most local processes used: fewer (down to running in this
+    process) when the estimated work would not pay for their start
+    (:func:`useful_workers`). The result does not depend on ``workers``, ``scheduler`` or
+    ``chunk``: every
     experiment's random streams are keyed by its id and the seed. The recordings come
     back in the order of ``specs``; the chunks group experiments of similar duration
     (a chunk integrates for its longest trajectory), the longest first. ``prior`` names the
@@ -526,7 +567,12 @@ def run_experiments(
                 results[futures[fut]] = fut.result()
                 done += len(chunks[futures[fut]])
                 progress(done, len(specs))
-    elif workers <= 1:
+    elif (procs := useful_workers(
+            workers, EXECUTION_S_PER_TRANSPORT_S * sum(
+                _duration_estimate(s, robot) + SETTLE_ESTIMATE_S for s in specs))) <= 1:
+        if workers > 1:
+            logger.info("%d experiments: too little work for %d worker processes to pay for "
+                        "their start; running them here", len(specs), workers)
         for i, c in enumerate(chunks):
             results[i] = _run_chunk(c, seed, prior, derate, cfg)
             done += len(c)
@@ -535,7 +581,7 @@ def run_experiments(
         # Spawned, not forked: the calling process may run threads (a Dask client, a
         # service, a test runner), and a fork taken while one of them holds a lock
         # deadlocks the child.
-        with ProcessPoolExecutor(max_workers=workers,
+        with ProcessPoolExecutor(max_workers=procs,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
             futs = [pool.submit(_run_chunk, c, seed, prior, derate, cfg) for c in chunks]
             for i, f in enumerate(futs):
@@ -568,7 +614,9 @@ def run_campaign(
     seed : int
         Root of every random stream of the campaign.
     workers : int, optional
-        Local worker processes (default: the CPU count); ignored with ``scheduler``.
+        Most local worker processes (default: the CPU count; fewer when the campaign is
+        too small for them to pay for their start, :func:`useful_workers`); ignored with
+        ``scheduler``.
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:8786``), or a
         ``dask.distributed`` cluster's address.
