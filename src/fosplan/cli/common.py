@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Final, ParamSpec, TypeVar
 import typer
 
 from fosplan.cli.paths import check_folder_path, check_output_file, check_output_folder
+from fosplan.core.choices import Decision, FosModel, Strategy
 from fosplan.errors import FileFormatError, FosplanError, ValidationError
 
 if TYPE_CHECKING:
@@ -123,38 +124,15 @@ WORKERS_PER_CPU: Final = 4
 USER_ERRORS: Final[tuple[type[Exception], ...]] = (FosplanError, OSError)
 
 #: ``--decision`` values: the GPR mean, or its lower confidence bound.
-DECISIONS: Final = ("mean", "lower-bound")
+DECISIONS: Final = tuple(d.value for d in Decision)
 
 #: ``--json`` of the commands whose JSON is their ordinary output, machine-readable.
 JsonOption = Annotated[bool, typer.Option("--json", help="Machine-readable output.")]
 
 # The closed choices of the options, as enums so that --help lists them and the shell
-# completes them. Their values mirror the library's constants (kept lazy here: the CLI
-# imports no heavy module before a command runs); a test checks they are the same.
-
-
-class Strategy(enum.StrEnum):
-    """``--strategy`` of ``fosplan plan`` (:data:`fosplan.planning.STRATEGIES`)."""
-
-    optimized = "optimized"
-    fast = "fast"
-    uniform = "uniform"
-    retime = "retime"
-    sqp = "sqp"
-
-
-class Decision(enum.StrEnum):
-    """``--decision``: :data:`DECISIONS`."""
-
-    mean = "mean"
-    lower_bound = "lower-bound"
-
-
-class FosModel(enum.StrEnum):
-    """``--fos-model`` (:data:`fosplan.models.predictor.FOS_MODELS`)."""
-
-    paper = "paper"
-    margin = "margin"
+# completes them: Strategy, FosModel and Decision are fosplan.core.choices' (the
+# library's own); the testbed's mirror its constants (kept lazy here: the CLI imports
+# no heavy module before a command runs), and a test checks they are the same.
 
 
 class Prior(enum.StrEnum):

@@ -36,6 +36,7 @@ import numpy as np
 from fosplan import __version__
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
 from fosplan.core.checks import as_array, check_positive, readonly
+from fosplan.core.choices import FosModel
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
@@ -76,7 +77,7 @@ PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
 DEFAULT_THRESHOLD: Final = PAPER_FOS_THRESHOLD
 #: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
 #: and the margin model fitted to measured margins.
-FOS_MODELS: Final = ("paper", "margin")
+FOS_MODELS: Final = tuple(m.value for m in FosModel)
 
 
 @dataclass(frozen=True, eq=False)

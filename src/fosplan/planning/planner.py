@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from fosplan.core.checks import check_positive, readonly
+from fosplan.core.choices import Strategy
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
@@ -99,7 +100,7 @@ logger = logging.getLogger(__name__)
 DEFAULT_THRESHOLD = PAPER_FOS_THRESHOLD
 
 #: Valid values of ``strategy``.
-STRATEGIES = ("optimized", "retime", "sqp", "fast", "uniform")
+STRATEGIES = tuple(s.value for s in Strategy)
 
 #: Relative slack of the final limit checks (that of :meth:`JointLimits.check`).
 _RTOL = 1e-6

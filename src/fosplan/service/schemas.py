@@ -19,6 +19,7 @@ from typing import Annotated, Any, Final, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from fosplan.core.choices import Decision, FosModel, Strategy
 from fosplan.core.package import MAX_NAME_LENGTH, NAME_PATTERN
 from fosplan.data.schemas import ObservationDocument
 from fosplan.planning.task import MAX_WAYPOINTS
@@ -75,28 +76,10 @@ _NO_FILES: Final = ("the planning service opens no file: send the points inline 
                     "cloud file to POST /v1/plan/upload")
 
 
-class StrategyName(enum.StrEnum):
-    """Planning strategy (:data:`fosplan.planning.STRATEGIES`)."""
-
-    optimized = "optimized"
-    fast = "fast"
-    uniform = "uniform"
-    retime = "retime"
-    sqp = "sqp"
-
-
-class FosModelName(enum.StrEnum):
-    """FOS model (:data:`fosplan.models.predictor.FOS_MODELS`)."""
-
-    paper = "paper"
-    margin = "margin"
-
-
-class DecisionName(enum.StrEnum):
-    """FOS used against the threshold: the GPR mean or its lower bound (mean - 1.645 std)."""
-
-    mean = "mean"
-    lower_bound = "lower-bound"
+#: The planning choices of a request (:mod:`fosplan.core.choices`).
+StrategyName = Strategy
+FosModelName = FosModel
+DecisionName = Decision
 
 
 class OutputForm(enum.StrEnum):
