@@ -36,7 +36,6 @@ carry ``Recording.derating`` (:class:`fosplan.data.VacuumDerating`).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import multiprocessing
@@ -62,6 +61,7 @@ from fosplan.planning import TransportTask, joint_path, list_tasks, load_task, u
 from fosplan.robot import Robot
 from fosplan.testbed.catalogue import table_one
 from fosplan.testbed.cell import VirtualCell
+from fosplan.testbed.pickup import Pickup
 from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
 
 __all__ = [
@@ -435,6 +435,56 @@ def _cached_trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
     return _trajectory(move, slowdown, robot)
 
 
+#: Pickups kept per thread (:func:`_chunk_pickup`): a campaign draws one per (package,
+#: pickup index), about 10 x 8 for the training campaign; a Table I cloud is ~0.3 MB.
+PICKUP_CACHE_SIZE: Final = 256
+
+
+def _chunk_pickup(cell: VirtualCell, spec: PackageSpec, pickup: int, seed: int,
+                  key: tuple[object, ...]) -> Pickup:
+    """The pickup ``(spec.name, pickup)`` of a campaign with ``seed``, drawn once per thread.
+
+    Every experiment with the same (package, pickup) draws its pickup from the same
+    random stream (keyed by ``"pickup:{package}:{pickup}"`` and the seed), so the
+    pickups are equal: one drawn pickup serves all of them (a real cell's repeats
+    reuse the package). ``key`` holds what else the pickup depends on (cell prior and
+    cell file). The cache is per thread, as :func:`_chunk_cell` is, and bounded by
+    :data:`PICKUP_CACHE_SIZE` (oldest out first).
+
+    Parameters
+    ----------
+    cell : VirtualCell
+        The chunk's cell (camera, mass sensor and prior).
+    spec : PackageSpec
+        The package.
+    pickup : int
+        Pickup index of the experiment.
+    seed : int
+        Root seed of the campaign.
+    key : tuple
+        ``(prior, cell_config)`` of the chunk.
+
+    Returns
+    -------
+    Pickup
+    """
+    cache = getattr(_THREAD, "pickups", None)
+    if cache is None:
+        cache = _THREAD.pickups = {}
+    k = (*key, seed, spec.name, pickup)
+    got = cache.get(k)
+    if got is None or (got[0] is not spec and got[0] != spec):
+        root = np.random.SeedSequence(seed)
+        p_rng = np.random.default_rng(np.random.SeedSequence(
+            root.entropy, spawn_key=(*_seed_key(f"pickup:{spec.name}:{pickup}"),)))
+        got = (spec, cell.pickup(spec, p_rng))
+        cache.pop(k, None)
+        cache[k] = got
+        while len(cache) > PICKUP_CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+    return got[1]
+
+
 def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
                prior: str = DEFAULT_CELL_PRIOR, derate: bool = False,
                cell_config: str | None = None) -> list[Recording]:
@@ -444,29 +494,24 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
     (:meth:`VirtualCell.run_batch`); ``cell_config`` names the ``cell.toml`` of the
     robot and gripper (None: the shipped cell). The joint paths and timed trajectories
     are cached per process: TOPP-RA runs once per (move, speed) and worker, not once per
-    chunk.
+    chunk; so are the pickups (:func:`_chunk_pickup`), drawn once per (package, pickup).
     """
     robot, gripper = _chunk_cell(cell_config)
     cell = VirtualCell(robot, gripper=gripper, prior=prior)
     packages = table_one()
-    pickups, trajectories, rngs = [], [], []
+    pickups, trajectories, rngs, metadata = [], [], [], []
+    root = np.random.SeedSequence(seed)
     for s in specs:
         spec: PackageSpec = packages[s.package]
-        root = np.random.SeedSequence(seed)
-        p_rng = np.random.default_rng(np.random.SeedSequence(
-            root.entropy, spawn_key=(*_seed_key(f"pickup:{s.package}:{s.pickup}"),)))
-        pickups.append(cell.pickup(spec, p_rng))
+        pickups.append(_chunk_pickup(cell, spec, s.pickup, seed, (prior, cell_config)))
         trajectories.append(_cached_trajectory(s.move, float(s.slowdown), cell.robot))
         rngs.append(np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"run:{s.experiment_id}"),))))
-    recs = cell.execute_batch(pickups, trajectories, rngs, ids=[s.experiment_id for s in specs],
-                              derate=derate)
-    out = []
-    for s, r in zip(specs, recs, strict=True):
-        meta = {**dict(r.metadata), "family": s.family, "move": s.move, "slowdown": s.slowdown,
-                "pickup": s.pickup, "seed": seed}
-        out.append(dataclasses.replace(r, metadata=meta))
-    return out
+        metadata.append({"family": s.family, "move": s.move, "slowdown": s.slowdown,
+                         "pickup": s.pickup, "seed": seed})
+    return cell.execute_batch(pickups, trajectories, rngs,
+                              ids=[s.experiment_id for s in specs], derate=derate,
+                              metadata=metadata)
 
 
 def _dask():

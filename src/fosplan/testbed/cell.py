@@ -37,7 +37,7 @@ import logging
 import math
 import operator
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
 import numpy as np
@@ -294,21 +294,23 @@ class VirtualCell:
                       rng: np.random.Generator | int | Sequence[np.random.Generator | int],
                       *, ids: Sequence[str] | None = None, derate: bool = False,
                       derate_bounds: tuple[float, float] = DEFAULT_DERATE_BOUNDS,
-                      derate_tol: float = DEFAULT_DERATE_TOL) -> list[Recording]:
+                      derate_tol: float = DEFAULT_DERATE_TOL,
+                      metadata: Sequence[Mapping[str, Any]] | None = None) -> list[Recording]:
         """Execute B experiments in one vectorised integration; return their recordings.
 
         See :meth:`run_batch` for the parameters.
         """
         return [e.recording for e in self.run_batch(
             pickups, trajectories, rng, ids=ids, derate=derate, derate_bounds=derate_bounds,
-            derate_tol=derate_tol)]
+            derate_tol=derate_tol, metadata=metadata)]
 
     def run_batch(self, pickups: Sequence[Pickup],
                   trajectories: Sequence[Trajectory] | Trajectory,
                   rng: np.random.Generator | int | Sequence[np.random.Generator | int],
                   *, ids: Sequence[str] | None = None, derate: bool = False,
                   derate_bounds: tuple[float, float] = DEFAULT_DERATE_BOUNDS,
-                  derate_tol: float = DEFAULT_DERATE_TOL) -> list[Execution]:
+                  derate_tol: float = DEFAULT_DERATE_TOL,
+                  metadata: Sequence[Mapping[str, Any]] | None = None) -> list[Execution]:
         """Execute B experiments in one vectorised integration.
 
         Parameters
@@ -342,6 +344,9 @@ class VirtualCell:
             ``0 < lower < upper <= 1``.
         derate_tol : float, default 0.01
             Largest width of the final bracket, fraction of the supply vacuum.
+        metadata : sequence of mapping, length B, optional
+            Entries added to each recording's metadata after the cell's own (an
+            experiment's campaign facts: family, move, speed).
 
         Returns
         -------
@@ -380,6 +385,13 @@ class VirtualCell:
             names = [str(s) for s in ids]
             if len(names) != B:
                 raise ShapeError(f"{len(names)} ids for {B} pickups")
+        base = self._metadata()
+        if metadata is None:
+            metas = [base] * B
+        else:
+            metas = [{**base, **m} for m in metadata]
+            if len(metas) != B:
+                raise ShapeError(f"{len(metas)} metadata entries for {B} pickups")
 
         for i, tr in enumerate(trajs):
             if not isinstance(tr, Trajectory):
@@ -406,7 +418,7 @@ class VirtualCell:
         for lo in range(0, B, _POST_CHUNK):
             idx = np.arange(lo, min(lo + _POST_CHUNK, B))
             out.extend(self._post(idx, instances, pickups, trajs, per, frames, params, drive,
-                                  swing, factors, rngs, names, derating))
+                                  swing, factors, rngs, names, metas, derating))
         n_drop = sum(e.recording.dropped for e in out)
         logger.info("executed %d experiment(s) (%d trajectories): %d dropped%s, %.3f s", B,
                     len(motions), n_drop, ", derated" if derating else "",
@@ -458,7 +470,7 @@ class VirtualCell:
               trajs: list[Trajectory], per: list[FrameMotion], frames: np.ndarray,
               params: SwingParameters, drive: ToolDrive, swing: SwingTrajectory,
               factors: np.ndarray, rngs: list[np.random.Generator],
-              names: list[str],
+              names: list[str], metas: list[dict[str, Any]],
               derating: tuple[float, float, float] | None = None) -> list[Execution]:
         """Loads, curvature, capacity, drop and recordings of experiments ``idx``."""
         p = SwingParameters(params.mass_kg[idx], params.pivot_m[idx], params.length_m[idx],
@@ -504,7 +516,7 @@ class VirtualCell:
                 t=m.t, curvature=meas, tcp=m.tcp, trajectory=trajs[i], dropped=dropped,
                 drop_time_s=drop_t, observation=pickups[i].observation, wrench=wr_meas,
                 frame_rate_hz=self._mocap.rate_hz, experiment_id=names[i],
-                metadata=self._metadata(), derating=derated[c])
+                metadata=metas[i], derating=derated[c])
             out.append(Execution(rec, truth, pickups[i]))
         return out
 
