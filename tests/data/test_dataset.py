@@ -213,3 +213,51 @@ def test_recording_pickles_for_worker_processes() -> None:
     _same(rec, back)
     with pytest.raises(TypeError):
         back.metadata["seed"] = 5  # still read-only after the trip
+
+
+def _mixed_recordings() -> list[Recording]:
+    """Shared and distinct trajectories and clouds, a drop, a derating, a missing wrench."""
+    first = _recording("e0")
+    second = _recording("e1", dropped=True, seed=1, traj=first.trajectory,
+                        derating=VacuumDerating(0.62, "bracketed", 0.3, 1.0, 0.01))
+    shared = Recording(t=first.t, curvature=first.curvature, tcp=first.tcp,
+                       trajectory=first.trajectory, dropped=False, drop_time_s=None,
+                       observation=first.observation, wrench=None, experiment_id="e2",
+                       metadata={"note": "same cloud, no wrench"})
+    return [first, second, shared, _recording("e3", seed=2, scale=0.3)]
+
+
+@pytest.mark.parametrize("engine", ["arrow", "pandas"])
+def test_engines_write_the_same_files(tmp_path: Path, engine: str) -> None:
+    # the Arrow builder is checked against the pandas reference byte for byte: same
+    # schema, same values (NaN stored as null), same encoding
+    recs = _mixed_recordings()
+    ref = write_dataset(tmp_path / "ref", recs, metadata={"k": 1}, engine="pandas")
+    out = write_dataset(tmp_path / engine, recs, metadata={"k": 1}, engine=engine)
+    for name in ("experiments", "frames", "trajectories", "clouds"):
+        assert (out / f"{name}.parquet").read_bytes() == (ref / f"{name}.parquet").read_bytes()
+    assert json.loads((out / "dataset.json").read_text()) == json.loads(
+        (ref / "dataset.json").read_text())
+    back = read_dataset(out)
+    for rec in recs:
+        _same(rec, back.recording(rec.experiment_id))
+
+
+def test_arrow_engine_falls_back_without_clouds(tmp_path: Path) -> None:
+    # no cloud at all: the column types come from pandas' inference, so the reference
+    # builds the tables; the files still read back
+    rec = _recording("a")
+    bare = Recording(t=rec.t, curvature=rec.curvature, tcp=rec.tcp, trajectory=rec.trajectory,
+                     dropped=False, drop_time_s=None,
+                     observation=PackageObservation(rec.observation.spec, 1.5),
+                     wrench=rec.wrench, experiment_id="bare")
+    a = write_dataset(tmp_path / "a", [bare])
+    b = write_dataset(tmp_path / "b", [bare], engine="pandas")
+    for name in ("experiments", "frames", "trajectories", "clouds"):
+        assert (a / f"{name}.parquet").read_bytes() == (b / f"{name}.parquet").read_bytes()
+    assert read_dataset(a).recording("bare").observation.point_cloud is None
+
+
+def test_unknown_engine_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValidationError, match="engine = 'polars'"):
+        write_dataset(tmp_path / "x", [_recording("a")], engine="polars")

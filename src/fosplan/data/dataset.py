@@ -20,12 +20,12 @@ import json
 import logging
 import os
 import shutil
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 from scipy.spatial.transform import Rotation
@@ -44,7 +44,10 @@ from fosplan.data.derating import VacuumDerating
 from fosplan.data.recording import N_EDGES, PackageObservation, Recording
 from fosplan.errors import FileFormatError, ValidationError
 
-__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "MAX_TABLE_BYTES", "READABLE_VERSIONS",
+if TYPE_CHECKING:  # pandas is imported on first read (to_pandas) or by the reference writer
+    import pandas as pd
+
+__all__ = ["DATASET_FORMAT", "DATASET_VERSION", "ENGINES", "MAX_TABLE_BYTES", "READABLE_VERSIONS",
            "Dataset", "read_dataset", "write_dataset"]
 
 logger = logging.getLogger(__name__)
@@ -95,6 +98,12 @@ def _hash(*arrays: np.ndarray) -> str:
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
         h.update(str(a.shape).encode())
     return h.hexdigest()[:16]
+
+
+#: Table builders of :func:`write_dataset`: columns assembled with numpy straight into
+#: Arrow (``"arrow"``), or one pandas frame per experiment concatenated (``"pandas"``,
+#: the reference). Both write the same files.
+ENGINES = ("arrow", "pandas")
 
 
 def _trajectory_rows(tid: str, tr: Trajectory) -> dict[str, np.ndarray]:
@@ -163,9 +172,234 @@ def _derating(row: pd.Series) -> VacuumDerating | None:
 
 
 def _concat(parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
+    import pandas as pd
+
     if not parts:
         return pd.DataFrame()
     return pd.concat([pd.DataFrame(p) for p in parts], ignore_index=True)
+
+
+@dataclass
+class _Collected:
+    """The validated recordings of a dataset, with their stored trajectories and clouds.
+
+    Attributes
+    ----------
+    recordings : list of Recording
+    experiments : list of dict
+        One row of experiments.parquet per recording (:func:`_experiment_row`).
+    trajectories : list of (str, Trajectory)
+        Each stored trajectory once, with its id.
+    clouds : list of (str, ndarray of shape (N, 3))
+        Each stored point cloud once, with its id.
+    """
+
+    recordings: list[Recording] = field(default_factory=list)
+    experiments: list[dict[str, Any]] = field(default_factory=list)
+    trajectories: list[tuple[str, Trajectory]] = field(default_factory=list)
+    clouds: list[tuple[str, np.ndarray]] = field(default_factory=list)
+
+
+def _collect(recordings: Iterable[Recording]) -> _Collected:
+    """Check the recordings and gather their rows, trajectories and clouds (each once).
+
+    The ids of objects shared by several recordings (a trajectory run with many
+    packages, a pickup's cloud) are hashed once per object.
+    """
+    out = _Collected()
+    seen_ids: set[str] = set()
+    seen_traj: set[str] = set()
+    seen_cloud: set[str] = set()
+    hashed: dict[int, tuple[object, str]] = {}   # id(obj) -> (obj kept alive, id)
+
+    def key(obj: object, make: Callable[[], str]) -> str:
+        got = hashed.get(id(obj))
+        if got is None or got[0] is not obj:
+            got = hashed[id(obj)] = (obj, make())
+        return got[1]
+
+    for rec in recordings:
+        if not isinstance(rec, Recording):
+            raise ValidationError(f"expected a Recording, got {type(rec).__name__}")
+        eid = rec.experiment_id
+        if not eid or eid in seen_ids:
+            raise ValidationError(f"experiment_id {eid!r} is empty or repeated")
+        seen_ids.add(eid)
+        tr = rec.trajectory
+        tid = key(tr, lambda tr=tr: "tr-" + _hash(tr.t, tr.q, tr.qd, tr.qdd))
+        if tid not in seen_traj:
+            seen_traj.add(tid)
+            out.trajectories.append((tid, tr))
+        cid = None
+        pc = rec.observation.point_cloud
+        if pc is not None:
+            cid = key(pc, lambda pc=pc: "pc-" + _hash(pc))
+            if cid not in seen_cloud:
+                seen_cloud.add(cid)
+                out.clouds.append((cid, pc))
+        elif rec.observation.point_cloud_ref is not None:
+            cid = rec.observation.point_cloud_ref
+        out.recordings.append(rec)
+        out.experiments.append(_experiment_row(rec, tid, cid))
+    if not out.experiments:
+        raise ValidationError("no recordings to write; a dataset needs at least one")
+    return out
+
+
+def _pandas_tables(data: _Collected) -> dict[str, pa.Table]:
+    """The four tables through pandas, one frame per experiment (the reference builder)."""
+    import pandas as pd
+
+    frames = [_frame_rows(rec) for rec in data.recordings]
+    trajs = [_trajectory_rows(tid, tr) for tid, tr in data.trajectories]
+    clouds = [{"cloud_id": np.full(len(pc), cid), "x_m": pc[:, 0], "y_m": pc[:, 1],
+               "z_m": pc[:, 2]} for cid, pc in data.clouds]
+    tables = {
+        "experiments": pd.DataFrame(data.experiments,
+                                    columns=EXPERIMENT_COLUMNS + DERATING_COLUMNS)
+        .astype({"derating_status": "string"}),
+        "frames": _concat(frames),
+        "trajectories": _concat(trajs),
+        "clouds": _concat(clouds) if clouds else pd.DataFrame(
+            {"cloud_id": pd.Series([], dtype=str), "x_m": [], "y_m": [], "z_m": []}),
+    }
+    return {name: pa.Table.from_pandas(df, preserve_index=False)
+            for name, df in tables.items()}
+
+
+def _repeated_strings(values: Sequence[str | None],
+                      counts: Sequence[int] | None = None) -> pa.Array:
+    """A ``large_string`` column holding ``values[i]`` ``counts[i]`` times (default once).
+
+    Built from its offsets, bytes and validity bitmap (None is null), without one Python
+    object per row; ``pa.array`` would also import pandas.
+    """
+    encoded = [b"" if v is None else v.encode() for v in values]
+    counts_a = np.ones(len(encoded), dtype=np.int64) if counts is None else np.asarray(
+        counts, dtype=np.int64)
+    lengths = np.repeat(np.array([len(b) for b in encoded], dtype=np.int64), counts_a)
+    offsets = np.zeros(lengths.size + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    data = b"".join(b * int(n) for b, n in zip(encoded, counts_a, strict=True))
+    null = np.repeat(np.array([v is None for v in values], dtype=bool), counts_a)
+    n_null = int(null.sum())
+    valid = None if n_null == 0 else pa.py_buffer(np.packbits(~null, bitorder="little"))
+    return pa.Array.from_buffers(pa.large_string(), int(lengths.size),
+                                 [valid, pa.py_buffer(offsets), pa.py_buffer(data)],
+                                 null_count=n_null)
+
+
+def _float_column(values: np.ndarray) -> pa.Array:
+    """A double column; NaN is stored as null, as pandas' conversion stores it.
+
+    Built from the array's buffer and a validity bitmap (``pa.array(...,
+    from_pandas=True)`` would import pandas).
+    """
+    a = np.ascontiguousarray(values, dtype=np.float64)
+    nan = np.isnan(a)
+    n_null = int(nan.sum())
+    if n_null == 0:
+        return pa.Array.from_buffers(pa.float64(), a.size, [None, pa.py_buffer(a)],
+                                     null_count=0)
+    valid = np.packbits(~nan, bitorder="little")
+    return pa.Array.from_buffers(pa.float64(), a.size, [pa.py_buffer(valid), pa.py_buffer(a)],
+                                 null_count=n_null)
+
+
+def _arrow_frames(recordings: Sequence[Recording]) -> pa.Table:
+    """frames.parquet: every experiment's frames, columns assembled in one array each.
+
+    The TCP quaternions are converted once per TCP motion object (the experiments of a
+    campaign that run one trajectory share it).
+    """
+    counts = [rec.n_frames for rec in recordings]
+    total = int(sum(counts))
+    cols = np.empty((len(FRAME_COLUMNS) - 1, total))      # t_s, then the value columns
+    quats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    lo = 0
+    for rec, n in zip(recordings, counts, strict=True):
+        m = rec.tcp
+        got = quats.get(id(m.rotation))
+        if got is None or got[0] is not m.rotation:
+            got = quats[id(m.rotation)] = (m.rotation,
+                                           Rotation.from_matrix(m.rotation).as_quat())
+        block = cols[:, lo:lo + n]
+        block[0] = rec.t
+        block[1:5] = rec.curvature.T
+        block[5:8] = m.position.T
+        block[8:12] = got[1].T
+        block[12:15] = m.linear_velocity.T
+        block[15:18] = m.angular_velocity.T
+        block[18:21] = m.linear_acceleration.T
+        block[21:24] = m.angular_acceleration.T
+        block[24:30] = np.nan if rec.wrench is None else rec.wrench.T
+        lo += n
+    arrays = [_repeated_strings([r.experiment_id for r in recordings], counts)]
+    arrays += [_float_column(c) for c in cols]
+    return pa.Table.from_arrays(arrays, names=FRAME_COLUMNS)
+
+
+def _arrow_trajectories(trajs: Sequence[tuple[str, Trajectory]]) -> pa.Table | None:
+    """trajectories.parquet, or None when the trajectories differ in joint count."""
+    n = {tr.n_joints for _, tr in trajs}
+    if len(n) != 1:
+        return None
+    (n_joints,) = n
+    names = ["trajectory_id", "t_s"] + [f"{p}{i + 1}" for p in ("q", "qd", "qdd")
+                                        for i in range(n_joints)]
+    t = np.concatenate([tr.t for _, tr in trajs])
+    blocks = [np.concatenate([getattr(tr, p) for _, tr in trajs]).T
+              for p in ("q", "qd", "qdd")]
+    arrays = [_repeated_strings([tid for tid, _ in trajs], [len(tr) for _, tr in trajs]),
+              _float_column(t)]
+    arrays += [_float_column(c) for b in blocks for c in b]
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def _arrow_clouds(clouds: Sequence[tuple[str, np.ndarray]]) -> pa.Table:
+    xyz = np.concatenate([pc for _, pc in clouds]).T
+    arrays = [_repeated_strings([cid for cid, _ in clouds], [len(pc) for _, pc in clouds])]
+    arrays += [_float_column(c) for c in xyz]
+    return pa.Table.from_arrays(arrays, names=["cloud_id", "x_m", "y_m", "z_m"])
+
+
+def _arrow_experiments(rows: Sequence[dict[str, Any]]) -> pa.Table:
+    arrays = []
+    n = len(rows)
+    for c in EXPERIMENT_COLUMNS + DERATING_COLUMNS:
+        values = [r[c] for r in rows]
+        if c == "dropped":
+            bits = np.packbits(np.array(values, dtype=bool), bitorder="little")
+            arrays.append(pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(bits)],
+                                                null_count=0))
+        elif c == "n_frames":
+            ints = np.array(values, dtype=np.int64)
+            arrays.append(pa.Array.from_buffers(pa.int64(), n, [None, pa.py_buffer(ints)],
+                                                null_count=0))
+        elif c in _STRING_COLUMNS:
+            arrays.append(_repeated_strings(values))
+        else:
+            arrays.append(_float_column(np.array(values, dtype=np.float64)))
+    return pa.Table.from_arrays(arrays, names=EXPERIMENT_COLUMNS + DERATING_COLUMNS)
+
+
+_STRING_COLUMNS = frozenset({"experiment_id", "package_name", "edge_directions_json",
+                             "trajectory_id", "cloud_id", "cloud_frame", "metadata_json",
+                             "derating_status"})
+
+
+def _arrow_tables(data: _Collected) -> dict[str, pa.Table] | None:
+    """The four tables assembled with numpy into Arrow; None when the reference must build
+    them (no cloud id at all, no cloud, or trajectories of different joint counts, whose
+    column types pandas infers)."""
+    if not data.clouds or all(r["cloud_id"] is None for r in data.experiments):
+        return None
+    trajs = _arrow_trajectories(data.trajectories)
+    if trajs is None:
+        return None
+    return {"experiments": _arrow_experiments(data.experiments),
+            "frames": _arrow_frames(data.recordings), "trajectories": trajs,
+            "clouds": _arrow_clouds(data.clouds)}
 
 
 def write_dataset(
@@ -174,6 +408,7 @@ def write_dataset(
     *,
     metadata: dict[str, Any] | None = None,
     overwrite: bool = False,
+    engine: str = "arrow",
 ) -> Path:
     """Write recordings as a dataset folder, atomically.
 
@@ -187,85 +422,71 @@ def write_dataset(
         JSON-ready campaign facts (seed, campaign name, cell settings).
     overwrite : bool
         Replace an existing dataset.
+    engine : {"arrow", "pandas"}, default "arrow"
+        How the tables are built (:data:`ENGINES`): columns assembled with numpy
+        straight into Arrow, or the reference through one pandas frame per
+        experiment. The files are the same; "arrow" falls back to the reference for
+        datasets without point clouds or with trajectories of different joint counts.
+        The Parquet files are written in parallel threads.
 
     Returns
     -------
     Path
         ``directory``.
     """
+    if engine not in ENGINES:
+        raise ValidationError(f"engine = {engine!r}; valid: {', '.join(ENGINES)}")
     out = Path(directory)
     if out.exists() and not out.is_dir():
         raise FileFormatError(out, "exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise FileFormatError(out, "is not empty; pass overwrite=True to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
-    experiments, frames, trajs, clouds = [], [], [], []
-    seen_ids: set[str] = set()
-    seen_traj: set[str] = set()
-    seen_cloud: set[str] = set()
-    for rec in recordings:
-        if not isinstance(rec, Recording):
-            raise ValidationError(f"expected a Recording, got {type(rec).__name__}")
-        eid = rec.experiment_id
-        if not eid or eid in seen_ids:
-            raise ValidationError(f"experiment_id {eid!r} is empty or repeated")
-        seen_ids.add(eid)
-        tr = rec.trajectory
-        tid = "tr-" + _hash(tr.t, tr.q, tr.qd, tr.qdd)
-        if tid not in seen_traj:
-            seen_traj.add(tid)
-            trajs.append(_trajectory_rows(tid, tr))
-        cid = None
-        pc = rec.observation.point_cloud
-        if pc is not None:
-            cid = "pc-" + _hash(pc)
-            if cid not in seen_cloud:
-                seen_cloud.add(cid)
-                clouds.append({"cloud_id": np.full(len(pc), cid), "x_m": pc[:, 0],
-                               "y_m": pc[:, 1], "z_m": pc[:, 2]})
-        elif rec.observation.point_cloud_ref is not None:
-            cid = rec.observation.point_cloud_ref
-        experiments.append(_experiment_row(rec, tid, cid))
-        frames.append(_frame_rows(rec))
-    if not experiments:
-        raise ValidationError("no recordings to write; a dataset needs at least one")
-    tables = {
-        "experiments": pd.DataFrame(experiments, columns=EXPERIMENT_COLUMNS + DERATING_COLUMNS)
-        .astype({"derating_status": "string"}),
-        "frames": _concat(frames),
-        "trajectories": _concat(trajs),
-        "clouds": _concat(clouds) if clouds else pd.DataFrame(
-            {"cloud_id": pd.Series([], dtype=str), "x_m": [], "y_m": [], "z_m": []}),
-    }
+    data = _collect(recordings)
+    tables = (_arrow_tables(data) if engine == "arrow" else None) or _pandas_tables(data)
     from fosplan import __version__
 
     header = {
         "format": DATASET_FORMAT,
         "version": DATASET_VERSION,
         "written_by": f"fosplan {__version__}",
-        "n_experiments": len(experiments),
-        "n_frames": len(tables["frames"]),
-        "n_trajectories": len(seen_traj),
-        "n_clouds": len(seen_cloud),
+        "n_experiments": len(data.experiments),
+        "n_frames": tables["frames"].num_rows,
+        "n_trajectories": len(data.trajectories),
+        "n_clouds": len(data.clouds),
         "metadata": metadata or {},
     }
     remove_stale_temp_dirs(out)
     tmp = make_temp_dir(out)
     try:
-        for name, df in tables.items():
-            table = pa.Table.from_pandas(df, preserve_index=False)
-            table = table.replace_schema_metadata({b"fosplan_format": DATASET_FORMAT.encode(),
-                                                   b"fosplan_version": str(DATASET_VERSION)
-                                                   .encode()})
-            pq.write_table(table, tmp / f"{name}.parquet")
+        _write_tables(tmp, tables)
         (tmp / "dataset.json").write_text(json.dumps(header, indent=2, sort_keys=True))
         replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    logger.info("wrote %d experiments, %d frames to %s", len(experiments),
+    logger.info("wrote %d experiments, %d frames to %s", len(data.experiments),
                 header["n_frames"], out)
     return out
+
+
+def _write_tables(folder: Path, tables: dict[str, pa.Table]) -> None:
+    """Write ``{name}.parquet`` for every table, in parallel (Parquet encoding releases
+    the GIL); the first error is raised once all have finished."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    stamp = {b"fosplan_format": DATASET_FORMAT.encode(),
+             b"fosplan_version": str(DATASET_VERSION).encode()}
+
+    def write(name: str) -> None:
+        pq.write_table(tables[name].replace_schema_metadata(stamp), folder / f"{name}.parquet")
+
+    # the largest table first: the others finish while it is written
+    order = sorted(tables, key=lambda n: -tables[n].nbytes)
+    with ThreadPoolExecutor(max_workers=min(len(order), os.cpu_count() or 1)) as pool:
+        futures = [pool.submit(write, name) for name in order]
+    for f in futures:
+        f.result()
 
 
 class Dataset:
