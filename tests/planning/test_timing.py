@@ -289,7 +289,7 @@ def test_toppra_failure_is_a_typed_result(monkeypatch: pytest.MonkeyPatch, code:
         return None, None, None
 
     monkeypatch.setattr(toppra.algorithm.TOPPRA, "compute_parameterization", fail)
-    res = time_optimal(_line(np.array([1.0, 0.5, 0.2])), LIM3)
+    res = time_optimal(_line(np.array([1.0, 0.5, 0.2])), LIM3, solver_wrapper="seidel")
     assert res.status is status and not res.success
     assert res.trajectory is None and res.sample is None and res.profile is None
     assert code in res.reason

@@ -81,6 +81,7 @@ from fosplan.planning.refinement import (
 )
 from fosplan.planning.retimer import Iterate, Retimer
 from fosplan.planning.timing import TimingResult
+from fosplan.planning.topp import SOLVERS
 
 __all__ = [
     "DEFAULT_MAX_DURATION_S",
@@ -120,6 +121,7 @@ def retime(
     rtol: float = 1e-6,
     max_repairs: int = 5,
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
+    solver: str = "compiled",
 ) -> RetimeResult:
     """Slow the time-optimal traversal of ``path`` down where the predicted FOS is too low.
 
@@ -163,6 +165,10 @@ def retime(
         Longest time law accepted, s: a longer one (the FOS cuts crawl where the
         package is held with almost no margin) ends the refinement NOT_CONVERGED with
         the slowest path position, instead of being sampled (its samples grow with it).
+    solver : {"compiled", "seidel", "hotqpoases"}, default "compiled"
+        The TOPP-RA solve of every iteration
+        (:func:`~fosplan.planning.topp.solve_rest_to_rest`): the compiled reachability
+        kernel, or toppra's own solver wrapper (the reference).
 
     Returns
     -------
@@ -184,6 +190,8 @@ def retime(
     max_duration_s = check_positive("max_duration_s", max_duration_s, unit="s")
     if relax_slack > 1.0:
         raise ValidationError.out_of_range("relax_slack", relax_slack, lower=0.0, upper=1.0)
+    if solver not in SOLVERS:
+        raise ValidationError(f"solver = {solver!r} is not one of {SOLVERS}")
     for name, value, low in (("max_iterations", max_iterations, 1),
                              ("relax_rounds", relax_rounds, 0),
                              ("cut_sectors", cut_sectors, 4),
@@ -198,7 +206,7 @@ def retime(
                 check_rate_hz=check_rate_hz, rtol=rtol, max_repairs=max_repairs,
                 sectors=cut_sectors, xs=max(float(np.max(initial.sample.sd**2)), 1e-9),
                 us=max(float(np.max(np.abs(initial.sample.sdd))), 1e-9),
-                max_duration_s=max_duration_s)
+                max_duration_s=max_duration_s, solver=solver)
     history: list[RetimeIteration] = []
 
     def done(status: RefineStatus, reason: str, best: Iterate | None) -> RetimeResult:

@@ -106,6 +106,8 @@ class Retimer:
         Typical ``|x|`` and ``|u|`` of the path, 1/s^2.
     max_duration_s : float, default inf
         Longest time law that is sampled, s.
+    solver : str, default "compiled"
+        Solver of the TOPP-RA solves (:func:`~fosplan.planning.topp.solve_rest_to_rest`).
 
     Attributes
     ----------
@@ -119,9 +121,10 @@ class Retimer:
                  grid: np.ndarray, *, dt: float, threshold: float, margin: float,
                  band: float, history_s: float, check_rate_hz: float, rtol: float,
                  max_repairs: int, sectors: int, xs: float, us: float,
-                 max_duration_s: float = math.inf) -> None:
+                 max_duration_s: float = math.inf, solver: str = "compiled") -> None:
         self.path, self.limits, self.fos = path, limits, fos
         self.max_duration_s = max_duration_s
+        self.solver = solver
         self.grid = grid
         self.dt, self.threshold, self.margin, self.band = dt, threshold, margin, band
         self.history_s = history_s
@@ -195,7 +198,7 @@ class Retimer:
         constraints = list(self.base)
         if cuts.count:
             constraints.append(cut_constraint(*cuts.arrays()))
-        sd, code = solve_rest_to_rest(constraints, self.path, self.grid, solver_wrapper="seidel")
+        sd, code = solve_rest_to_rest(constraints, self.path, self.grid, solver_wrapper=self.solver)
         if code is not return_codes().Ok:
             return f"toppra returned {code.name} with {cuts.count} FOS cuts"
         return profile_from_velocities(self.grid, sd)

@@ -228,7 +228,7 @@ def time_optimal(
     check_rate_hz: float = DEFAULT_CHECK_RATE_HZ,
     rtol: float = 1e-6,
     max_repairs: int = 5,
-    solver_wrapper: str = "seidel",
+    solver_wrapper: str = "compiled",
 ) -> TimingResult:
     """Fastest rest-to-rest traversal of ``path`` within joint velocity and acceleration limits.
 
@@ -266,8 +266,9 @@ def time_optimal(
         :meth:`JointLimits.check`).
     max_repairs : int, default 5
         Largest number of slow-downs.
-    solver_wrapper : str, default "seidel"
-        toppra solver wrapper.
+    solver_wrapper : {"compiled", "seidel", "hotqpoases"}, default "compiled"
+        The TOPP-RA solve (:func:`~fosplan.planning.topp.solve_rest_to_rest`): the
+        compiled reachability kernel, or toppra's own solver wrapper (the reference).
 
     Returns
     -------

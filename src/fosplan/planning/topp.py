@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import functools
 import logging
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from fosplan.errors import ValidationError
 from fosplan.planning.profile import GeometricPath, PathProfile
 
 __all__ = [
+    "SOLVERS",
     "cut_constraint",
     "fixed_constraint",
     "joint_limit_constraints",
@@ -145,20 +146,28 @@ def return_codes() -> Any:
     return _toppra()[0].algorithm.ParameterizationReturnCode
 
 
+#: Solvers of :func:`solve_rest_to_rest`: the compiled reachability kernel
+#: (:mod:`fosplan.planning.reachability`) and toppra's own solver wrappers.
+SOLVERS: Final = ("compiled", "seidel", "hotqpoases")
+
+
 def solve_rest_to_rest(constraints: list[Any], path: GeometricPath, grid: np.ndarray, *,
-                       solver_wrapper: str = "seidel") -> tuple[Any, Any]:
+                       solver_wrapper: str = "compiled") -> tuple[Any, Any]:
     """One TOPP-RA solve of ``path`` on ``grid`` from rest to rest.
 
     Parameters
     ----------
     constraints : list of toppra constraints
-        What the solve respects.
+        What the solve respects (canonical linear constraints for "compiled").
     path : GeometricPath
         The path to time.
     grid : ndarray, shape (N,)
         Grid points in ``s``.
-    solver_wrapper : str, default "seidel"
-        toppra solver wrapper.
+    solver_wrapper : {"compiled", "seidel", "hotqpoases"}, default "compiled"
+        "compiled": the reachability analysis of :mod:`fosplan.planning.reachability`
+        on the constraints' own parameters (the same velocities as "seidel" to about
+        1e-9, some 50 times faster); otherwise the toppra solver wrapper of that name
+        (toppra's own algorithm, the reference).
 
     Returns
     -------
@@ -167,7 +176,20 @@ def solve_rest_to_rest(constraints: list[Any], path: GeometricPath, grid: np.nda
     code : ParameterizationReturnCode
         toppra's return code (see :func:`return_codes`).
     """
+    if solver_wrapper not in SOLVERS:
+        raise ValidationError(f"solver_wrapper = {solver_wrapper!r} is not one of {SOLVERS}")
     toppra = _toppra()[0]
+    if solver_wrapper == "compiled":
+        from fosplan.planning.reachability import OK, UNCONTROLLABLE, reachability, stage_rows
+
+        grid = np.asarray(grid, dtype=np.float64)
+        params = [c.compute_constraint_params(path, grid) for c in constraints]
+        rows = stage_rows(params, [bool(c.identical) for c in constraints], grid.shape[0])
+        sd, state = reachability(*rows, grid)
+        codes = toppra.algorithm.ParameterizationReturnCode
+        code = (codes.Ok if state == OK else codes.FailUncontrollable
+                if state == UNCONTROLLABLE else codes.ErrUnknown)
+        return (sd if state == OK else None), code
     instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
                                        solver_wrapper=solver_wrapper,
                                        parametrizer="ParametrizeConstAccel")
