@@ -30,17 +30,6 @@ equation, in ``docs/testbed.md``.
 
 from __future__ import annotations
 
-from fosplan.testbed.calibration import (
-    FIT_BOUNDS,
-    MocapReplayData,
-    MocapSwingData,
-    ReplayParameters,
-    SwingFit,
-    fit_swing,
-    mocap_drive,
-    replay_curvature,
-    replay_data,
-)
 from fosplan.testbed.catalogue import rigid_box, table_one
 from fosplan.testbed.cell import DEFAULT_SETTLE_S, VirtualCell
 from fosplan.testbed.execution import REST_TOLERANCE_RAD_S, Execution, RunTruth
@@ -138,3 +127,19 @@ __all__ = [
     "swing_energy",
     "table_one",
 ]
+
+#: Names re-exported from :mod:`~fosplan.testbed.calibration`, which loads on first use
+#: (it pulls the planning layer's curves and scipy's optimisers, which running the cell
+#: does not need).
+_CALIBRATION = frozenset({
+    "FIT_BOUNDS", "MocapReplayData", "MocapSwingData", "ReplayParameters", "SwingFit",
+    "fit_swing", "mocap_drive", "replay_curvature", "replay_data",
+})
+
+
+def __getattr__(name: str) -> object:
+    if name in _CALIBRATION:
+        from fosplan.testbed import calibration
+
+        return getattr(calibration, name)
+    raise AttributeError(f"module 'fosplan.testbed' has no attribute {name!r}")

@@ -47,22 +47,22 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from fosplan.core import GripperSpec, PackageSpec, Trajectory
 from fosplan.core.moves import joint_quintic, quintic_duration
-from fosplan.data.cell_config import read_cell_config
 from fosplan.data.recording import Recording
 from fosplan.errors import FosplanError, ValidationError
-from fosplan.planning import TransportTask, joint_path, list_tasks, load_task, uniform
 from fosplan.robot import Robot
 from fosplan.testbed.catalogue import table_one
 from fosplan.testbed.cell import VirtualCell
 from fosplan.testbed.pickup import Pickup
 from fosplan.testbed.priors import DEFAULT_CELL_PRIOR, cell_prior
+
+if TYPE_CHECKING:  # planning (TOPP-RA, scipy) loads only for the families that time paths
+    from fosplan.planning import TransportTask
 
 __all__ = [
     "CAMPAIGNS",
@@ -165,6 +165,8 @@ def campaign_moves(robot: Robot | None = None) -> dict[str, tuple[np.ndarray, np
     Keys: ``"{path}-roll{deg}"`` for the transports and ``"static-{axis}{deg}"`` for
     the slow tilts in place.
     """
+    from scipy.spatial.transform import Rotation, Slerp
+
     robot = Robot() if robot is None else robot
     seed_q = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
     level = Rotation.from_euler("xyz", [180, 0, 0], degrees=True)
@@ -239,7 +241,7 @@ def build_campaign(name: str, outcomes: dict[str, bool] | None = None, *,
                 for k, s in enumerate(SPEEDS):
                     specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "transport", move,
                                                 s, 1 + k % 3))
-        for task in list_tasks() if paths else ():
+        for task in _list_tasks() if paths else ():
             move = f"{PATH_PREFIX}{task}"
             for k, s in enumerate(PATH_SPEEDS):
                 specs.append(ExperimentSpec(f"{pkg}-{move}-s{s:g}", pkg, "paths", move, s,
@@ -273,12 +275,20 @@ def _boundary(specs: Sequence[ExperimentSpec], outcomes: dict[str, bool]) -> lis
     return out
 
 
+def _list_tasks() -> list[str]:
+    from fosplan.planning import list_tasks
+
+    return list_tasks()
+
+
 def _seed_key(text: str) -> list[int]:
     return list(text.encode())
 
 
 def _trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
     if move.startswith(PATH_PREFIX):
+        from fosplan.planning import uniform
+
         timed = uniform(_task_path(move[len(PATH_PREFIX):], robot), robot.limits,
                         1.0 / slowdown)
         if timed.trajectory is None:
@@ -343,6 +353,10 @@ def generated_tasks(n: int, seed: int = GENERATED_SEED, *,
 
 @lru_cache(maxsize=8)
 def _generated_tasks(n: int, seed: int, robot: Robot) -> tuple[TransportTask, ...]:
+    from scipy.spatial.transform import Rotation
+
+    from fosplan.planning import TransportTask, joint_path
+
     rng = np.random.default_rng(seed)
     box = np.array(GENERATED_BOX_M)
     start_rot = Rotation.from_euler("xyz", GENERATED_START_RPY_DEG, degrees=True)
@@ -381,6 +395,8 @@ def _campaign_task(name: str, robot: Robot) -> TransportTask:
     """A shipped task or a generated one (``"gen{seed}-{k:02d}"``) by name."""
     m = _GENERATED_NAME.match(name)
     if m is None:
+        from fosplan.planning import load_task
+
         return load_task(name)
     seed, k = int(m.group(1)), int(m.group(2))
     # one cached draw serves the whole family (the first tasks of a longer draw)
@@ -389,6 +405,8 @@ def _campaign_task(name: str, robot: Robot) -> TransportTask:
 
 @lru_cache(maxsize=64)
 def _task_path(task: str, robot: Robot):
+    from fosplan.planning import joint_path
+
     jp = joint_path(robot, _campaign_task(task, robot))
     if jp.path is None:
         raise FosplanError(f"campaign path {task!r}: {jp.reason}")
@@ -425,6 +443,8 @@ def _chunk_cell(cell: str | None = None) -> tuple[Robot, GripperSpec]:
         if cell is None:
             cells[cell] = (Robot(), GripperSpec.paper_cell())
         else:
+            from fosplan.data.cell_config import read_cell_config
+
             cfg = read_cell_config(cell)
             cells[cell] = (cfg.build_robot(), cfg.gripper)
     return cells[cell]
@@ -595,6 +615,8 @@ def run_experiments(
     # length together, longest first (the last chunks to finish are then short).
     cfg = None if cell_config is None else str(Path(cell_config).resolve())
     if cfg is not None:
+        from fosplan.data.cell_config import read_cell_config
+
         read_cell_config(cfg).build_robot()  # refuse a bad file before any worker starts
     robot = _chunk_cell(cfg)[0]
     order = sorted(range(len(given)), key=lambda i: -_duration_estimate(given[i], robot))
