@@ -51,17 +51,19 @@ class CutSet:
         self.n_stages = n_stages
         self.sectors = sectors
         self.xs, self.us = xs, us
-        self._rows = np.zeros((0, 4))  # (stage, a, b, beta)
+        self._rows = np.zeros((0, 4))  # (stage, a, b, beta), sorted by key, one per key
+        self._key = np.zeros(0, dtype=np.int64)  # stage * sectors + sector of each row
+        self._rel = np.zeros(0)  # beta per unit scaled normal of each row
 
     def add(self, stage: np.ndarray, a: np.ndarray, b: np.ndarray, beta: np.ndarray) -> int:
         """Add cuts (arrays of equal length); returns how many were given."""
         if stage.size == 0:
             return 0
-        self._rows = self._prune(np.vstack([self._rows,
-                                            np.column_stack([stage, a, b, beta])]))
+        self._merge(*self._prune(np.column_stack([stage, a, b, beta])))
         return int(stage.size)
 
-    def _prune(self, rows: np.ndarray) -> np.ndarray:
+    def _prune(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tightest of ``rows`` per key (sorted by key), their keys and distances."""
         stage = rows[:, 0].astype(np.int64)
         na, nb = rows[:, 1] * self.us, rows[:, 2] * self.xs
         norm = np.hypot(na, nb)
@@ -71,10 +73,26 @@ class CutSet:
         sector = np.floor((np.arctan2(na, nb) + np.pi) / (2 * np.pi) * self.sectors)
         sector = np.minimum(sector.astype(np.int64), self.sectors - 1)
         key = stage * self.sectors + sector
-        order = np.lexsort((rel, key))
+        order = np.lexsort((rel, key))  # stable: of equal cuts the first is kept
         key = key[order]
         first = np.concatenate([[True], key[1:] != key[:-1]])
-        return rows[order][first]
+        return rows[order][first], key[first], rel[order][first]
+
+    def _merge(self, rows: np.ndarray, key: np.ndarray, rel: np.ndarray) -> None:
+        """Merge pruned new cuts into the held ones: per key the tighter (the held on a tie)."""
+        pos = np.searchsorted(self._key, key)
+        hit = pos < self._key.shape[0]
+        hit[hit] = self._key[pos[hit]] == key[hit]
+        tighter = hit.copy()
+        tighter[hit] = rel[hit] < self._rel[pos[hit]]
+        self._rows[pos[tighter]] = rows[tighter]
+        self._rel[pos[tighter]] = rel[tighter]
+        new = ~hit
+        if new.any():
+            at = pos[new]
+            self._rows = np.insert(self._rows, at, rows[new], axis=0)
+            self._key = np.insert(self._key, at, key[new])
+            self._rel = np.insert(self._rel, at, rel[new])
 
     @property
     def count(self) -> int:
