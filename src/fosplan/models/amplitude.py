@@ -43,7 +43,7 @@ from fosplan.models.amplitude_inputs import (
     input_names,
     package_features,
 )
-from fosplan.models.amplitude_library import LibrarySpec, compile_active_terms
+from fosplan.models.amplitude_library import KernelTerms, LibrarySpec, compile_active_terms
 from fosplan.models.envelope import amplitude_envelope
 from fosplan.models.estimator import (
     ArtifactFiles,
@@ -679,6 +679,15 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         if self._active_ is None:
             return self._theta(z) @ self.coef_
         return self._active_.matrix(z) @ self._active_.coef
+
+    def kernel_terms(self) -> KernelTerms | None:
+        """The active terms as arrays of a compiled kernel, or None.
+
+        None when the terms are evaluated by the full library (a term name that
+        :func:`~fosplan.models.amplitude_library.compile_active_terms` does not parse).
+        """
+        check_fitted(self)
+        return None if self._active_ is None else self._active_.kernel_arrays()
 
     def predict_clipped(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """:meth:`predict` kept to the training domain: the envelope, rad, shape (N,).

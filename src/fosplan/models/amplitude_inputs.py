@@ -41,6 +41,7 @@ __all__ = [
     "N_CONTROL_PER_WAYPOINT",
     "PACKAGE_FEATURE_NAMES",
     "channels_of",
+    "check_control_inputs",
     "control_feature_names",
     "control_features",
     "default_history",
@@ -199,21 +200,61 @@ def control_features(
     ndarray, shape (T, 19 n) or (T, 12 n)
         U, one row per sample; column names from :func:`control_feature_names`.
     """
-    tt = as_array("t", t, (None,), unit="s")
     if not isinstance(tcp, TcpMotion):
         raise ValidationError(f"tcp must be a TcpMotion, got {type(tcp).__name__}")
-    if len(tcp) != tt.shape[0]:
-        raise ShapeError(f"tcp has {len(tcp)} samples but t has {tt.shape[0]}")
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValidationError(f"n = {n!r} waypoints must be an integer >= 1")
-    step = check_positive("step_s", step_s, unit="s")
-    if tt.shape[0] > 1 and (np.diff(tt) <= 0).any():
-        raise ValidationError("t must be strictly increasing")
+    tt, step = check_control_inputs(t, len(tcp), n, step_s)
     g = np.asarray(gravity, dtype=np.float64)
     if g.shape != (3,) or not np.isfinite(g).all():
         raise ShapeError.expected("gravity", g.shape, "(3,) finite, m/s^2")
     if channels_of(features) is INERTIAL_CHANNELS:
         return _at_waypoints(tt, _inertial_channels(tcp, g), int(n), step, gap=False)
+    from fosplan.models.fos_kernels import paper_control
+
+    u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
+                                tcp.linear_acceleration, int(n), step)
+    if singular:  # gimbal lock: scipy's warning comes from the reference
+        return _paper_control_reference(tt, tcp, int(n), step)
+    return u
+
+
+def check_control_inputs(t: np.ndarray, n_samples: int, n: int, step_s: float
+                         ) -> tuple[np.ndarray, float]:
+    """The checks of :func:`control_features` on its times and history.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Sample times, s, strictly increasing.
+    n_samples : int
+        Samples of the TCP motion (must be T).
+    n : int
+        Waypoints (>= 1).
+    step_s : float
+        Their spacing, s (> 0).
+
+    Returns
+    -------
+    tt : ndarray, shape (T,)
+        ``t`` as a read-only float64 array.
+    step : float
+        ``step_s``.
+    """
+    tt = as_array("t", t, (None,), unit="s")
+    if n_samples != tt.shape[0]:
+        raise ShapeError(f"tcp has {n_samples} samples but t has {tt.shape[0]}")
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValidationError(f"n = {n!r} waypoints must be an integer >= 1")
+    step = check_positive("step_s", step_s, unit="s")
+    if tt.shape[0] > 1 and (np.diff(tt) <= 0).any():
+        raise ValidationError("t must be strictly increasing")
+    return tt, step
+
+
+def _paper_control_reference(tt: np.ndarray, tcp: TcpMotion, n: int, step: float
+                             ) -> np.ndarray:
+    """U of the ``"paper"`` set in numpy and scipy: the reference of
+    :func:`fosplan.models.fos_kernels.paper_control` (equal to it bit for bit on the
+    tested motions)."""
     ang = np.unwrap(Rotation.from_matrix(tcp.rotation).as_euler("xyz"), axis=0)
     if tt.shape[0] > 1:
         dang = np.gradient(ang, tt, axis=0)
@@ -222,7 +263,7 @@ def control_features(
         dang = ddang = np.zeros_like(ang)
     chans = np.hstack([tcp.position, ang, tcp.linear_velocity, dang,
                        tcp.linear_acceleration, ddang])  # (T, 18)
-    return _at_waypoints(tt, chans, int(n), step, gap=True)
+    return _at_waypoints(tt, chans, n, step, gap=True)
 
 
 def package_features(

@@ -14,13 +14,13 @@ from __future__ import annotations
 import logging
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from fosplan.models.amplitude_inputs import now_columns
 
-__all__ = ["ActiveTerms", "LibraryChain", "LibrarySpec", "compile_active_terms"]
+__all__ = ["ActiveTerms", "KernelTerms", "LibraryChain", "LibrarySpec", "compile_active_terms"]
 
 logger = logging.getLogger(__name__)
 
@@ -161,6 +161,31 @@ class LibrarySpec:
         return len(set(lib.get_feature_names()))
 
 
+class KernelTerms(NamedTuple):
+    """:class:`ActiveTerms` as the integer and float arrays of a compiled kernel
+    (:func:`fosplan.models.fos_kernels.motion_inputs`).
+
+    Attributes
+    ----------
+    column, kind, harmonic : ndarray of int64, shape (F,)
+        Input column of Z, kind (0 the input, 1 sin(k v), 2 cos(k v)) and harmonic k of
+        every distinct factor.
+    products : ndarray of int64, shape (K, width)
+        Factor columns multiplied into each term, 1-based (0 is the constant 1).
+    coef : ndarray, shape (K,)
+        Coefficients of the terms, rad per unit of the term.
+    """
+
+    column: np.ndarray
+    kind: np.ndarray
+    harmonic: np.ndarray
+    products: np.ndarray
+    coef: np.ndarray
+
+
+_KIND_CODES = {"id": 0, "sin": 1, "cos": 2}
+
+
 @dataclass(frozen=True, eq=False)
 class ActiveTerms:
     """The library terms a sparse fit kept, evaluated directly from Z.
@@ -188,6 +213,15 @@ class ActiveTerms:
     factor_specs: list[tuple[int, str, int]]
     products: np.ndarray
     parsed: bool
+
+    def kernel_arrays(self) -> KernelTerms:
+        """The terms as contiguous arrays for a compiled kernel (:class:`KernelTerms`)."""
+        spec = self.factor_specs
+        return KernelTerms(np.array([c for c, _, _ in spec], dtype=np.int64),
+                           np.array([_KIND_CODES[f] for _, f, _ in spec], dtype=np.int64),
+                           np.array([k for _, _, k in spec], dtype=np.int64),
+                           np.ascontiguousarray(self.products, dtype=np.int64),
+                           np.ascontiguousarray(self.coef, dtype=np.float64))
 
     def matrix(self, z: np.ndarray) -> np.ndarray:
         """The kept terms at rows ``z`` of shape (N, p): shape (N, k)."""

@@ -376,18 +376,60 @@ class FOSModel(Estimator, ArtifactFiles):
         flat = xa.reshape(-1, N_FEATURES)
         check_finite("x", xa, unit="(features)")
         z = (flat - self.x_mean_) / self.x_scale_
+        if return_std and self._L_inv is None:
+            from scipy.linalg import solve_triangular
+
+            # L^-1 (lower triangular, Fortran-ordered), computed once per model.
+            self._L_inv = np.asfortranarray(
+                solve_triangular(self.L_, np.eye(self.n_train_), lower=True))
+        mean, std = self._posterior(np.ascontiguousarray(z), return_std)
+        if std is None:
+            return mean.reshape(lead)
+        return mean.reshape(lead), std.reshape(lead)
+
+    def _posterior(self, z: np.ndarray, return_std: bool
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Posterior mean and (optionally) std at standardized queries z (m, 4), FOS.
+
+        One kernel block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`,
+        compiled) serves both the mean and the std; :meth:`_posterior_reference` is the
+        numpy path it is tested against.
+        """
+        from scipy.linalg.blas import dtrmm
+
+        from fosplan.models.fos_kernels import rq_block
+
         m = z.shape[0]
         mean = np.empty(m)
         std = np.empty(m) if return_std else None
-        if return_std:
-            from scipy.linalg.blas import dtrmm
+        rows = max(_CHUNK, _STD_BLOCK // self.n_train_)
+        for s in range(0, m, rows):
+            zs = z[s:s + rows]
+            k = np.empty((zs.shape[0], self.n_train_))
+            if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k):
+                np.log1p(k, out=k)
+                k *= -self.rq_alpha_
+                np.exp(k, out=k)
+            mean[s:s + rows] = k @ self._weights
+            if std is not None:
+                # var = c - |L^-1 k*|^2, k* = c k (Alg. 2.1 of Rasmussen & Williams, line
+                # 5), by a triangular product (half the flops of a GEMM) that scales by c
+                # and overwrites the block in place (k.T is the Fortran-ordered view BLAS
+                # wants; a copy of it would cost as much as the kernel block).
+                v = dtrmm(self.constant_value_, self._L_inv, k.T, side=0, lower=1,
+                          overwrite_b=1)
+                var = self.constant_value_ - np.einsum("ij,ij->j", v, v)
+                std[s:s + rows] = np.sqrt(np.maximum(var, 0.0))
+        return mean, std
 
-            if self._L_inv is None:
-                from scipy.linalg import solve_triangular
+    def _posterior_reference(self, z: np.ndarray, return_std: bool
+                             ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`_posterior` in numpy (:meth:`_kernel_block`): the reference path."""
+        from scipy.linalg.blas import dtrmm
 
-                # L^-1 (lower triangular, Fortran-ordered), computed once per model.
-                self._L_inv = np.asfortranarray(
-                    solve_triangular(self.L_, np.eye(self.n_train_), lower=True))
+        m = z.shape[0]
+        mean = np.empty(m)
+        std = np.empty(m) if return_std else None
         for s in range(0, m, _CHUNK):
             mean[s:s + _CHUNK] = self._kernel_block(z[s:s + _CHUNK]) @ self._weights
         if std is not None:
@@ -403,9 +445,7 @@ class FOSModel(Estimator, ArtifactFiles):
                 v = dtrmm(1.0, self._L_inv, k.T, side=0, lower=1)
                 var = self.constant_value_ - np.einsum("ij,ij->j", v, v)
                 std[s:s + rows] = np.sqrt(np.maximum(var, 0.0))
-        if std is None:
-            return mean.reshape(lead)
-        return mean.reshape(lead), std.reshape(lead)
+        return mean, std
 
     def lower_bound(self, x: np.ndarray, z: float = LOWER_BOUND_Z) -> np.ndarray:
         """Conservative FOS: mean − z · std (one-sided 95 % for the default z).

@@ -33,7 +33,7 @@ from fosplan.core.checks import as_array, check_positive
 from fosplan.core.constants import GRAVITY_BASE
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["STANDARD_GRAVITY", "Loads", "package_loads"]
+__all__ = ["STANDARD_GRAVITY", "Loads", "check_edge_directions", "package_loads"]
 
 logger = logging.getLogger(__name__)
 
@@ -77,7 +77,17 @@ class Loads:
         return int(self.phi.shape[0])
 
 
-def _edge_directions(edge_directions: object) -> np.ndarray:
+def check_edge_directions(edge_directions: object) -> np.ndarray:
+    """Edge directions as a read-only (J, 3) array of unit vectors in the TCP x-y plane.
+
+    Raises
+    ------
+    ShapeError
+        When the array is not (J, 3) with J >= 1.
+    ValidationError
+        When a direction is not finite, not of unit length or not in the plane z = 0
+        (to 1e-9).
+    """
     v = np.asarray(edge_directions, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 1:
         raise ShapeError.expected("edge_directions", v.shape, "(J, 3) with J >= 1")
@@ -126,7 +136,7 @@ def package_loads(
     if not isinstance(tcp, TcpMotion):
         raise ValidationError(f"tcp must be a TcpMotion, got {type(tcp).__name__}")
     m = check_positive("mass_kg", mass_kg, unit="kg")
-    v = _edge_directions(edge_directions)
+    v = check_edge_directions(edge_directions)
     g = as_array("gravity", gravity, (3,), unit="m/s^2")
     phi_world = m * (g[None, :] - tcp.linear_acceleration)  # (T, 3), N
     # Columns of R are the TCP axes in the base frame: φ_tcp = R^T φ_world.

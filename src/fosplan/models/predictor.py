@@ -25,9 +25,12 @@ raises :class:`~fosplan.errors.ArtifactError`.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Final
 
@@ -46,14 +49,21 @@ from fosplan.models.amplitude import (
     control_features,
     package_features,
 )
-from fosplan.models.amplitude_inputs import default_history
+from fosplan.models.amplitude_inputs import check_control_inputs, default_history
+from fosplan.models.amplitude_library import KernelTerms
 from fosplan.models.critical import waypoint_features
 from fosplan.models.estimator import ArtifactFiles, artifact_number, artifact_part
 from fosplan.models.fos import FOSModel
-from fosplan.models.loads import package_loads
-from fosplan.models.margin import MarginModel
+from fosplan.models.loads import STANDARD_GRAVITY, check_edge_directions, package_loads
+from fosplan.models.margin import THETA_CLIP_RAD, MarginModel
+from fosplan.models.margin_harm import N_INPUTS_WITH_SWING
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
-from fosplan.models.swing_response import swing_overshoot
+from fosplan.models.swing_response import (
+    DEFAULT_SWING_DAMPING,
+    DEFAULT_SWING_HZ,
+    SWING_MAX_STEP_S,
+    swing_overshoot,
+)
 from fosplan.robot import Robot
 
 __all__ = [
@@ -75,6 +85,8 @@ logger = logging.getLogger(__name__)
 PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
 #: FOS threshold of the paper (Sec. VI-B): a waypoint is safe when FOS >= 1.06.
 DEFAULT_THRESHOLD: Final = PAPER_FOS_THRESHOLD
+# Gravity in the base frame (z up) of the compiled chain, m/s^2.
+_GRAVITY: Final = np.array(STANDARD_GRAVITY, dtype=np.float64)
 #: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
 #: and the margin model fitted to measured margins.
 FOS_MODELS: Final = tuple(m.value for m in FosModel)
@@ -112,6 +124,33 @@ class PackageState:
         object.__setattr__(self, "edge_directions",
                            readonly(as_array("edge_directions", self.edge_directions,
                                              (N_EDGES, 3))))
+
+    @cached_property
+    def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The package's constants of the compiled FOS chain, computed once per state.
+
+        Returns
+        -------
+        x_pkg : ndarray, shape (4, 3)
+            Model 2's package features X_j = [m, θ_j(0), l_j] (kg, rad, m).
+        edges_unit : ndarray, shape (4, 3)
+            v_j normalised (the tilt of Model 1, :func:`~fosplan.models.static.edge_tilt`).
+        edges : ndarray, shape (4, 3)
+            v_j as checked for the loads of Eq. 9
+            (:func:`~fosplan.models.loads.check_edge_directions`).
+
+        Raises
+        ------
+        ValidationError
+            As :func:`~fosplan.models.amplitude_inputs.package_features` and the loads
+            (an edge distance <= 0, an edge direction not a unit vector of the TCP plane).
+        """
+        x_pkg = package_features(self.mass_kg, self.theta0, self.edge_distances_m)
+        v = np.asarray(self.edge_directions, dtype=np.float64)
+        edges = check_edge_directions(v)
+        unit = v / np.linalg.norm(v, axis=1, keepdims=True)
+        return (np.ascontiguousarray(x_pkg), np.ascontiguousarray(unit),
+                np.ascontiguousarray(edges))
 
     @classmethod
     def from_observation(cls, observation: PackageObservation,
@@ -270,6 +309,50 @@ def motion_features(
     return waypoint_features(ths + amp, amp, loads.lateral, loads.axial), ths
 
 
+@dataclass(frozen=True, eq=False)
+class _KernelChain:
+    """Constants of the compiled FOS chain (:mod:`fosplan.models.fos_kernels`) of one
+    predictor: Model 1's κ, Model 2's history, active terms, input box and envelope cap.
+    ``key`` identifies the fitted state they were taken from."""
+
+    key: tuple[Any, ...]
+    kappa: float
+    n_waypoints: int
+    step_s: float
+    terms: KernelTerms
+    lo: np.ndarray
+    hi: np.ndarray
+    amp_max: float
+
+
+def _model_key(static: StaticCurvatureModel, amplitude: AmplitudeModel, n_waypoints: int,
+               step_s: float) -> tuple[Any, ...]:
+    """What the constants of :class:`_KernelChain` depend on (refits change the ids)."""
+    return (id(static), static.kappa_, id(amplitude), id(amplitude.coef_),
+            id(amplitude.input_min_), id(amplitude.input_max_), amplitude.amplitude_max_,
+            int(n_waypoints), float(step_s))
+
+
+def _kernel_chain(static: StaticCurvatureModel, amplitude: AmplitudeModel,
+                  n_waypoints: int, step_s: float) -> _KernelChain | None:
+    """The compiled chain's constants, or None where only the numpy path applies.
+
+    The kernels cover Model 2 on the ``"paper"`` control features with X = [m, θ0, l]
+    and parsed active terms; anything else (and a missing numba) takes the reference.
+    """
+    if importlib.util.find_spec("numba") is None or amplitude.features != "paper" \
+            or amplitude.n_features_x_ != 3:
+        return None
+    terms = amplitude.kernel_terms()
+    if terms is None:
+        return None
+    return _KernelChain(_model_key(static, amplitude, n_waypoints, step_s),
+                        float(static.kappa_), int(n_waypoints), float(step_s), terms,
+                        np.ascontiguousarray(amplitude.input_min_, dtype=np.float64),
+                        np.ascontiguousarray(amplitude.input_max_, dtype=np.float64),
+                        float(amplitude.amplitude_max_))
+
+
 @dataclass(eq=False)
 class FOSPredictor(ArtifactFiles):
     """Curvature → Model 1 → Model 2 → loads → Model 3 for one robot cell.
@@ -354,6 +437,73 @@ class FOSPredictor(ArtifactFiles):
             self.robot = Robot()
         return self.robot
 
+    def _chain(self) -> _KernelChain | None:
+        """The compiled chain's constants, built once per fitted state of the models."""
+        key = _model_key(self.static, self.amplitude, self.n_waypoints, self.step_s)
+        cached = self.__dict__.get("_chain_cache")
+        if cached is None or cached[0] != key:
+            chain = _kernel_chain(self.static, self.amplitude, self.n_waypoints, self.step_s)
+            cached = (key, chain)
+            self.__dict__["_chain_cache"] = cached
+        return cached[1]
+
+    def _fast_features(self, state: PackageState, t: np.ndarray, tcp: TcpMotion,
+                       reference_rotation: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`features` by the compiled kernels, and the times as checked.
+
+        Returns None where the kernels do not apply (:func:`_kernel_chain`), at a gimbal
+        lock of the Euler angles (scipy warns there) or when an input is not finite: the
+        numpy reference then computes the result, or raises its error.
+        """
+        chain = self._chain()
+        if chain is None or not isinstance(tcp, TcpMotion):
+            return None
+        from fosplan.models.fos_kernels import motion_inputs, paper_control
+
+        tt, step = check_control_inputs(t, len(tcp), chain.n_waypoints, chain.step_s)
+        x_pkg, edges_unit, edges = state.kernel_inputs
+        if reference_rotation is None:
+            ref = np.empty(0)
+        else:
+            ref = np.ascontiguousarray(edge_tilt(np.asarray(reference_rotation),
+                                                 state.edge_directions), dtype=np.float64)
+            if ref.shape != (N_EDGES,):
+                return None
+        u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
+                                    tcp.linear_acceleration, chain.n_waypoints, step)
+        if singular:
+            return None
+        k = chain.terms
+        feats, ths = motion_inputs(tcp.rotation, tcp.linear_acceleration, u, edges_unit, edges,
+                                   state.theta0, ref, chain.kappa, x_pkg, k.column, k.kind,
+                                   k.harmonic, k.products, k.coef, chain.lo, chain.hi,
+                                   chain.amp_max, float(state.mass_kg), _GRAVITY)
+        if not (np.isfinite(feats).all() and np.isfinite(ths).all()):
+            return None
+        return feats, ths, tt
+
+    def _fast_margin(self, state: PackageState, tt: np.ndarray, tcp: TcpMotion,
+                     feats: np.ndarray) -> np.ndarray | None:
+        """The margin model's FOS (T, 4) by the compiled kernels, or None (reference)."""
+        margin = self.margin
+        if margin is None or getattr(margin, "n_inputs_", None) != N_INPUTS_WITH_SWING:
+            return None
+        from fosplan.models.fos_kernels import margin_log_fos, swing_equilibrium, swing_psi
+
+        c = float(margin.reference_force_n)
+        if not (math.isfinite(c) and c > 0):
+            return None
+        _, _, edges = state.kernel_inputs
+        eq = swing_equilibrium(tcp.rotation, tcp.linear_acceleration, _GRAVITY)
+        psi = swing_psi(tt, eq, 2.0 * math.pi * DEFAULT_SWING_HZ, DEFAULT_SWING_DAMPING,
+                        SWING_MAX_STEP_S)
+        weight = math.log1p(float(state.mass_kg) * abs(_GRAVITY[2]) / c)
+        log_fos = margin_log_fos(feats, state.theta0, eq, psi, edges,
+                                 np.ascontiguousarray(margin.coef_, dtype=np.float64),
+                                 float(margin.intercept_), weight, c, THETA_CLIP_RAD)
+        return np.exp(log_fos) * float(np.exp(-self.margin_offset))
+
     # -- prediction -------------------------------------------------------------
 
     def features(self, state: PackageState, t: np.ndarray, tcp: TcpMotion,
@@ -368,12 +518,19 @@ class FOSPredictor(ArtifactFiles):
                        return_std: bool | None = None,
                        reference_rotation: np.ndarray | None = None) -> FOSPrediction:
         """FOS along a TCP motion (see :meth:`predict`)."""
-        feats, ths = self.features(state, t, tcp, reference_rotation)
+        fast = self._fast_features(state, t, tcp, reference_rotation)
+        if fast is None:
+            feats, ths = self.features(state, t, tcp, reference_rotation)
+        else:
+            feats, ths, _ = fast
         if self.fos_model == "margin":
             assert self.margin is not None  # checked in __post_init__
-            x = margin_inputs(feats, state.theta0,
-                              swing_overshoot(t, tcp, state.edge_directions))
-            mean = self.margin.predict(x, state.mass_kg) * float(np.exp(-self.margin_offset))
+            mean = None if fast is None else self._fast_margin(state, fast[2], tcp, feats)
+            if mean is None:
+                x = margin_inputs(feats, state.theta0,
+                                  swing_overshoot(t, tcp, state.edge_directions))
+                mean = (self.margin.predict(x, state.mass_kg)
+                        * float(np.exp(-self.margin_offset)))
             return FOSPrediction(np.asarray(t, dtype=np.float64), mean, mean,
                                  np.full(feats.shape[:2], np.nan), feats, ths,
                                  self.active_threshold)

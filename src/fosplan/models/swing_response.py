@@ -36,7 +36,7 @@ from fosplan.core.checks import as_array, check_positive
 from fosplan.errors import ShapeError
 from fosplan.models.loads import STANDARD_GRAVITY
 
-__all__ = ["DEFAULT_SWING_DAMPING", "DEFAULT_SWING_HZ", "swing_overshoot"]
+__all__ = ["DEFAULT_SWING_DAMPING", "DEFAULT_SWING_HZ", "SWING_MAX_STEP_S", "swing_overshoot"]
 
 logger = logging.getLogger(__name__)
 
@@ -45,8 +45,9 @@ logger = logging.getLogger(__name__)
 DEFAULT_SWING_HZ: Final = 2.0
 #: Damping ratio of the response oscillator (lightly damped: it measures excitation).
 DEFAULT_SWING_DAMPING: Final = 0.1
-# Largest integration step, s (ω dt <= 0.025 at 2 Hz).
-_MAX_STEP_S: Final = 0.002
+#: Largest integration step, s (ω dt <= 0.025 at 2 Hz).
+SWING_MAX_STEP_S: Final = 0.002
+_MAX_STEP_S: Final = SWING_MAX_STEP_S
 
 
 def swing_overshoot(t: np.ndarray, tcp: TcpMotion, edge_directions: np.ndarray, *,

@@ -1,0 +1,536 @@
+"""The FOS chain of :mod:`fosplan.models.predictor` as compiled kernels (numba).
+
+:func:`~fosplan.models.predictor.motion_features` and the models after it evaluate a
+200-sample trajectory with about 1500 small numpy calls (Euler angles, unwrapping,
+finite differences, waypoint interpolation, Model 2's terms per column, the loads, the
+swing oscillator, the margin model's features); most of the time goes to call
+overhead, not to arithmetic. The kernels here do the same arithmetic in a few compiled
+loops over the samples and edges:
+
+- :func:`paper_control`: U of Eq. 4 (``features="paper"``), as
+  :func:`~fosplan.models.amplitude_inputs.control_features`: Euler angles as scipy's
+  ``Rotation.from_matrix(R).as_euler("xyz")`` computes them (Shepperd's quaternion,
+  then the angles of Bernardes & Viollet 2022), ``numpy.unwrap``, ``numpy.gradient``
+  on the sample times (its uniform and non-uniform formulas), and the linear
+  interpolation at the waypoints;
+- :func:`motion_inputs`: Model 1 (Eq. 3), Model 2's active terms on the clamped inputs
+  and the clipped envelope (Eq. 6), the loads (Eq. 9): the Model 3 inputs;
+- :func:`swing_psi`: the swing oscillator of
+  :mod:`fosplan.models.swing_response` (its reference loop, step for step);
+- :func:`margin_log_fos`: the harm features of :mod:`fosplan.models.margin_harm` and
+  the log-linear margin model;
+- :func:`rq_block`: the rational-quadratic kernel block of Model 3's GPR.
+
+Every kernel follows its numpy reference operation for operation where the order of
+rounding matters, so the results agree with it to round-off (tested to 1e-9 relative,
+``tests/models/test_fos_kernels.py``); the numpy code stays the reference and the
+fallback. The functions are compiled on first use and cached on disk by numba; they
+follow numpy's error model (a division by zero gives inf or NaN, as in the reference),
+which also lets LLVM vectorise the square roots and divisions of :func:`rq_block`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "FACTOR_COS",
+    "FACTOR_ID",
+    "FACTOR_SIN",
+    "margin_log_fos",
+    "motion_inputs",
+    "paper_control",
+    "rq_block",
+    "swing_equilibrium",
+    "swing_psi",
+]
+
+#: Factor kinds of Model 2's active terms (:class:`~fosplan.models.amplitude_library.
+#: ActiveTerms`): the input itself, sin(k v), cos(k v).
+FACTOR_ID, FACTOR_SIN, FACTOR_COS = 0, 1, 2
+# |second Euler angle| (or its distance to π) below which scipy reports gimbal lock, rad.
+_GIMBAL_EPS = 1e-7
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _wrap_pi(x):  # pragma: no cover
+    """An angle of [-2π, 2π] moved into [-π, π] (π and -π stay), as scipy does."""
+    if x < -math.pi:
+        return x + _TWO_PI
+    if x > math.pi:
+        return x - _TWO_PI
+    return x
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _euler_xyz(rot, out):  # pragma: no cover
+    """Extrinsic xyz Euler angles (T, 3) of rotations (T, 3, 3), as scipy; returns the
+    number of samples in gimbal lock (where scipy warns and sets the third angle to 0)."""
+    q = np.empty(4)
+    singular = 0
+    for t in range(rot.shape[0]):
+        m = rot[t]
+        tr = m[0, 0] + m[1, 1] + m[2, 2]
+        # Shepperd's method: the branch of the largest of diag(R) and the trace
+        choice = 0
+        best = m[0, 0]
+        if m[1, 1] > best:
+            choice, best = 1, m[1, 1]
+        if m[2, 2] > best:
+            choice, best = 2, m[2, 2]
+        if tr > best:
+            choice = 3
+        if choice == 3:
+            q[0] = m[2, 1] - m[1, 2]
+            q[1] = m[0, 2] - m[2, 0]
+            q[2] = m[1, 0] - m[0, 1]
+            q[3] = 1.0 + tr
+        else:
+            i = choice
+            j = (i + 1) % 3
+            k = (j + 1) % 3
+            q[i] = 1.0 - tr + 2.0 * m[i, i]
+            q[j] = m[j, i] + m[i, j]
+            q[k] = m[k, i] + m[i, k]
+            q[3] = m[k, j] - m[j, k]
+        nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        for i in range(4):
+            q[i] = q[i] / nrm
+        # Bernardes & Viollet (2022) for the sequence xyz (i, j, k = 0, 1, 2; sign +1)
+        a = q[3] - q[1]
+        b = q[0] + q[2]
+        c = q[1] + q[3]
+        d = q[2] - q[0]
+        half_sum = math.atan2(b, a)
+        half_diff = math.atan2(d, c)
+        mid = 2.0 * math.atan2(math.hypot(c, d), math.hypot(a, b))
+        if abs(mid) <= _GIMBAL_EPS:
+            first, third = 2.0 * half_sum, 0.0
+            singular += 1
+        elif abs(mid - math.pi) <= _GIMBAL_EPS:
+            first, third = -2.0 * half_diff, 0.0
+            singular += 1
+        else:
+            first, third = half_sum - half_diff, half_sum + half_diff
+        out[t, 0] = _wrap_pi(first)
+        out[t, 1] = _wrap_pi(mid - math.pi / 2)
+        out[t, 2] = _wrap_pi(third)
+    return singular
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _unwrap(p):  # pragma: no cover
+    """``numpy.unwrap(p, axis=0)`` (period 2π) in place, p of shape (T, C)."""
+    n_t, n_c = p.shape
+    for c in range(n_c):
+        prev = p[0, c]
+        cum = 0.0
+        for t in range(1, n_t):
+            cur = p[t, c]
+            dd = cur - prev
+            ddmod = (dd + math.pi) % _TWO_PI - math.pi
+            if ddmod == -math.pi and dd > 0:
+                ddmod = math.pi
+            corr = ddmod - dd
+            if abs(dd) < math.pi:
+                corr = 0.0
+            cum += corr
+            p[t, c] = cur + cum
+            prev = cur
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _gradient(f, t, out):  # pragma: no cover
+    """``numpy.gradient(f, t, axis=0)`` (edge order 1), f (T >= 2, C), into ``out``."""
+    n_t, n_c = f.shape
+    d0 = t[1] - t[0]
+    uniform = True
+    for i in range(1, n_t - 1):
+        if t[i + 1] - t[i] != d0:
+            uniform = False
+            break
+    for i in range(1, n_t - 1):
+        if uniform:
+            for c in range(n_c):
+                out[i, c] = (f[i + 1, c] - f[i - 1, c]) / (2.0 * d0)
+        else:
+            dx1 = t[i] - t[i - 1]
+            dx2 = t[i + 1] - t[i]
+            a = -dx2 / (dx1 * (dx1 + dx2))
+            b = (dx2 - dx1) / (dx1 * dx2)
+            cc = dx1 / (dx2 * (dx1 + dx2))
+            for c in range(n_c):
+                out[i, c] = a * f[i - 1, c] + b * f[i, c] + cc * f[i + 1, c]
+    dl = d0 if uniform else t[n_t - 1] - t[n_t - 2]
+    for c in range(n_c):
+        out[0, c] = (f[1, c] - f[0, c]) / d0
+        out[n_t - 1, c] = (f[n_t - 1, c] - f[n_t - 2, c]) / dl
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _search_right(tt, x):  # pragma: no cover
+    """``numpy.searchsorted(tt, x, side="right")`` for a sorted ``tt``."""
+    lo, hi = 0, tt.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tt[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
+    """U of Eq. 4 (``features="paper"``): 19 n columns per sample.
+
+    Parameters
+    ----------
+    tt : ndarray, shape (T,)
+        Sample times, s, strictly increasing.
+    pos, vel, acc : ndarray, shape (T, 3)
+        TCP position (m), linear velocity (m/s) and acceleration (m/s^2), base frame.
+    rot : ndarray, shape (T, 3, 3)
+        TCP orientation.
+    n : int
+        Waypoints (>= 1).
+    step : float
+        Their spacing, s (> 0).
+
+    Returns
+    -------
+    u : ndarray, shape (T, 19 n)
+        As :func:`~fosplan.models.amplitude_inputs.control_features`.
+    singular : int
+        Samples in gimbal lock (scipy warns there; the caller uses the reference then).
+    """
+    n_t = tt.shape[0]
+    chans = np.empty((n_t, 18))
+    ang = np.empty((n_t, 3))
+    singular = _euler_xyz(rot, ang)
+    _unwrap(ang)
+    dang = np.zeros((n_t, 3))
+    ddang = np.zeros((n_t, 3))
+    if n_t > 1:
+        _gradient(ang, tt, dang)
+        _gradient(dang, tt, ddang)
+    for t in range(n_t):
+        for c in range(3):
+            chans[t, c] = pos[t, c]
+            chans[t, 3 + c] = ang[t, c]
+            chans[t, 6 + c] = vel[t, c]
+            chans[t, 9 + c] = dang[t, c]
+            chans[t, 12 + c] = acc[t, c]
+            chans[t, 15 + c] = ddang[t, c]
+    width = 19
+    out = np.empty((n_t, width * n))
+    last = n_t - 1
+    t0 = tt[0]
+    for k in range(n):
+        c0 = width * k
+        for i in range(n_t):
+            tau = max(tt[i] - k * step, t0)
+            if last == 0:
+                for c in range(18):
+                    out[i, c0 + c] = chans[0, c]
+            else:
+                hi = min(max(_search_right(tt, tau), 1), last)
+                lo = hi - 1
+                w = (tau - tt[lo]) / (tt[hi] - tt[lo])
+                for c in range(18):
+                    out[i, c0 + c] = chans[lo, c] * (1.0 - w) + chans[hi, c] * w
+            out[i, c0 + 18] = tau - max(tt[i] - (k + 1) * step, t0)
+    return out, singular
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg,
+                  f_col, f_kind, f_harm, products, coef, lo, hi, amp_max, mass,
+                  gravity):  # pragma: no cover
+    """Model 3 inputs from the TCP motion and U: Models 1 and 2 and the loads.
+
+    Parameters
+    ----------
+    rot : ndarray, shape (T, 3, 3)
+        TCP orientation.
+    acc : ndarray, shape (T, 3)
+        TCP linear acceleration, m/s^2, base frame.
+    u : ndarray, shape (T, p_u)
+        Model 2's control input (:func:`paper_control`).
+    edges_unit, edges : ndarray, shape (4, 3)
+        Edge directions v_j normalised (for the tilt) and as given (for the loads).
+    theta0 : ndarray, shape (4,)
+        θ_j^s(0), rad.
+    ref_tilt : ndarray, shape (4,) or (0,)
+        Tilt of every edge at the reference orientation, rad (empty: the first
+        sample's).
+    kappa : float
+        Model 1's κ, rad/rad.
+    x_pkg : ndarray, shape (4, p_x)
+        Package features X of every edge.
+    f_col, f_kind, f_harm : ndarray of int, shape (F,)
+        Model 2's distinct factors: input column of Z = [X, U], kind
+        (:data:`FACTOR_ID`, :data:`FACTOR_SIN`, :data:`FACTOR_COS`) and harmonic.
+    products : ndarray of int, shape (K, width)
+        Factor columns (1-based, 0 the constant 1) multiplied into each active term.
+    coef : ndarray, shape (K,)
+        Their coefficients, rad per unit of the term.
+    lo, hi : ndarray, shape (p_x + p_u,)
+        Training box of Z (inputs are clamped to it).
+    amp_max : float
+        Largest training envelope, rad.
+    mass : float
+        Package mass, kg.
+    gravity : ndarray, shape (3,)
+        Gravity in the base frame, m/s^2.
+
+    Returns
+    -------
+    feats : ndarray, shape (T, 4, 4)
+        [θ̂_j, A_j, L_l,j, L_a] (rad, rad, N, N).
+    ths : ndarray, shape (T, 4)
+        θ_j^s, rad.
+    """
+    n_t = rot.shape[0]
+    n_e = edges.shape[0]
+    p_x = x_pkg.shape[1]
+    n_f = f_col.shape[0]
+    feats = np.empty((n_t, n_e, 4))
+    ths = np.empty((n_t, n_e))
+    ref = np.empty(n_e)
+    fac = np.empty(n_f + 1)
+    fac[0] = 1.0
+    for t in range(n_t):
+        # Eq. 3 with the tilt of edge_tilt: arcsin(clip(v_j · R^T(-z), -1, 1))
+        for j in range(n_e):
+            s = (-rot[t, 2, 0]) * edges_unit[j, 0] + (-rot[t, 2, 1]) * edges_unit[j, 1] \
+                + (-rot[t, 2, 2]) * edges_unit[j, 2]
+            tilt = math.asin(min(max(s, -1.0), 1.0))
+            if t == 0:
+                ref[j] = tilt if ref_tilt.shape[0] == 0 else ref_tilt[j]
+            ths[t, j] = theta0[j] + kappa * (tilt - ref[j])
+        # Eq. 9: φ = R^T m (g - a), L_l,j = φ · v_j, L_a = φ_z
+        w0 = mass * (gravity[0] - acc[t, 0])
+        w1 = mass * (gravity[1] - acc[t, 1])
+        w2 = mass * (gravity[2] - acc[t, 2])
+        ph0 = rot[t, 0, 0] * w0 + rot[t, 1, 0] * w1 + rot[t, 2, 0] * w2
+        ph1 = rot[t, 0, 1] * w0 + rot[t, 1, 1] * w1 + rot[t, 2, 1] * w2
+        ph2 = rot[t, 0, 2] * w0 + rot[t, 1, 2] * w1 + rot[t, 2, 2] * w2
+        for j in range(n_e):
+            # Eq. 6 on the clamped Z = [X_j, U_t], then clipped to [0, amp_max]
+            for f in range(n_f):
+                col = f_col[f]
+                v = x_pkg[j, col] if col < p_x else u[t, col - p_x]
+                v = min(max(v, lo[col]), hi[col])
+                kind = f_kind[f]
+                if kind == FACTOR_ID:
+                    fac[f + 1] = v
+                elif kind == FACTOR_SIN:
+                    fac[f + 1] = math.sin(f_harm[f] * v)
+                else:
+                    fac[f + 1] = math.cos(f_harm[f] * v)
+            amp = 0.0
+            for r in range(products.shape[0]):
+                term = 1.0
+                for s_ in range(products.shape[1]):
+                    term *= fac[products[r, s_]]
+                amp += term * coef[r]
+            amp = min(max(amp, 0.0), amp_max)
+            feats[t, j, 0] = ths[t, j] + amp
+            feats[t, j, 1] = amp
+            feats[t, j, 2] = ph0 * edges[j, 0] + ph1 * edges[j, 1] + ph2 * edges[j, 2]
+            feats[t, j, 3] = ph2
+    return feats, ths
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def swing_equilibrium(rot, acc, gravity):  # pragma: no cover
+    """Quasi-static swing angles (T, 2) toward tool x and y, rad, as
+    :func:`~fosplan.models.swing_response.swing_overshoot` forms them: h = -R^T (a - g),
+    ψ_eq = (atan2(h_x, h_z), atan2(h_y, h_z))."""
+    n_t = rot.shape[0]
+    eq = np.empty((n_t, 2))
+    for t in range(n_t):
+        f0 = acc[t, 0] - gravity[0]
+        f1 = acc[t, 1] - gravity[1]
+        f2 = acc[t, 2] - gravity[2]
+        h0 = -(rot[t, 0, 0] * f0 + rot[t, 1, 0] * f1 + rot[t, 2, 0] * f2)
+        h1 = -(rot[t, 0, 1] * f0 + rot[t, 1, 1] * f1 + rot[t, 2, 1] * f2)
+        h2 = -(rot[t, 0, 2] * f0 + rot[t, 1, 2] * f1 + rot[t, 2, 2] * f2)
+        eq[t, 0] = math.atan2(h0, h2)
+        eq[t, 1] = math.atan2(h1, h2)
+    return eq
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def swing_psi(t, eq, w, z, max_step):  # pragma: no cover
+    """ψ (T, 2) of the swing oscillator from rest at ``eq[0]``: the semi-implicit Euler
+    loop of :func:`fosplan.models.swing_response._integrate_reference`, step for step.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Sample times, s, non-decreasing.
+    eq : ndarray, shape (T, 2)
+        Quasi-static swing angles, rad.
+    w, z : float
+        Natural angular frequency (rad/s) and damping ratio.
+    max_step : float
+        Largest integration step, s.
+    """
+    n = t.shape[0]
+    psi = np.empty((n, 2))
+    psi[0, 0], psi[0, 1] = eq[0, 0], eq[0, 1]
+    x0, x1 = eq[0, 0], eq[0, 1]
+    v0 = v1 = 0.0
+    for k in range(1, n):
+        dt = t[k] - t[k - 1]
+        if dt <= 0:
+            psi[k, 0], psi[k, 1] = x0, x1
+            continue
+        m = max(1, math.ceil(dt / max_step - 1e-6))
+        h = dt / m
+        for s in range(m):
+            frac = (s + 0.5) / m
+            g0 = eq[k - 1, 0] + (eq[k, 0] - eq[k - 1, 0]) * frac
+            g1 = eq[k - 1, 1] + (eq[k, 1] - eq[k - 1, 1]) * frac
+            v0 = v0 + h * (-w * w * (x0 - g0) - 2.0 * z * w * v0)
+            v1 = v1 + h * (-w * w * (x1 - g1) - 2.0 * z * w * v1)
+            x0 = x0 + h * v0
+            x1 = x1 + h * v1
+        psi[k, 0], psi[k, 1] = x0, x1
+    return psi
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def margin_log_fos(feats, theta0, eq, psi, edges, coef, intercept, weight_feature,
+                   reference_force, theta_clip):  # pragma: no cover
+    """Harm features and log FOS of the margin model at every sample and edge.
+
+    Parameters
+    ----------
+    feats : ndarray, shape (T, 4, 4)
+        Model 3 inputs (:func:`motion_inputs`).
+    theta0 : ndarray, shape (4,)
+        θ_j^s(0), rad.
+    eq : ndarray, shape (T, 2)
+        Quasi-static swing angles toward tool x and y, rad (:func:`swing_equilibrium`).
+    psi : ndarray, shape (T, 2)
+        The oscillator's ψ (:func:`swing_psi`), rad.
+    edges : ndarray, shape (4, 3)
+        Edge directions v_j in the TCP frame.
+    coef : ndarray, shape (12,)
+        Weights w >= 0, log FOS per feature unit.
+    intercept : float
+        b, log FOS.
+    weight_feature : float
+        φ7 = log1p(m g / C).
+    reference_force : float
+        C, N.
+    theta_clip : float
+        Curvature at which the seal erosion stops growing, rad.
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+        log FOS; NaN where an input is not finite.
+    """
+    n_t, n_e = feats.shape[0], feats.shape[1]
+    out = np.empty((n_t, n_e))
+    phi = np.empty(12)
+    for t in range(n_t):
+        over0, over1 = psi[t, 0] - eq[t, 0], psi[t, 1] - eq[t, 1]
+        for j in range(n_e):
+            theta, amp, lat, ax = feats[t, j, 0], feats[t, j, 1], feats[t, j, 2], \
+                feats[t, j, 3]
+            swing = over0 * edges[j, 0] + over1 * edges[j, 1]
+            th0 = theta0[j]
+            if not (math.isfinite(theta) and math.isfinite(amp) and math.isfinite(lat)
+                    and math.isfinite(ax) and math.isfinite(th0) and math.isfinite(swing)):
+                out[t, j] = np.nan
+                continue
+            seal = -math.log(math.cos(min(max(theta, 0.0), theta_clip)))
+            axial_n = math.log1p(max(ax, 0.0) / reference_force)
+            phi[0] = seal
+            phi[1] = max(theta, 0.0)
+            phi[2] = max(amp, 0.0)
+            phi[3] = axial_n
+            phi[4] = math.log1p(abs(lat) / reference_force)
+            phi[5] = seal * axial_n
+            phi[6] = weight_feature
+            phi[7] = max(theta, 0.0) * axial_n
+            pk = max(th0, 0.0)
+            phi[8] = pk
+            phi[9] = pk * axial_n
+            sw = max(swing, 0.0)
+            phi[10] = sw
+            phi[11] = sw * axial_n
+            acc_ = 0.0
+            for k in range(12):
+                acc_ += phi[k] * coef[k]
+            out[t, j] = intercept - acc_
+    return out
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
+    """Rational-quadratic kernel block ``scale · (1 + |z - x|^2 c2)^(-exponent)``.
+
+    ``|z - x|^2 c2`` is formed as :meth:`fosplan.models.fos.FOSModel._kernel_block`
+    forms it (``z · cross + |x|^2 c2 + |z|^2 c2``, clamped at 0). For an exponent of
+    0.5 or 1 the power is a square root or a division; otherwise ``out`` holds the
+    clamped ``|z - x|^2 c2`` and the caller applies the power.
+
+    Parameters
+    ----------
+    z : ndarray, shape (m, 4)
+        Standardized queries.
+    cross : ndarray, shape (4, n)
+        -2 c2 times the standardized training inputs, transposed.
+    xnorm : ndarray, shape (n,)
+        |x|^2 c2 of every training input.
+    c2 : float
+        1 / (2 α l^2).
+    exponent : float
+        α of Eq. 11.
+    scale : float
+        Factor of the block (c, or 1).
+    out : ndarray, shape (m, n)
+        Written in place.
+
+    Returns
+    -------
+    bool
+        Whether the power was applied.
+    """
+    m, n = z.shape[0], xnorm.shape[0]
+    d_feat = z.shape[1]
+    half = exponent == 0.5
+    one = exponent == 1.0
+    for i in range(m):
+        zn = 0.0
+        for f in range(d_feat):
+            zn += z[i, f] * z[i, f]
+        zn *= c2
+        row = out[i]
+        # loops over the training points innermost (vectorised), one pass per step
+        zi = z[i, 0]
+        for k in range(n):
+            row[k] = zi * cross[0, k]
+        for f in range(1, d_feat):
+            zi = z[i, f]
+            for k in range(n):
+                row[k] += zi * cross[f, k]
+        for k in range(n):
+            row[k] = max(row[k] + xnorm[k] + zn, 0.0)
+        if half:
+            for k in range(n):
+                row[k] = scale / math.sqrt(1.0 + row[k])
+        elif one:
+            for k in range(n):
+                row[k] = scale / (1.0 + row[k])
+    return half or one
