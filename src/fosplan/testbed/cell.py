@@ -67,7 +67,7 @@ from fosplan.testbed.execution import (
 )
 from fosplan.testbed.hidden import HiddenParameters, PackagePrior
 from fosplan.testbed.interface import SuctionModel
-from fosplan.testbed.loads import content_loads
+from fosplan.testbed.loads import content_loads, use_kernel
 from fosplan.testbed.package import PackageInstance
 from fosplan.testbed.pendulum import SwingParameters, ToolDrive
 from fosplan.testbed.pickup import Pickup
@@ -144,6 +144,13 @@ class VirtualCell:
         Integrator steps per MoCap frame (5 x 240 Hz = 1.2 kHz).
     settle_s : float, default 0.5
         Recording time after the trajectory ends, s.
+    kernel : {"auto", "numba", "numpy"}, default "auto"
+        Back end of the swing integration, the content loads and the interface
+        (:func:`~fosplan.testbed.swing.simulate_swing`,
+        :func:`~fosplan.testbed.loads.content_loads`,
+        :func:`~fosplan.testbed.drop_test.drop_test`): the compiled kernels (same
+        equations, equal to round-off) or the numpy reference; "auto" takes the kernels
+        when numba is installed.
     """
 
     def __init__(
@@ -159,7 +166,10 @@ class VirtualCell:
         wrench_sensor: WrenchSensor | None = None,
         substeps: int = DEFAULT_SUBSTEPS,
         settle_s: float = DEFAULT_SETTLE_S,
+        kernel: str = "auto",
     ) -> None:
+        use_kernel(kernel)  # refuse an unknown back end before anything runs
+        self._kernel = kernel
         self._robot = Robot() if robot is None else robot
         if gripper is None:
             gripper = suction.gripper if suction is not None else GripperSpec.paper_cell()
@@ -413,7 +423,8 @@ class VirtualCell:
         instances = [p.instance for p in pickups]
         params = SwingParameters.from_instances(instances)
         factors = np.array([self._suction.draw_factors(g) for g in rngs])
-        swing = simulate_swing(params, drive, substeps=self._substeps, store_every=self._substeps)
+        swing = simulate_swing(params, drive, substeps=self._substeps, store_every=self._substeps,
+                               kernel=self._kernel)
         out: list[Execution] = []
         for lo in range(0, B, _POST_CHUNK):
             idx = np.arange(lo, min(lo + _POST_CHUNK, B))
@@ -480,9 +491,9 @@ class VirtualCell:
                       drive.angular_velocity[idx], drive.angular_acceleration[idx])
         s = SwingTrajectory(swing.dt_s, swing.angle[idx], swing.rate[idx],
                             swing.acceleration[idx])
-        loads = content_loads(p, d, s)
+        loads = content_loads(p, d, s, kernel=self._kernel)
         test = drop_test(self._suction, [instances[i] for i in idx], loads, factors[idx],
-                         frames[idx], swing.dt_s)
+                         frames[idx], swing.dt_s, kernel=self._kernel)
         derated: list[VacuumDerating | None] = [None] * len(idx)
         if derating is not None:
             derated = derate(self._suction, test, factors[idx], *derating)

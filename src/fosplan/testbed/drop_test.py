@@ -25,12 +25,14 @@ from fosplan.data.derating import VacuumDerating, bisect_steps
 from fosplan.testbed.interface import (
     CupLoads,
     EdgeModel,
+    EdgeState,
     InterfaceState,
     SuctionModel,
     edge_curvature,
 )
-from fosplan.testbed.loads import ContentLoads
+from fosplan.testbed.loads import ContentLoads, use_kernel
 from fosplan.testbed.package import PackageInstance
+from fosplan.testbed.sag import GRAVITY_M_S2
 
 __all__ = ["DropTest", "derate", "drop_test"]
 
@@ -110,7 +112,7 @@ class DropTest:
 
 def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
               loads: ContentLoads, factors: np.ndarray, n_frames: np.ndarray,
-              dt_s: float) -> DropTest:
+              dt_s: float, *, kernel: str = "auto") -> DropTest:
     """Evaluate the interface of C runs and apply the drop rule (Eq. C1-C3, W1-W5, V1-V4, D1).
 
     Parameters
@@ -127,19 +129,29 @@ def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
         Number of frames of each run (<= N); the steps after them do not count.
     dt_s : float
         Step of the loads, s.
+    kernel : {"auto", "numba", "numpy"}, default "auto"
+        The compiled loop of :mod:`fosplan.testbed.interface_kernel` (same equations,
+        one frame at a time) or the numpy reference (:func:`edge_curvature`,
+        :meth:`SuctionModel.cup_loads`, :meth:`SuctionModel.ratios`); "auto" takes the
+        kernel when numba is installed.
 
     Returns
     -------
     DropTest
     """
-    edge = edge_curvature(EdgeModel.from_instances(instances), loads)
+    edges = EdgeModel.from_instances(instances)
     seal = np.array([1.0 if q.rigid else q.hidden.seal_quality for q in instances])
     dirs = np.array([q.spec.edge_directions for q in instances])
-    # evaluate(...) at the run's factors and at 1, sharing the vacuum-free cup loads
-    cup = suction.cup_loads(loads, edge, dirs)
-    state = suction.ratios(cup, seal, factors)
-    demand = np.array(state.demand)
-    nominal = np.array(suction.ratios(cup, seal, np.ones_like(factors)).demand)
+    if use_kernel(kernel):
+        edge, cup, state, demand, nominal = _compiled_interface(suction, instances, edges,
+                                                                loads, dirs, seal, factors)
+    else:
+        edge = edge_curvature(edges, loads)
+        # evaluate(...) at the run's factors and at 1, sharing the vacuum-free cup loads
+        cup = suction.cup_loads(loads, edge, dirs)
+        state = suction.ratios(cup, seal, factors)
+        demand = np.array(state.demand)
+        nominal = np.array(suction.ratios(cup, seal, np.ones_like(factors)).demand)
     beyond = np.arange(demand.shape[1])[None, :] >= n_frames[:, None]
     demand[beyond] = 0.0
     nominal[beyond] = 0.0
@@ -149,6 +161,60 @@ def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
         nominal_demand=readonly(nominal), first_drop=_frozen(suction.first_drop(demand, dt_s)),
         held_demand=readonly(suction.held_demand(nominal, dt_s)),
         dwell_steps=suction.dwell_steps(dt_s))
+
+
+def _compiled_interface(suction: SuctionModel, instances: Sequence[PackageInstance],
+                        edges: EdgeModel, loads: ContentLoads, dirs: np.ndarray,
+                        seal: np.ndarray, factors: np.ndarray
+                        ) -> tuple[EdgeState, CupLoads, InterfaceState, np.ndarray, np.ndarray]:
+    """:func:`edge_curvature`, :meth:`SuctionModel.cup_loads` and two
+    :meth:`SuctionModel.ratios` (at ``factors`` and at 1) in the compiled kernel.
+
+    The per-package constants (outer rows, lip shares) are computed once per package
+    instance of the batch (repeats share them).
+
+    Returns
+    -------
+    edge : EdgeState
+    cup : CupLoads
+    state : InterfaceState
+        At ``factors``.
+    demand, nominal : ndarray, shape (C, N)
+        Overall ratios at ``factors`` and at factors 1 (writable copies).
+    """
+    from fosplan.testbed.interface_kernel import interface_kernel
+    from fosplan.testbed.sag import sag_table
+
+    layout = suction.cup_layout()
+    per_instance: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    rows, per_cup, share = [], [], []
+    for q, d, rig in zip(instances, dirs, edges.sheet_rigidity_nm2, strict=True):
+        got = per_instance.get(id(q))
+        if got is None:
+            r = suction.outer_rows(d).astype(np.float64)
+            got = per_instance[id(q)] = (r, r / r.sum(axis=-1, keepdims=True),
+                                         suction.lip_share(d[None], rig[None])[0])
+        rows.append(got[0])
+        per_cup.append(got[1])
+        share.append(got[2])
+    const = np.column_stack([edges.mass_kg * GRAVITY_M_S2, edges.content_center_m,
+                             edges.rigid.astype(np.float64), edges.wall_spacing_m,
+                             edges.load_number, edges.hanging_share,
+                             edges.hinge_stiffness_nm_rad])
+    beta_grid, theta_grid = sag_table()
+    (theta, wall, hinge, f_n, opening, eta, tangential, torsion, ratio, friction, capacity,
+     demand, nominal) = interface_kernel(
+        loads.com_m, loads.rod, loads.force_n, loads.moment_nm, const, dirs,
+        np.array(rows), np.array(per_cup), np.array(share), seal, factors, layout.cups_m,
+        layout.centroid_m, layout.force_map, layout.tilt_map, layout.friction_arm_m,
+        suction.gripper.cup_radius_m, suction.nominal_cup_force_n,
+        suction.friction_coefficient, beta_grid, theta_grid)
+    edge = EdgeState(readonly(theta), readonly(wall), readonly(hinge), edges.sheet_rigidity_nm2)
+    f_n = readonly(f_n)
+    cup = CupLoads(f_n, readonly(opening), readonly(eta), readonly(tangential),
+                   readonly(torsion))
+    state = InterfaceState(readonly(ratio), readonly(friction), readonly(capacity), f_n)
+    return edge, cup, state, demand, nominal
 
 
 def derate(suction: SuctionModel, test: DropTest, factors: np.ndarray, lower: float,

@@ -28,7 +28,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, NamedTuple
 
 import numpy as np
 
@@ -46,6 +46,7 @@ __all__ = [
     "DEFAULT_FRICTION",
     "DEFAULT_RUN_SD",
     "SHEET_SPANS",
+    "CupLayout",
     "CupLoads",
     "EdgeModel",
     "EdgeState",
@@ -252,6 +253,31 @@ class CupLoads:
     torsion_nm: np.ndarray
 
 
+class CupLayout(NamedTuple):
+    """The cup layout as the interface equations use it (:meth:`SuctionModel.cup_layout`).
+
+    Attributes
+    ----------
+    cups_m : ndarray, shape (n_cups, 2)
+        Cup centres relative to the cup centroid, TCP x-y, m.
+    centroid_m : ndarray, shape (3,)
+        The cup centroid in the TCP frame, m.
+    force_map : ndarray, shape (n_cups, 3)
+        G: axial cup forces of the rigid plate from (F_z, M_x, M_y) (Eq. W2), 1/m for the
+        moment columns.
+    tilt_map : ndarray, shape (2, 3)
+        Tilt moments (m_x, m_y) of every cup from (F_z, M_x, M_y) (Eq. W2), m.
+    friction_arm_m : ndarray, shape (n_cups,)
+        sqrt(x^2 + y^2 + r^2) of every cup about the centroid (Eq. V4), m.
+    """
+
+    cups_m: np.ndarray
+    centroid_m: np.ndarray
+    force_map: np.ndarray
+    tilt_map: np.ndarray
+    friction_arm_m: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
 class SuctionModel:
     """Suction capacity and drop rule of a multi-cup gripper on one vacuum manifold.
@@ -377,6 +403,18 @@ class SuctionModel:
                     sheet = a
                 out[b, j] = lips / (lips + sheet)
         return out
+
+    def cup_layout(self) -> CupLayout:
+        """The cup layout arrays of :meth:`cup_loads` and :meth:`ratios` (read-only).
+
+        Returns
+        -------
+        CupLayout
+        """
+        return CupLayout(
+            cups_m=readonly(self.gripper.cup_positions_m[:, :2] - self._centroid[:2]),
+            centroid_m=readonly(self._centroid), force_map=self._force_map,
+            tilt_map=self._tilt_map, friction_arm_m=self._friction_arm)
 
     def draw_factors(self, rng: np.random.Generator) -> np.ndarray:
         """Capacity factors ``(1 + ε_run)(1 + ε_i)`` of one run, shape (n_cups,)."""

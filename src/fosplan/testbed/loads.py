@@ -8,9 +8,10 @@ accelerations given); :mod:`fosplan.testbed.interface` distributes them on the c
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
 
@@ -21,7 +22,27 @@ from fosplan.testbed.pendulum import SwingConstants, SwingParameters, ToolDrive,
 if TYPE_CHECKING:
     from fosplan.testbed.swing import SwingTrajectory
 
-__all__ = ["ContentLoads", "content_loads"]
+__all__ = ["KERNELS", "ContentLoads", "content_loads", "use_kernel"]
+
+#: Back ends of the frame-by-frame evaluations (:func:`content_loads`,
+#: :func:`fosplan.testbed.drop_test.drop_test`), as of :func:`~.swing.simulate_swing`.
+KERNELS: Final = ("auto", "numba", "numpy")
+
+
+def use_kernel(kernel: str) -> bool:
+    """Whether ``kernel`` (one of :data:`KERNELS`) selects the compiled kernels.
+
+    Raises
+    ------
+    ValidationError
+        An unknown back end, or "numba" without numba installed.
+    """
+    if kernel not in KERNELS:
+        raise ValidationError(f"kernel = {kernel!r}; valid: {', '.join(KERNELS)}")
+    available = importlib.util.find_spec("numba") is not None
+    if kernel == "numba" and not available:
+        raise ValidationError("kernel = 'numba' needs numba installed (pip install numba)")
+    return kernel != "numpy" and available
 
 logger = logging.getLogger(__name__)
 
@@ -74,7 +95,7 @@ def _fine_drive(drive: ToolDrive, i: np.ndarray, per_sample: int) -> np.ndarray:
 
 
 def content_loads(params: SwingParameters, drive: ToolDrive,
-                  swing: SwingTrajectory) -> ContentLoads:
+                  swing: SwingTrajectory, *, kernel: str = "auto") -> ContentLoads:
     """Content position and the wrench on the gripper at every step (Eq. W1), vectorised.
 
     Parameters
@@ -86,6 +107,9 @@ def content_loads(params: SwingParameters, drive: ToolDrive,
     swing : SwingTrajectory
         Output of :func:`~fosplan.testbed.swing.simulate_swing` with ``drive``; its step
         must divide the drive's sample interval.
+    kernel : {"auto", "numba", "numpy"}, default "auto"
+        The compiled loop of :mod:`fosplan.testbed.interface_kernel` (same arithmetic)
+        or the numpy reference; "auto" takes the kernel when numba is installed.
 
     Returns
     -------
@@ -96,6 +120,16 @@ def content_loads(params: SwingParameters, drive: ToolDrive,
     if abs(per_sample - round(per_sample)) > 1e-6:
         raise ValidationError(f"swing.dt_s = {swing.dt_s:g} s is not a whole fraction of the "
                               f"drive's sample interval {1 / drive.rate_hz:g} s")
+    if use_kernel(kernel):
+        from fosplan.testbed.interface_kernel import content_loads_kernel
+
+        const = np.stack([params.mass_kg, params.length_m, *params.pivot_m.T,
+                          *params.inertia_kgm2.T])
+        out = content_loads_kernel(swing.angle, swing.rate, swing.acceleration, drive.gravity,
+                                   drive.linear_acceleration, drive.angular_velocity,
+                                   drive.angular_acceleration, const,
+                                   max(round(per_sample), 1))
+        return ContentLoads(*(readonly(a) for a in out))
     n = swing.n_steps
     # drive at the stored states, time-major (N, 12, B) -> 12 arrays of (N, B)
     fine = _fine_drive(drive, np.arange(n), max(round(per_sample), 1))

@@ -24,6 +24,7 @@ __all__ = [
     "hinge_stiffness",
     "load_number",
     "sag_angle",
+    "sag_table",
 ]
 
 #: Pseudo-rigid-body characteristic radius factor of a cantilever with an end force
@@ -37,6 +38,8 @@ PRB_K_THETA: Final = 2.65
 # tabulated once; beta grows monotonically on [0, pi/2).
 _THETA_GRID: Final = np.linspace(0.0, 1.5, 3001)
 _BETA_GRID: Final = _THETA_GRID / np.cos(_THETA_GRID)
+_THETA_GRID.setflags(write=False)
+_BETA_GRID.setflags(write=False)
 
 
 def sag_angle(beta: np.ndarray | float) -> np.ndarray:
@@ -54,6 +57,17 @@ def sag_angle(beta: np.ndarray | float) -> np.ndarray:
     """
     b = np.clip(np.asarray(beta, dtype=np.float64), 0.0, _BETA_GRID[-1])
     return np.interp(b, _BETA_GRID, _THETA_GRID)
+
+
+def sag_table() -> tuple[np.ndarray, np.ndarray]:
+    """The table :func:`sag_angle` interpolates: (β, θ) at 3001 angles from 0 to 1.5 rad.
+
+    Returns
+    -------
+    beta, theta : ndarray, shape (3001,)
+        Load numbers ``θ / cos θ`` (increasing) and the angles, rad (read-only).
+    """
+    return _BETA_GRID, _THETA_GRID
 
 
 def hinge_stiffness(rigidity_nm: float, side_m: np.ndarray, overhang_m: np.ndarray
