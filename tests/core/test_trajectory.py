@@ -190,12 +190,14 @@ def test_tcp_motion_delegates_to_robot() -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(traj=trajectories(), order=st.sampled_from([0, 1, 2]))
-def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int) -> None:
+@given(traj=trajectories(), order=st.sampled_from([0, 1, 2]),
+       kernel=st.sampled_from(["numba", "numpy"]))
+def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int,
+                                              kernel: str) -> None:
     # ground truth: the interpolant sampled 2001 times on every interval (the extremum
     # of a polynomial of degree <= 5 lies within 1e-6 of the interval of a sample there,
     # so the dense maximum is below the exact one by a relative ~1e-6 at most)
-    lo, t_lo, hi, t_hi = traj.extrema(order)
+    lo, t_lo, hi, t_hi = traj.extrema_by_order((order,), kernel=kernel)[order]
     t = np.unique(np.concatenate([np.linspace(a, b, 2001)
                                   for a, b in zip(traj.t[:-1], traj.t[1:], strict=True)]))
     dense = traj.sample(t)[order]
@@ -212,20 +214,50 @@ def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int) -> N
                                atol=1e-9 * scale.max())
 
 
-def test_extrema_of_a_quintic_are_exact() -> None:
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_extrema_of_a_quintic_are_exact(kernel: str) -> None:
     # q(t) = t^3 (1 - t)^2 on [0, 1], one interval: velocity 3t^2 - 8t^3 + 5t^4 has its
     # interior maximum at t = (12 - sqrt(24)) / 20, the position its maximum at 3/5
     p = np.polynomial.Polynomial([0, 0, 0, 1, -2, 1])
     t = np.array([0.0, 1.0])
     traj = Trajectory(t, p(t)[:, None], p.deriv(1)(t)[:, None], p.deriv(2)(t)[:, None])
-    _, _, q_hi, t_q = traj.extrema(0)
+    found = traj.extrema_by_order(kernel=kernel)
+    _, _, q_hi, t_q = found[0]
     assert t_q[0] == pytest.approx(0.6) and q_hi[0] == pytest.approx(p(0.6), rel=1e-12)
-    _, _, v_hi, t_v = traj.extrema(1)
+    _, _, v_hi, t_v = found[1]
     t_star = (12 - np.sqrt(24)) / 20
     assert t_v[0] == pytest.approx(t_star, rel=1e-9)
     assert v_hi[0] == pytest.approx(p.deriv(1)(t_star), rel=1e-12)
     with pytest.raises(ValidationError, match="order = 3 must be 0, 1 or 2"):
         traj.extrema(3)
+    with pytest.raises(ValidationError, match="kernel = 'c' must be"):
+        traj.extrema_by_order(kernel="c")
+
+
+@settings(max_examples=40, deadline=None)
+@given(traj=trajectories())
+def test_compiled_extrema_equal_the_numpy_reference(traj: Trajectory) -> None:
+    ref = traj.extrema_by_order(kernel="numpy")
+    got = traj.extrema_by_order(kernel="numba")
+    h = np.diff(traj.t)
+    for order in (0, 1, 2):
+        lo, t_lo, hi, t_hi = got[order]
+        # both sum the interval's polynomial coefficients in their own order: round-off
+        # of the sample values, divided by h^order for a derivative
+        noise = (np.abs(traj.q[1:]) + np.abs(traj.q[:-1]) + h[:, None] * (
+            np.abs(traj.qd[1:]) + np.abs(traj.qd[:-1])) + h[:, None] ** 2 * (
+            np.abs(traj.qdd[1:]) + np.abs(traj.qdd[:-1]))) / h[:, None] ** order
+        scale = 1.0 + np.abs(np.concatenate([ref[order][0], ref[order][2]])).max()
+        atol = 1e-10 * scale + 1e-13 * noise.max()
+        np.testing.assert_allclose(lo, ref[order][0], rtol=0, atol=atol)
+        np.testing.assert_allclose(hi, ref[order][2], rtol=0, atol=atol)
+        # where the extreme is reached more than once the two may name different times;
+        # both are times at which the value is reached
+        cols = np.arange(traj.n_joints)
+        np.testing.assert_allclose(traj.sample(t_hi)[order][cols, cols], hi, rtol=0,
+                                   atol=1e-9 * scale + 1e-13 * noise.max())
+        np.testing.assert_allclose(traj.sample(t_lo)[order][cols, cols], lo, rtol=0,
+                                   atol=1e-9 * scale + 1e-13 * noise.max())
 
 
 def test_readers_cap_the_size_of_a_trajectory(tmp_path: Path,

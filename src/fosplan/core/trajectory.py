@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 from dataclasses import dataclass
@@ -41,6 +42,9 @@ MAX_TRAJECTORY_DURATION_S = 600.0
 #: Largest trajectory file read, bytes (256 MiB: 100 000 rows of 26 numbers at up to
 #: 25 characters each fit about three times over).
 MAX_TRAJECTORY_FILE_BYTES = 256 * 2**20
+
+#: The compiled extrema kernel can run (:mod:`fosplan.core.extrema_kernel` needs numba).
+_HAS_NUMBA = importlib.util.find_spec("numba") is not None
 
 # Sample intervals whose interpolant extrema are computed together (bounds the memory
 # of the (K, 6, n) coefficient and (K, 4, 4) companion arrays).
@@ -275,7 +279,7 @@ class Trajectory:
             raise ValidationError(f"order = {order!r} must be 0, 1 or 2 (q, qd or qdd)")
         return self.extrema_by_order((order,))[order]
 
-    def extrema_by_order(self, orders: tuple[int, ...] = (0, 1, 2)
+    def extrema_by_order(self, orders: tuple[int, ...] = (0, 1, 2), *, kernel: str = "auto"
                          ) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """:meth:`extrema` of several orders at once (the coefficients computed once).
 
@@ -283,6 +287,10 @@ class Trajectory:
         ----------
         orders : tuple of {0, 1, 2}, default (0, 1, 2)
             Derivative orders: positions, velocities, accelerations.
+        kernel : {"auto", "numba", "numpy"}, default "auto"
+            "numba": the compiled loop of :mod:`fosplan.core.extrema_kernel` (the same
+            values to round-off, about 20 times faster); "numpy": the array code below,
+            the reference; "auto": the compiled loop when numba is installed.
 
         Returns
         -------
@@ -293,6 +301,12 @@ class Trajectory:
         for order in orders:
             if isinstance(order, bool) or order not in (0, 1, 2):
                 raise ValidationError(f"order = {order!r} must be 0, 1 or 2 (q, qd or qdd)")
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ValidationError(f"kernel = {kernel!r} must be 'auto', 'numba' or 'numpy'")
+        if kernel == "numba" or (kernel == "auto" and _HAS_NUMBA):
+            from fosplan.core.extrema_kernel import extrema
+
+            return extrema(self.t, self.q, self.qd, self.qdd, _QUINTIC, tuple(orders))
         n_int, n = len(self) - 1, self.n_joints
         c, h = np.empty((n_int, 6, n)), np.empty((n_int, 1))
         for start in range(0, n_int, _EXTREMA_CHUNK):
