@@ -53,3 +53,21 @@ def test_the_kernel_velocity_is_the_derivative_of_its_position() -> None:
 def test_the_back_end_is_checked() -> None:
     with pytest.raises(ValidationError, match="kinematics = 'fast'"):
         Robot(kinematics="fast")
+
+
+@pytest.mark.parametrize("kinematics", ["kernel", "pinocchio"])
+def test_tcp_kinematics_are_the_arrays_of_tcp_motion(kinematics: str) -> None:
+    rng = np.random.default_rng(11)
+    robot = Robot(kinematics=kinematics)
+    lim = robot.limits
+    Q = rng.uniform(lim.lower, lim.upper, (20, 7))
+    V = rng.uniform(-lim.velocity, lim.velocity, (20, 7))
+    A = rng.uniform(-lim.acceleration, lim.acceleration, (20, 7))
+    pos, rot, twist, acc = robot.tcp_kinematics(Q, V, A)
+    m = robot.tcp_motion(Q, V, A)
+    for got, name in ((pos, "position"), (rot, "rotation"), (twist[:, :3], "linear_velocity"),
+                      (twist[:, 3:], "angular_velocity"), (acc[:, :3], "linear_acceleration"),
+                      (acc[:, 3:], "angular_acceleration")):
+        np.testing.assert_array_equal(got, getattr(m, name), err_msg=name)
+    with pytest.raises(ValidationError, match="qd"):
+        robot.tcp_kinematics(Q, V[:, :6], A)

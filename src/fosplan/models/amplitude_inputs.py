@@ -199,6 +199,13 @@ def control_features(
     -------
     ndarray, shape (T, 19 n) or (T, 12 n)
         U, one row per sample; column names from :func:`control_feature_names`.
+
+    Notes
+    -----
+    The ``"paper"`` set is computed by the compiled
+    :func:`fosplan.models.fos_kernels.paper_control`, which follows scipy's Euler angles,
+    ``numpy.unwrap`` and ``numpy.gradient`` operation for operation; at a gimbal lock the
+    numpy and scipy reference computes it (and scipy warns).
     """
     if not isinstance(tcp, TcpMotion):
         raise ValidationError(f"tcp must be a TcpMotion, got {type(tcp).__name__}")
@@ -208,13 +215,7 @@ def control_features(
         raise ShapeError.expected("gravity", g.shape, "(3,) finite, m/s^2")
     if channels_of(features) is INERTIAL_CHANNELS:
         return _at_waypoints(tt, _inertial_channels(tcp, g), int(n), step, gap=False)
-    from fosplan.models.fos_kernels import paper_control
-
-    u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
-                                tcp.linear_acceleration, int(n), step)
-    if singular:  # gimbal lock: scipy's warning comes from the reference
-        return _paper_control_reference(tt, tcp, int(n), step)
-    return u
+    return _paper_control(tt, tcp, int(n), step)
 
 
 def check_control_inputs(t: np.ndarray, n_samples: int, n: int, step_s: float
@@ -248,6 +249,18 @@ def check_control_inputs(t: np.ndarray, n_samples: int, n: int, step_s: float
     if tt.shape[0] > 1 and (np.diff(tt) <= 0).any():
         raise ValidationError("t must be strictly increasing")
     return tt, step
+
+
+def _paper_control(tt: np.ndarray, tcp: TcpMotion, n: int, step: float) -> np.ndarray:
+    """U of the ``"paper"`` set by :func:`fosplan.models.fos_kernels.paper_control`; at a
+    gimbal lock of the Euler angles by the reference (scipy warns there)."""
+    from fosplan.models.fos_kernels import paper_control
+
+    u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
+                                tcp.linear_acceleration, n, step)
+    if singular:
+        return _paper_control_reference(tt, tcp, n, step)
+    return u
 
 
 def _paper_control_reference(tt: np.ndarray, tcp: TcpMotion, n: int, step: float

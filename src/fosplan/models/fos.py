@@ -376,16 +376,19 @@ class FOSModel(Estimator, ArtifactFiles):
         flat = xa.reshape(-1, N_FEATURES)
         check_finite("x", xa, unit="(features)")
         z = (flat - self.x_mean_) / self.x_scale_
-        if return_std and self._L_inv is None:
-            from scipy.linalg import solve_triangular
-
-            # L^-1 (lower triangular, Fortran-ordered), computed once per model.
-            self._L_inv = np.asfortranarray(
-                solve_triangular(self.L_, np.eye(self.n_train_), lower=True))
         mean, std = self._posterior(np.ascontiguousarray(z), return_std)
         if std is None:
             return mean.reshape(lead)
         return mean.reshape(lead), std.reshape(lead)
+
+    def _inverse_factor(self) -> np.ndarray:
+        """L^-1 (lower triangular, Fortran-ordered), computed once per model."""
+        if self._L_inv is None:
+            from scipy.linalg import solve_triangular
+
+            self._L_inv = np.asfortranarray(
+                solve_triangular(self.L_, np.eye(self.n_train_), lower=True))
+        return self._L_inv
 
     def _posterior(self, z: np.ndarray, return_std: bool
                    ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -416,8 +419,8 @@ class FOSModel(Estimator, ArtifactFiles):
                 # 5), by a triangular product (half the flops of a GEMM) that scales by c
                 # and overwrites the block in place (k.T is the Fortran-ordered view BLAS
                 # wants; a copy of it would cost as much as the kernel block).
-                v = dtrmm(self.constant_value_, self._L_inv, k.T, side=0, lower=1,
-                          overwrite_b=1)
+                v = dtrmm(self.constant_value_, self._inverse_factor(), k.T, side=0,
+                          lower=1, overwrite_b=1)
                 var = self.constant_value_ - np.einsum("ij,ij->j", v, v)
                 std[s:s + rows] = np.sqrt(np.maximum(var, 0.0))
         return mean, std
@@ -442,7 +445,7 @@ class FOSModel(Estimator, ArtifactFiles):
                 k *= self.constant_value_
                 # v = L^-1 k*^T by a triangular product (half the flops of a GEMM);
                 # k.T is the Fortran-ordered view BLAS wants.
-                v = dtrmm(1.0, self._L_inv, k.T, side=0, lower=1)
+                v = dtrmm(1.0, self._inverse_factor(), k.T, side=0, lower=1)
                 var = self.constant_value_ - np.einsum("ij,ij->j", v, v)
                 std[s:s + rows] = np.sqrt(np.maximum(var, 0.0))
         return mean, std

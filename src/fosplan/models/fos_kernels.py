@@ -302,17 +302,23 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
     feats = np.empty((n_t, n_e, 4))
     ths = np.empty((n_t, n_e))
     ref = np.empty(n_e)
+    # Factors of X are constant per edge and factors of U shared by the edges of a
+    # sample: each is evaluated once, on the clamped input.
+    fac_x = np.ones((n_e, n_f + 1))
     fac = np.empty(n_f + 1)
     fac[0] = 1.0
+    for j in range(n_e):
+        for f in range(n_f):
+            col = f_col[f]
+            if col < p_x:
+                fac_x[j, f + 1] = _factor(x_pkg[j, col], lo[col], hi[col], f_kind[f],
+                                          f_harm[f])
     for t in range(n_t):
-        # Eq. 3 with the tilt of edge_tilt: arcsin(clip(v_j · R^T(-z), -1, 1))
-        for j in range(n_e):
-            s = (-rot[t, 2, 0]) * edges_unit[j, 0] + (-rot[t, 2, 1]) * edges_unit[j, 1] \
-                + (-rot[t, 2, 2]) * edges_unit[j, 2]
-            tilt = math.asin(min(max(s, -1.0), 1.0))
-            if t == 0:
-                ref[j] = tilt if ref_tilt.shape[0] == 0 else ref_tilt[j]
-            ths[t, j] = theta0[j] + kappa * (tilt - ref[j])
+        for f in range(n_f):
+            col = f_col[f]
+            if col >= p_x:
+                fac[f + 1] = _factor(u[t, col - p_x], lo[col], hi[col], f_kind[f],
+                                     f_harm[f])
         # Eq. 9: φ = R^T m (g - a), L_l,j = φ · v_j, L_a = φ_z
         w0 = mass * (gravity[0] - acc[t, 0])
         w1 = mass * (gravity[1] - acc[t, 1])
@@ -321,18 +327,17 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
         ph1 = rot[t, 0, 1] * w0 + rot[t, 1, 1] * w1 + rot[t, 2, 1] * w2
         ph2 = rot[t, 0, 2] * w0 + rot[t, 1, 2] * w1 + rot[t, 2, 2] * w2
         for j in range(n_e):
+            # Eq. 3 with the tilt of edge_tilt: arcsin(clip(v_j · R^T(-z), -1, 1))
+            s = (-rot[t, 2, 0]) * edges_unit[j, 0] + (-rot[t, 2, 1]) * edges_unit[j, 1] \
+                + (-rot[t, 2, 2]) * edges_unit[j, 2]
+            tilt = math.asin(min(max(s, -1.0), 1.0))
+            if t == 0:
+                ref[j] = tilt if ref_tilt.shape[0] == 0 else ref_tilt[j]
+            ths[t, j] = theta0[j] + kappa * (tilt - ref[j])
             # Eq. 6 on the clamped Z = [X_j, U_t], then clipped to [0, amp_max]
             for f in range(n_f):
-                col = f_col[f]
-                v = x_pkg[j, col] if col < p_x else u[t, col - p_x]
-                v = min(max(v, lo[col]), hi[col])
-                kind = f_kind[f]
-                if kind == FACTOR_ID:
-                    fac[f + 1] = v
-                elif kind == FACTOR_SIN:
-                    fac[f + 1] = math.sin(f_harm[f] * v)
-                else:
-                    fac[f + 1] = math.cos(f_harm[f] * v)
+                if f_col[f] < p_x:
+                    fac[f + 1] = fac_x[j, f + 1]
             amp = 0.0
             for r in range(products.shape[0]):
                 term = 1.0
@@ -345,6 +350,17 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
             feats[t, j, 2] = ph0 * edges[j, 0] + ph1 * edges[j, 1] + ph2 * edges[j, 2]
             feats[t, j, 3] = ph2
     return feats, ths
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _factor(v, lo, hi, kind, harmonic):  # pragma: no cover
+    """One factor of Model 2's terms at the input ``v`` clamped to [lo, hi]."""
+    v = min(max(v, lo), hi)
+    if kind == FACTOR_ID:
+        return v
+    if kind == FACTOR_SIN:
+        return math.sin(harmonic * v)
+    return math.cos(harmonic * v)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")

@@ -28,11 +28,11 @@ from __future__ import annotations
 import importlib.util
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, NamedTuple
 
 import numpy as np
 
@@ -309,6 +309,16 @@ def motion_features(
     return waypoint_features(ths + amp, amp, loads.lateral, loads.axial), ths
 
 
+class _Kinematics(NamedTuple):
+    """The TCP motion arrays the compiled chain reads (base frame): position (T, 3) m,
+    rotation (T, 3, 3), linear velocity (T, 3) m/s, linear acceleration (T, 3) m/s^2."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+    linear_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
 class _KernelChain:
     """Constants of the compiled FOS chain (:mod:`fosplan.models.fos_kernels`) of one
@@ -447,7 +457,7 @@ class FOSPredictor(ArtifactFiles):
             self.__dict__["_chain_cache"] = cached
         return cached[1]
 
-    def _fast_features(self, state: PackageState, t: np.ndarray, tcp: TcpMotion,
+    def _fast_features(self, state: PackageState, t: np.ndarray, motion: _Kinematics,
                        reference_rotation: np.ndarray | None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """:meth:`features` by the compiled kernels, and the times as checked.
@@ -457,11 +467,12 @@ class FOSPredictor(ArtifactFiles):
         numpy reference then computes the result, or raises its error.
         """
         chain = self._chain()
-        if chain is None or not isinstance(tcp, TcpMotion):
+        if chain is None:
             return None
         from fosplan.models.fos_kernels import motion_inputs, paper_control
 
-        tt, step = check_control_inputs(t, len(tcp), chain.n_waypoints, chain.step_s)
+        tt, step = check_control_inputs(t, motion.rotation.shape[0], chain.n_waypoints,
+                                        chain.step_s)
         x_pkg, edges_unit, edges = state.kernel_inputs
         if reference_rotation is None:
             ref = np.empty(0)
@@ -470,12 +481,14 @@ class FOSPredictor(ArtifactFiles):
                                                  state.edge_directions), dtype=np.float64)
             if ref.shape != (N_EDGES,):
                 return None
-        u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
-                                    tcp.linear_acceleration, chain.n_waypoints, step)
+        u, singular = paper_control(tt, motion.position, motion.rotation,
+                                    motion.linear_velocity, motion.linear_acceleration,
+                                    chain.n_waypoints, step)
         if singular:
             return None
         k = chain.terms
-        feats, ths = motion_inputs(tcp.rotation, tcp.linear_acceleration, u, edges_unit, edges,
+        feats, ths = motion_inputs(motion.rotation, motion.linear_acceleration, u, edges_unit,
+                                   edges,
                                    state.theta0, ref, chain.kappa, x_pkg, k.column, k.kind,
                                    k.harmonic, k.products, k.coef, chain.lo, chain.hi,
                                    chain.amp_max, float(state.mass_kg), _GRAVITY)
@@ -483,7 +496,7 @@ class FOSPredictor(ArtifactFiles):
             return None
         return feats, ths, tt
 
-    def _fast_margin(self, state: PackageState, tt: np.ndarray, tcp: TcpMotion,
+    def _fast_margin(self, state: PackageState, tt: np.ndarray, motion: _Kinematics,
                      feats: np.ndarray) -> np.ndarray | None:
         """The margin model's FOS (T, 4) by the compiled kernels, or None (reference)."""
         margin = self.margin
@@ -495,7 +508,7 @@ class FOSPredictor(ArtifactFiles):
         if not (math.isfinite(c) and c > 0):
             return None
         _, _, edges = state.kernel_inputs
-        eq = swing_equilibrium(tcp.rotation, tcp.linear_acceleration, _GRAVITY)
+        eq = swing_equilibrium(motion.rotation, motion.linear_acceleration, _GRAVITY)
         psi = swing_psi(tt, eq, 2.0 * math.pi * DEFAULT_SWING_HZ, DEFAULT_SWING_DAMPING,
                         SWING_MAX_STEP_S)
         weight = math.log1p(float(state.mass_kg) * abs(_GRAVITY[2]) / c)
@@ -518,15 +531,32 @@ class FOSPredictor(ArtifactFiles):
                        return_std: bool | None = None,
                        reference_rotation: np.ndarray | None = None) -> FOSPrediction:
         """FOS along a TCP motion (see :meth:`predict`)."""
-        fast = self._fast_features(state, t, tcp, reference_rotation)
+        motion = None if not isinstance(tcp, TcpMotion) else _Kinematics(
+            tcp.position, tcp.rotation, tcp.linear_velocity, tcp.linear_acceleration)
+        return self._predict(state, t, motion, lambda: tcp, return_std, reference_rotation)
+
+    def _predict(self, state: PackageState, t: np.ndarray, motion: _Kinematics | None,
+                 make_tcp: Callable[[], TcpMotion], return_std: bool | None,
+                 reference_rotation: np.ndarray | None) -> FOSPrediction:
+        """:meth:`predict_motion` by the compiled chain where it applies, else in numpy.
+
+        ``motion`` holds the arrays the kernels read (None: numpy only); ``make_tcp``
+        gives the :class:`TcpMotion` of the reference path, built only when it runs.
+        """
+        fast = None if motion is None else self._fast_features(state, t, motion,
+                                                               reference_rotation)
+        tcp = None
         if fast is None:
+            tcp = make_tcp()
             feats, ths = self.features(state, t, tcp, reference_rotation)
         else:
             feats, ths, _ = fast
         if self.fos_model == "margin":
             assert self.margin is not None  # checked in __post_init__
-            mean = None if fast is None else self._fast_margin(state, fast[2], tcp, feats)
+            mean = None if fast is None or motion is None else self._fast_margin(
+                state, fast[2], motion, feats)
             if mean is None:
+                tcp = make_tcp() if tcp is None else tcp
                 x = margin_inputs(feats, state.theta0,
                                   swing_overshoot(t, tcp, state.edge_directions))
                 mean = (self.margin.predict(x, state.mass_kg)
@@ -582,9 +612,16 @@ class FOSPredictor(ArtifactFiles):
                       qd: np.ndarray, qdd: np.ndarray, *, return_std: bool | None = None,
                       reference_rotation: np.ndarray | None = None) -> FOSPrediction:
         """FOS from joint samples: t (T,), q, qd, qdd (T, 7), rad, rad/s, rad/s^2."""
-        tcp = self._robot().tcp_motion(q, qd, qdd)
-        return self.predict_motion(state, t, tcp, return_std=return_std,
-                                   reference_rotation=reference_rotation)
+        pos, rot, twist, acc = self._robot().tcp_kinematics(q, qd, qdd)
+        motion = _Kinematics(pos, rot, np.ascontiguousarray(twist[:, :3]),
+                             np.ascontiguousarray(acc[:, :3]))
+
+        def make_tcp() -> TcpMotion:
+            return TcpMotion(position=pos, rotation=rot, linear_velocity=twist[:, :3],
+                             angular_velocity=twist[:, 3:], linear_acceleration=acc[:, :3],
+                             angular_acceleration=acc[:, 3:])
+
+        return self._predict(state, t, motion, make_tcp, return_std, reference_rotation)
 
     def at_rest(self, state: PackageState, q: np.ndarray,
                 q_reference: np.ndarray | None = None) -> np.ndarray:

@@ -475,6 +475,34 @@ class Robot:
             velocity (T, 3) rad/s, classical linear acceleration (T, 3) m/s^2, angular
             acceleration (T, 3) rad/s^2, all in the base frame.
         """
+        pos, rot, twist, accel = self.tcp_kinematics(q, qd, qdd)
+        return TcpMotion(position=pos, rotation=rot, linear_velocity=twist[:, :3],
+                         angular_velocity=twist[:, 3:], linear_acceleration=accel[:, :3],
+                         angular_acceleration=accel[:, 3:])
+
+    def tcp_kinematics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`tcp_motion` as plain arrays, for callers that read them in a kernel.
+
+        Parameters
+        ----------
+        q, qd, qdd : ndarray, shape (T, 7) or (7,)
+            Joint positions (rad), velocities (rad/s) and accelerations (rad/s^2),
+            finite (checked).
+
+        Returns
+        -------
+        position : ndarray, shape (T, 3)
+            TCP origin, m.
+        rotation : ndarray, shape (T, 3, 3)
+            TCP orientation (columns: the TCP axes in the base frame).
+        twist : ndarray, shape (T, 6)
+            Linear (m/s) then angular (rad/s) velocity, base axes.
+        acceleration : ndarray, shape (T, 6)
+            Classical linear (m/s^2) then angular (rad/s^2) acceleration, base axes.
+
+        All four are new C-contiguous float64 arrays.
+        """
         (Q, V, A), _ = self._joint_arrays(
             ("q", q, "rad"), ("qd", qd, "rad/s"), ("qdd", qdd, "rad/s^2")
         )
@@ -482,9 +510,7 @@ class Robot:
             from fosplan.robot.chain_kernel import chain_motion
 
             pos, rot, twist, accel = chain_motion(*self._chain, Q, V, A)
-            return TcpMotion(position=pos, rotation=rot, linear_velocity=twist[:, :3],
-                             angular_velocity=twist[:, 3:], linear_acceleration=accel[:, :3],
-                             angular_acceleration=accel[:, 3:])
+            return pos, rot, twist, accel
         model, data, fid = self._model, self._data, self._tcp_id
         fk, place = pin.forwardKinematics, pin.updateFramePlacement
         vel, acc = pin.getFrameVelocity, pin.getFrameClassicalAcceleration
@@ -500,14 +526,7 @@ class Robot:
             rot[k] = M.rotation
             twist[k] = vel(model, data, fid, _LWA).vector
             accel[k] = acc(model, data, fid, _LWA).vector
-        return TcpMotion(
-            position=pos,
-            rotation=rot,
-            linear_velocity=twist[:, :3],
-            angular_velocity=twist[:, 3:],
-            linear_acceleration=accel[:, :3],
-            angular_acceleration=accel[:, 3:],
-        )
+        return pos, rot, twist, accel
 
     def _pose_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position (3,), rotation (3, 3) and Jacobian (6, n) at one validated ``q``."""
