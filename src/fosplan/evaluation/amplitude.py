@@ -448,13 +448,18 @@ def evaluate_on_recordings(
     models, seconds = _fit_all(rows["train"], rows["validation"],
                                {**MODEL2_SETTINGS[features], **(model_kwargs or {}),
                                 "features": features}, seed)
-    scores = {s: _score(models, rows[s]) for s in rows}
+    # one prediction of the test rows, split by run below (tree ensembles cost per call)
+    test = rows["test"].finite()
+    test_preds = _predict(models, test)
+    scores = {s: _score(models, rows[s]) for s in ("train", "validation")}
+    scores["test"] = {m: Errors.of(p, test.A) for m, p in test_preds.items()}
     table = {m: {s: scores[s][m] for s in rows} for m in MODELS}
     predictions = {}
     per_run = []
     for gid in split["test"]:
-        r = rows["test"].of_groups([gid]).finite()
-        preds = _predict(models, r)
+        sel = test.group == gid
+        r = test.select(sel)
+        preds = {m: p[sel] for m, p in test_preds.items()}
         predictions[gid] = (r, preds)
         per_run.append({"run": gid, **{m: Errors.of(p, r.A) for m, p in preds.items()}})
     return AmplitudeEvaluation("testbed", model1.kappa_, table, [], models["sindy"], model1,
