@@ -420,10 +420,16 @@ def _duration_estimate(spec: ExperimentSpec, robot: Robot) -> float:
     duration lies between ``T sqrt(slowdown)`` and ``T slowdown`` (T: the full-speed
     duration, about 0.5-1 s here), ``0.8 slowdown^0.75`` without timing the path.
     """
-    if spec.move.startswith(PATH_PREFIX):
-        return 0.8 * float(spec.slowdown) ** 0.75
-    q0, q1 = campaign_moves(robot)[spec.move]
-    return quintic_duration(q0, q1, robot.limits, slowdown=spec.slowdown)
+    return _move_duration_estimate(spec.move, float(spec.slowdown), robot)
+
+
+@lru_cache(maxsize=1024)
+def _move_duration_estimate(move: str, slowdown: float, robot: Robot) -> float:
+    """:func:`_duration_estimate` of a (move, slowdown), computed once per robot."""
+    if move.startswith(PATH_PREFIX):
+        return 0.8 * slowdown ** 0.75
+    q0, q1 = campaign_moves(robot)[move]
+    return quintic_duration(q0, q1, robot.limits, slowdown=slowdown)
 
 
 _THREAD = threading.local()
@@ -448,6 +454,14 @@ def _chunk_cell(cell: str | None = None) -> tuple[Robot, GripperSpec]:
             cfg = read_cell_config(cell)
             cells[cell] = (cfg.build_robot(), cfg.gripper)
     return cells[cell]
+
+
+def _table_one() -> dict[str, PackageSpec]:
+    """:func:`~fosplan.testbed.catalogue.table_one`, built once per thread (read only)."""
+    specs = getattr(_THREAD, "table_one", None)
+    if specs is None:
+        specs = _THREAD.table_one = table_one()
+    return specs
 
 
 @lru_cache(maxsize=512)
@@ -518,7 +532,7 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
     """
     robot, gripper = _chunk_cell(cell_config)
     cell = VirtualCell(robot, gripper=gripper, prior=prior)
-    packages = table_one()
+    packages = _table_one()
     pickups, trajectories, rngs, metadata = [], [], [], []
     root = np.random.SeedSequence(seed)
     for s in specs:

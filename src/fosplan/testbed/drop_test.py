@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -163,6 +164,34 @@ def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
         dwell_steps=suction.dwell_steps(dt_s))
 
 
+@lru_cache(maxsize=1024)
+def _edge_rows(suction: SuctionModel, directions: bytes, rigidity: bytes
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Outer rows, their normalised form and the lip shares of one package's edges.
+
+    Parameters
+    ----------
+    suction : SuctionModel
+        The cell's suction model (hashed by identity).
+    directions : bytes
+        ``edge_directions`` (float64, shape (4, 3)) as bytes.
+    rigidity : bytes
+        D b_j (float64, shape (4,)) as bytes, N·m^2.
+
+    Returns
+    -------
+    rows, per_cup : ndarray, shape (4, n_cups)
+        :meth:`SuctionModel.outer_rows` as 0/1 and divided by the row sizes.
+    share : ndarray, shape (4,)
+        :meth:`SuctionModel.lip_share`.
+    """
+    d = np.frombuffer(directions, dtype=np.float64).reshape(4, 3)
+    rig = np.frombuffer(rigidity, dtype=np.float64)
+    r = suction.outer_rows(d).astype(np.float64)
+    return (readonly(r), readonly(r / r.sum(axis=-1, keepdims=True)),
+            readonly(suction.lip_share(d[None], rig[None])[0]))
+
+
 def _compiled_interface(suction: SuctionModel, instances: Sequence[PackageInstance],
                         edges: EdgeModel, loads: ContentLoads, dirs: np.ndarray,
                         seal: np.ndarray, factors: np.ndarray
@@ -170,8 +199,8 @@ def _compiled_interface(suction: SuctionModel, instances: Sequence[PackageInstan
     """:func:`edge_curvature`, :meth:`SuctionModel.cup_loads` and two
     :meth:`SuctionModel.ratios` (at ``factors`` and at 1) in the compiled kernel.
 
-    The per-package constants (outer rows, lip shares) are computed once per package
-    instance of the batch (repeats share them).
+    The per-package constants (outer rows, lip shares) are computed once per edge
+    layout and sheet rigidity (:func:`_edge_rows`).
 
     Returns
     -------
@@ -186,14 +215,9 @@ def _compiled_interface(suction: SuctionModel, instances: Sequence[PackageInstan
     from fosplan.testbed.sag import sag_table
 
     layout = suction.cup_layout()
-    per_instance: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     rows, per_cup, share = [], [], []
-    for q, d, rig in zip(instances, dirs, edges.sheet_rigidity_nm2, strict=True):
-        got = per_instance.get(id(q))
-        if got is None:
-            r = suction.outer_rows(d).astype(np.float64)
-            got = per_instance[id(q)] = (r, r / r.sum(axis=-1, keepdims=True),
-                                         suction.lip_share(d[None], rig[None])[0])
+    for d, rig in zip(dirs, edges.sheet_rigidity_nm2, strict=True):
+        got = _edge_rows(suction, d.tobytes(), rig.tobytes())
         rows.append(got[0])
         per_cup.append(got[1])
         share.append(got[2])
