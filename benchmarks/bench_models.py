@@ -5,7 +5,10 @@ traced memory, and so is the whole predictor's training (``fit_predictor``). The
 predictions for a 200-waypoint trajectory on four edges are timed ``repeats`` times:
 Model 2's envelope (control features of Eq. 4, package features, the active SINDy
 terms), and the whole FOS chain (Models 1-3 and loads) with the GPR mean and with the
-lower confidence bound (which needs the posterior std).
+lower confidence bound (which needs the posterior std). The embedded predictor
+(``FOSPredictor.default()``) is timed as the planner calls it
+(``for_planning(state)(t, q, qd, qdd)``, TCP motion included) with each of its deciding
+models: the margin model it ships with, Model 3's GPR mean and its lower bound.
 """
 
 from __future__ import annotations
@@ -18,13 +21,15 @@ from timing import row, time_call  # benchmarks/timing.py
 
 from fosplan.models import AmplitudeModel, control_features, package_features
 from fosplan.models.pipeline import fit_predictor
-from fosplan.models.predictor import PackageState
+from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.models.training import amplitude_rows, static_samples
 from fosplan.planning import min_jerk_move
 from fosplan.robot import Robot
 from fosplan.testbed.campaign import run_campaign
 
 WAYPOINTS = 200
+#: θ_j^s(0) of the benchmark package, rad.
+THETA0 = (0.3, 0.1, 0.25, 0.12)
 
 
 def run(repeats: int = 7) -> list[dict[str, object]]:
@@ -57,7 +62,7 @@ def run(repeats: int = 7) -> list[dict[str, object]]:
     t = np.linspace(0, traj.duration, WAYPOINTS)
     q, qd, qdd = traj.sample(t)
     tcp = robot.tcp_motion(q, qd, qdd)
-    theta0 = np.array([0.3, 0.1, 0.25, 0.12])
+    theta0 = np.array(THETA0)
     l_j = np.array([0.09, 0.065, 0.09, 0.065])
 
     def predict() -> np.ndarray:
@@ -75,6 +80,33 @@ def run(repeats: int = 7) -> list[dict[str, object]]:
                    time_call(lambda: mean_only.predict(state, sub), repeats), target_s=0.005))
     out.append(row(f"FOS predict (lower bound), {WAYPOINTS} waypoints x 4 edges",
                    time_call(lambda: predictor.predict(state, sub), repeats)))
+    return out + default_rows(repeats)
+
+
+def default_rows(repeats: int = 7) -> list[dict[str, object]]:
+    """The embedded predictor as the planner calls it: 200 waypoints x 4 edges.
+
+    Targets: 1 ms for the margin model and the GPR mean, 2 ms for the GPR's lower bound
+    (its posterior std is a triangular product of 336^2 x 800 / 2 multiply-adds).
+    """
+    robot = Robot()
+    predictor = FOSPredictor.default()
+    q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), robot.limits)
+    t = np.linspace(0, traj.duration, WAYPOINTS)
+    q, qd, qdd = traj.sample(t)
+    state = PackageState.from_spec(robot_spec(), np.array(THETA0))
+    out = []
+    for label, p, target in (
+            ("margin model (shipped)", predictor, 0.001),
+            ("Model 3 GPR mean", predictor.with_options(fos_model="paper",
+                                                        conservative_z=None), 0.001),
+            ("Model 3 GPR lower bound, z = 1.645",
+             predictor.with_options(fos_model="paper", conservative_z=1.645), 0.002)):
+        fos = p.for_planning(state)
+        out.append(row(f"FOSPredictor.default() for_planning, {label}, {WAYPOINTS} "
+                       "waypoints x 4 edges (TCP motion included)",
+                       time_call(lambda f=fos: f(t, q, qd, qdd), repeats), target_s=target))
     return out
 
 
