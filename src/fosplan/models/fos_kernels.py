@@ -533,6 +533,15 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
             zn += z[i, f] * z[i, f]
         zn *= c2
         row = out[i]
+        if d_feat == 4 and half:
+            # Model 3's four inputs and α = 1/2 (the bound the fits reach) in one
+            # vectorised pass over the training points, the sums in the order below
+            z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+            for k in range(n):
+                d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
+                    + z3 * cross[3, k]
+                row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+            continue
         # loops over the training points innermost (vectorised), one pass per step
         zi = z[i, 0]
         for k in range(n):
