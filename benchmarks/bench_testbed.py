@@ -1,20 +1,33 @@
-"""Benchmark of the virtual testbed: batches of 2-s transports.
+"""Benchmark of the virtual testbed: batches of 2-s transports, the training campaign.
 
 Run as a script to print a table, or call :func:`run` to get the rows. An experiment is
 a pickup (point cloud, mass estimate) plus the execution of a 2-s joint trajectory,
-recorded until 0.5 s after it ends (3,000 integrator steps at 1.2 kHz).
+recorded until 0.5 s after it ends (3,000 integrator steps at 1.2 kHz). The campaign
+rows time the training campaign (680 experiments of 0.6-3 s transports, pickups, point
+clouds, the dataset's Parquet files): in this warm process (``run_campaign`` and
+``write_dataset``), and end to end as ``fosplan simulate`` in a fresh process (imports,
+kernel loading and the campaign moves' inverse kinematics included).
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 
 import numpy as np
 from timing import row, time_call  # benchmarks/timing.py
 
 from fosplan.core.moves import joint_quintic
+from fosplan.data import write_dataset
 from fosplan.robot import Robot
 from fosplan.testbed import VirtualCell, table_one
+from fosplan.testbed.campaign import run_campaign
 
 BATCH = 200
 DURATION_S = 2.0
@@ -77,7 +90,37 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
         _row(f"testbed: execute only, derated (vacuum bisection), batch of {BATCH}",
              time_call(execute_derated, repeats), BATCH),
         _row(f"testbed: {BATCH} pickups (cloud + mass)", time_call(pickups, repeats), BATCH),
+        *_campaign_rows(repeats),
     ]
+
+
+def _campaign_rows(repeats: int) -> list[dict[str, object]]:
+    """The training campaign in this process and as ``fosplan simulate`` in a fresh one."""
+    n = len(run_campaign("training", 0, workers=1))     # warm-up: kernels, moves, caches
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ds"
+
+        def warm() -> None:
+            recs = run_campaign("training", 0, workers=1)
+            shutil.rmtree(out, ignore_errors=True)
+            write_dataset(out, recs)
+
+        def cli() -> None:
+            shutil.rmtree(out, ignore_errors=True)
+            subprocess.run([sys.executable, "-m", "fosplan.cli", "simulate", "--campaign",
+                            "training", "--out", str(out), "--json"], check=True,
+                           capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+
+        warm_times = time_call(warm, repeats)
+        cli_times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            cli()
+            cli_times.append(time.perf_counter() - t)
+    return [_row(f"testbed: training campaign ({n} experiments) + dataset, warm process",
+                 warm_times, n),
+            _row(f"testbed: fosplan simulate --campaign training ({n} experiments), fresh "
+                 "process, OMP_NUM_THREADS=1", cli_times, n)]
 
 
 def main() -> None:
