@@ -101,10 +101,8 @@ class CutSet:
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``a, b, beta`` of shape (n_stages + 1, k); padding rows read ``0 <= 1``."""
-        rows = self._rows
+        rows = self._rows  # sorted by key, so by stage
         stage = rows[:, 0].astype(np.int64)
-        order = np.argsort(stage, kind="stable")
-        rows, stage = rows[order], stage[order]
         rank = np.arange(stage.shape[0]) - np.searchsorted(stage, stage, side="left")
         k = int(rank.max()) + 1 if rank.size else 1
         a = np.zeros((self.n_stages + 1, k))

@@ -23,12 +23,14 @@ from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos
 from fosplan.planning.limit_check import fit_to_dt
 from fosplan.planning.profile import GeometricPath, PathProfile, PathSample
 from fosplan.planning.topp import (
+    constraint_rows,
     cut_constraint,
     fixed_constraint,
     joint_limit_constraints,
     profile_from_velocities,
     return_codes,
     solve_rest_to_rest,
+    solve_rows,
 )
 
 __all__ = ["Iterate", "Retimer"]
@@ -135,6 +137,9 @@ class Retimer:
         self.solves = 0
         # The joint-limit constraints do not change between solves: discretise once.
         self.base = [fixed_constraint(c, path, grid) for c in joint_limit_constraints(limits)]
+        # the compiled solve reads their rows once; the cuts are appended per solve
+        self._base_rows = (constraint_rows(self.base, path, grid) if solver == "compiled"
+                           else None)
         s_rest = np.linspace(grid[0], grid[-1], _REST_POINTS)
         self.s_rest = s_rest
         # One model call for all poses (a stationary trajectory from the path start).
@@ -195,10 +200,15 @@ class Retimer:
     def solve(self, cuts: CutSet) -> PathProfile | str:
         """TOPP-RA with the joint limits and ``cuts``; a profile or why it failed."""
         self.solves += 1
-        constraints = list(self.base)
-        if cuts.count:
-            constraints.append(cut_constraint(*cuts.arrays()))
-        sd, code = solve_rest_to_rest(constraints, self.path, self.grid, solver_wrapper=self.solver)
+        if self._base_rows is not None:
+            sd, code = solve_rows(self._base_rows, self.grid,
+                                  cuts=cuts.arrays() if cuts.count else None)
+        else:
+            constraints = list(self.base)
+            if cuts.count:
+                constraints.append(cut_constraint(*cuts.arrays()))
+            sd, code = solve_rest_to_rest(constraints, self.path, self.grid,
+                                          solver_wrapper=self.solver)
         if code is not return_codes().Ok:
             return f"toppra returned {code.name} with {cuts.count} FOS cuts"
         return profile_from_velocities(self.grid, sd)

@@ -28,12 +28,14 @@ from fosplan.planning.profile import GeometricPath, PathProfile
 
 __all__ = [
     "SOLVERS",
+    "constraint_rows",
     "cut_constraint",
     "fixed_constraint",
     "joint_limit_constraints",
     "profile_from_velocities",
     "return_codes",
     "solve_rest_to_rest",
+    "solve_rows",
 ]
 
 logger = logging.getLogger(__name__)
@@ -180,21 +182,67 @@ def solve_rest_to_rest(constraints: list[Any], path: GeometricPath, grid: np.nda
         raise ValidationError(f"solver_wrapper = {solver_wrapper!r} is not one of {SOLVERS}")
     toppra = _toppra()[0]
     if solver_wrapper == "compiled":
-        from fosplan.planning.reachability import OK, UNCONTROLLABLE, reachability, stage_rows
-
-        grid = np.asarray(grid, dtype=np.float64)
-        params = [c.compute_constraint_params(path, grid) for c in constraints]
-        rows = stage_rows(params, [bool(c.identical) for c in constraints], grid.shape[0])
-        sd, state = reachability(*rows, grid)
-        codes = toppra.algorithm.ParameterizationReturnCode
-        code = (codes.Ok if state == OK else codes.FailUncontrollable
-                if state == UNCONTROLLABLE else codes.ErrUnknown)
-        return (sd if state == OK else None), code
+        return solve_rows(constraint_rows(constraints, path, grid), grid)
     instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
                                        solver_wrapper=solver_wrapper,
                                        parametrizer="ParametrizeConstAccel")
     _, sd, _ = instance.compute_parameterization(0.0, 0.0)  # rest to rest
     return sd, instance.problem_data.return_code
+
+
+def constraint_rows(constraints: list[Any], path: GeometricPath, grid: np.ndarray
+                    ) -> tuple[np.ndarray, ...]:
+    """The rows and bounds of toppra constraints on ``grid``, for :func:`solve_rows`.
+
+    Parameters
+    ----------
+    constraints : list of toppra canonical linear constraints
+    path : GeometricPath
+    grid : ndarray, shape (N,)
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(A, B, C, low, high)`` of :func:`fosplan.planning.reachability.stage_rows`.
+    """
+    from fosplan.planning.reachability import stage_rows
+
+    grid = np.asarray(grid, dtype=np.float64)
+    params = [c.compute_constraint_params(path, grid) for c in constraints]
+    return stage_rows(params, [bool(c.identical) for c in constraints], grid.shape[0])
+
+
+def solve_rows(rows: tuple[np.ndarray, ...], grid: np.ndarray, *,
+               cuts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+               ) -> tuple[Any, Any]:
+    """One compiled TOPP-RA solve, rest to rest, of the rows of :func:`constraint_rows`.
+
+    Parameters
+    ----------
+    rows : tuple of ndarray
+        ``(A, B, C, low, high)`` on ``grid``.
+    grid : ndarray, shape (N,)
+        Grid points in ``s``.
+    cuts : tuple of ndarray, optional
+        ``(a, b, beta)`` of shape (N, k): further rows ``a u + b x <= beta`` (the
+        collocation cuts of :func:`cut_constraint`, without building the constraint).
+
+    Returns
+    -------
+    sd, code
+        As :func:`solve_rest_to_rest`.
+    """
+    from fosplan.planning.reachability import OK, UNCONTROLLABLE, reachability
+
+    A, B, C, low, high = rows
+    if cuts is not None:
+        a, b, beta = cuts
+        A, B, C = np.hstack([A, a]), np.hstack([B, b]), np.hstack([C, -beta])
+    sd, state = reachability(A, B, C, low, high, np.asarray(grid, dtype=np.float64))
+    codes = _toppra()[0].algorithm.ParameterizationReturnCode
+    code = (codes.Ok if state == OK else codes.FailUncontrollable
+            if state == UNCONTROLLABLE else codes.ErrUnknown)
+    return (sd if state == OK else None), code
 
 
 def profile_from_velocities(grid: np.ndarray, sd: Any) -> PathProfile | str:
