@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -58,7 +59,11 @@ class Pickup:
         """The observable package description."""
         return self.instance.spec
 
-    @property
+    @cached_property
     def observation(self) -> PackageObservation:
-        """What the method layer may see: spec, mass estimate, point cloud (TCP frame)."""
+        """What the method layer may see: spec, mass estimate, point cloud (TCP frame).
+
+        Built once per pickup (it is immutable): the recordings of the experiments that
+        share a pickup share its observation and its cloud.
+        """
         return PackageObservation(self.spec, self.mass_estimate_kg, self.point_cloud, "tcp")
