@@ -18,6 +18,15 @@ FOS of every sample and edge:
    to measured margins, monotone in every harmful input, with the packing θ_j^s(0) as
    an input, divided by its calibrated safety factor exp(offset).
 
+Steps 2-5 run as compiled kernels (:mod:`fosplan.models.fos_kernels`) where they apply
+(Model 2 on Eq. 4's control features with parsed active terms, the margin model on its
+six inputs): about 0.4 ms for 200 samples and four edges instead of 3-6 ms. The numpy
+functions (:func:`motion_features`, :func:`margin_inputs` with
+:func:`~fosplan.models.swing_response.swing_overshoot`) are the reference they are
+tested against to 1e-9 and the fallback elsewhere. The model constants of the kernels
+are taken once per fitted state of the models, the package's once per
+:class:`PackageState`.
+
 It is saved as a versioned artifact (JSON + NPZ, :mod:`fosplan.data.artifact`; never
 pickle): loading a file of another format version, or one whose arrays were altered,
 raises :class:`~fosplan.errors.ArtifactError`.
