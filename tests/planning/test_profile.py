@@ -46,3 +46,23 @@ def test_smoothing_needs_a_law_at_rest_and_a_positive_window() -> None:
     moving = PathProfile(np.array([0.0, 1.0]), np.array([1.0, 1.0]))
     with pytest.raises(ValidationError, match="must start and end at rest"):
         SmoothedProfile(moving, 0.01)
+
+
+def test_path_derivatives_in_one_pass_equal_scipys_per_order() -> None:
+    from fosplan.errors import ShapeError
+    from fosplan.planning import JointPath
+
+    rng = np.random.default_rng(3)
+    knots = np.concatenate([[0.0], np.sort(rng.random(9)), [1.0]])
+    path = JointPath(knots, rng.normal(size=(11, 7)))
+    # random positions, the knots themselves (interval boundaries) and the ends
+    s = np.concatenate([rng.random(500), knots, [0.0, 1.0, 1.0 + 5e-10, -5e-10]])
+    got = path.derivatives(s)
+    for order in range(3):
+        want = path(s, order)
+        np.testing.assert_allclose(got[order], want, rtol=1e-12,
+                                   atol=1e-12 * np.abs(want).max())
+    with pytest.raises(ValidationError, match=r"s must lie in \[0, 1\]"):
+        path.derivatives(np.array([0.5, 1.2]))
+    with pytest.raises(ShapeError):
+        path.derivatives(np.zeros((2, 2)))

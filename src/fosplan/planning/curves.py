@@ -9,6 +9,7 @@ builds the second from the first with inverse kinematics.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from dataclasses import dataclass, field
 
@@ -20,6 +21,9 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning.task import TransportTask
+
+#: The compiled spline kernel can run (:mod:`fosplan.planning.spline_kernel` needs numba).
+_HAS_NUMBA = importlib.util.find_spec("numba") is not None
 
 __all__ = [
     "DEFAULT_ROTATION_LENGTH_M",
@@ -209,6 +213,33 @@ class JointPath:
         if a.size and (not np.isfinite(a).all() or a.min() < -1e-9 or a.max() > 1 + 1e-9):
             raise ValidationError(f"s must lie in [0, 1], got range [{a.min():g}, {a.max():g}]")
         return self._spline(np.clip(a, 0.0, 1.0), order)
+
+    def derivatives(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``path(s, 0)``, ``path(s, 1)`` and ``path(s, 2)`` in one pass.
+
+        Parameters
+        ----------
+        s : ndarray, shape (N,)
+            Path parameter in [0, 1].
+
+        Returns
+        -------
+        q, dq, ddq : ndarray, shape (N, n)
+            Joint positions (rad) and their first and second derivatives along ``s``;
+            the values of :meth:`__call__` to round-off, computed by the compiled
+            kernel of :mod:`fosplan.planning.spline_kernel` when numba is installed.
+        """
+        a = np.asarray(s, dtype=np.float64)
+        if a.ndim != 1:
+            raise ShapeError.expected("s", a.shape, "(N,)")
+        if not _HAS_NUMBA:
+            return self(a, 0), self(a, 1), self(a, 2)
+        if a.size and (not np.isfinite(a).all() or a.min() < -1e-9 or a.max() > 1 + 1e-9):
+            raise ValidationError(f"s must lie in [0, 1], got range [{a.min():g}, {a.max():g}]")
+        from fosplan.planning.spline_kernel import spline_derivatives
+
+        sp = self._spline
+        return spline_derivatives(sp.x, sp.c, np.clip(a, 0.0, 1.0))
 
     @property
     def dof(self) -> int:

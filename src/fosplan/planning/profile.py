@@ -301,6 +301,8 @@ def sample_profile(path: GeometricPath, profile: TimeLaw, times: ArrayLike, *,
     """
     t = np.clip(np.atleast_1d(np.asarray(times, dtype=np.float64)), 0.0, profile.duration)
     s, sd, sdd = profile.evaluate(t, side=side)
-    dq = path(s, 1)
-    return PathSample(t, s, sd, sdd, path(s, 0), dq * sd[:, None],
-                      path(s, 2) * (sd**2)[:, None] + dq * sdd[:, None])
+    derivatives = getattr(path, "derivatives", None)  # one pass (a JointPath)
+    q, dq, ddq = derivatives(s) if derivatives is not None else (path(s, 0), path(s, 1),
+                                                                 path(s, 2))
+    return PathSample(t, s, sd, sdd, q, dq * sd[:, None],
+                      ddq * (sd**2)[:, None] + dq * sdd[:, None])
