@@ -560,10 +560,11 @@ def _dask():
 
 #: Recorded time after a transport ends, s (the cell's settle time), in the estimates.
 SETTLE_ESTIMATE_S: Final = 0.5
-#: Execution cost of the virtual cell per second of transport, s: 5.5 ms (measured on
-#: the training campaign in one warm process on a 2-core machine; 6.7 ms with vacuum
-#: derating). Only used to decide whether worker processes pay for their start.
-EXECUTION_S_PER_TRANSPORT_S: Final = 0.0055
+#: Execution cost of the virtual cell per second of transport, s: 0.8 ms (CPU time of
+#: the training campaign, 1563 transport-seconds with settling, in one warm process on
+#: a shared 2-core machine: 1.24 s; 1.1 ms with vacuum derating). Only used to decide
+#: whether worker processes pay for their start.
+EXECUTION_S_PER_TRANSPORT_S: Final = 0.0008
 #: What a spawned worker process costs before its first result, s: importing fosplan
 #: (about 3.5 s when two start at once on two cores), loading the compiled kernels and
 #: solving the campaign moves' inverse kinematics (measured about 5 s in all).
