@@ -23,6 +23,7 @@ library terms of :class:`~fosplan.models.amplitude.AmplitudeModel`.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 
 import numpy as np
@@ -70,6 +71,8 @@ INERTIAL_CHANNELS: tuple[str, ...] = (
     "wx", "wy", "wz", "w_norm",
     "dwx", "dwy", "dwz", "dw_norm",
 )
+# Whether the compiled U (fosplan.models.fos_kernels) can run.
+_COMPILED = importlib.util.find_spec("numba") is not None
 #: Control feature sets of Model 2.
 CONTROL_FEATURES: tuple[str, ...] = ("paper", "inertial")
 #: Default history of the ``"inertial"`` set: (waypoints, spacing in s), 0.35 s.
@@ -253,7 +256,10 @@ def check_control_inputs(t: np.ndarray, n_samples: int, n: int, step_s: float
 
 def _paper_control(tt: np.ndarray, tcp: TcpMotion, n: int, step: float) -> np.ndarray:
     """U of the ``"paper"`` set by :func:`fosplan.models.fos_kernels.paper_control`; at a
-    gimbal lock of the Euler angles by the reference (scipy warns there)."""
+    gimbal lock of the Euler angles (scipy warns there), or without numba, by the
+    reference."""
+    if not _COMPILED:
+        return _paper_control_reference(tt, tcp, n, step)
     from fosplan.models.fos_kernels import paper_control
 
     u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,

@@ -23,6 +23,7 @@ Where the paper is vague, the choices are documented in ``docs/fos.md``.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from collections.abc import Mapping
 from typing import Any, Final
@@ -84,6 +85,8 @@ _JITTER: Final = 1e-10
 _CHUNK: Final = 64
 # Elements of one kernel block in the std path (16 MiB of float64).
 _STD_BLOCK: Final = 2**21
+# Whether the compiled kernel block (fosplan.models.fos_kernels) can run.
+_COMPILED: Final = importlib.util.find_spec("numba") is not None
 
 
 def int_seed(random_state: int | np.random.Generator | None, rng: np.random.Generator) -> int:
@@ -398,6 +401,8 @@ class FOSModel(Estimator, ArtifactFiles):
         compiled) serves both the mean and the std; :meth:`_posterior_reference` is the
         numpy path it is tested against.
         """
+        if not _COMPILED:
+            return self._posterior_reference(z, return_std)
         from scipy.linalg.blas import dtrmm
 
         from fosplan.models.fos_kernels import rq_block
