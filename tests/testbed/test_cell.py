@@ -166,3 +166,24 @@ def test_a_package_beyond_the_payload_left_by_the_gripper_is_not_picked_up() -> 
     with pytest.raises(ValidationError, match="exceeds the payload left by the gripper"):
         cell.pickup(heavy, 0)
     cell.pickup(replace(spec, mass_kg=min(left, 5.0)), 0)   # at the payload: picked up
+
+
+def test_execute_batch_records_what_run_batch_records(cell: VirtualCell,
+                                                      specs: dict[str, PackageSpec],
+                                                      move) -> None:
+    # execute_batch skips the ground truth; the recordings are the same numbers
+    picks = [cell.pickup(specs[name], k) for k, name in enumerate(("P1", "P9", "P10"))]
+    trajs = [move("reach"), move("tilt", 2.0), move("reach")]
+    recs = cell.execute_batch(picks, trajs, 5, ids=["a", "b", "c"], derate=True,
+                              metadata=[{"k": k} for k in range(3)])
+    runs = cell.run_batch(picks, trajs, 5, ids=["a", "b", "c"], derate=True,
+                          metadata=[{"k": k} for k in range(3)])
+    for k, (rec, run) in enumerate(zip(recs, runs, strict=True)):
+        ref = run.recording
+        np.testing.assert_array_equal(rec.curvature, ref.curvature)
+        np.testing.assert_array_equal(rec.wrench, ref.wrench)
+        assert (rec.dropped, rec.drop_time_s, rec.derating) == (ref.dropped, ref.drop_time_s,
+                                                                ref.derating)
+        assert rec.experiment_id == ref.experiment_id and rec.metadata["k"] == k
+        assert rec.metadata["source"] == "fosplan.testbed.VirtualCell"
+        assert run.pickup is picks[k] and run.truth.t is not None

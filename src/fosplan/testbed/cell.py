@@ -38,7 +38,7 @@ import math
 import operator
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import numpy as np
 
@@ -308,11 +308,12 @@ class VirtualCell:
                       metadata: Sequence[Mapping[str, Any]] | None = None) -> list[Recording]:
         """Execute B experiments in one vectorised integration; return their recordings.
 
-        See :meth:`run_batch` for the parameters.
+        See :meth:`run_batch` for the parameters. The recordings are those of
+        :meth:`run_batch`; the ground truth is not assembled.
         """
-        return [e.recording for e in self.run_batch(
+        return [rec for rec, _ in self._batch(
             pickups, trajectories, rng, ids=ids, derate=derate, derate_bounds=derate_bounds,
-            derate_tol=derate_tol, metadata=metadata)]
+            derate_tol=derate_tol, metadata=metadata, truth=False)]
 
     def run_batch(self, pickups: Sequence[Pickup],
                   trajectories: Sequence[Trajectory] | Trajectory,
@@ -371,6 +372,21 @@ class VirtualCell:
             :data:`MAX_EXECUTION_DURATION_S`, a batch of more than
             :data:`MAX_BATCH_FRAMES` frames, or bad settings.
         """
+        pickups = list(pickups)
+        runs = self._batch(pickups, trajectories, rng, ids=ids, derate=derate,
+                           derate_bounds=derate_bounds, derate_tol=derate_tol,
+                           metadata=metadata, truth=True)
+        return [Execution(rec, cast(RunTruth, truth), pickup)
+                for (rec, truth), pickup in zip(runs, pickups, strict=True)]
+
+    # ------------------------------------------------------------------ internals
+
+    def _batch(self, pickups: Sequence[Pickup], trajectories: Sequence[Trajectory] | Trajectory,
+               rng: np.random.Generator | int | Sequence[np.random.Generator | int], *,
+               ids: Sequence[str] | None, derate: bool, derate_bounds: tuple[float, float],
+               derate_tol: float, metadata: Sequence[Mapping[str, Any]] | None,
+               truth: bool) -> list[tuple[Recording, RunTruth | None]]:
+        """:meth:`run_batch`: the recordings and, when ``truth``, the ground truths."""
         started = time.perf_counter()
         if not isinstance(derate, bool | np.bool_):
             raise ValidationError(f"derate = {derate!r} must be a bool")
@@ -425,18 +441,16 @@ class VirtualCell:
         factors = np.array([self._suction.draw_factors(g) for g in rngs])
         swing = simulate_swing(params, drive, substeps=self._substeps, store_every=self._substeps,
                                kernel=self._kernel)
-        out: list[Execution] = []
+        out: list[tuple[Recording, RunTruth | None]] = []
         for lo in range(0, B, _POST_CHUNK):
             idx = np.arange(lo, min(lo + _POST_CHUNK, B))
             out.extend(self._post(idx, instances, pickups, trajs, per, frames, params, drive,
-                                  swing, factors, rngs, names, metas, derating))
-        n_drop = sum(e.recording.dropped for e in out)
+                                  swing, factors, rngs, names, metas, derating, truth))
+        n_drop = sum(rec.dropped for rec, _ in out)
         logger.info("executed %d experiment(s) (%d trajectories): %d dropped%s, %.3f s", B,
                     len(motions), n_drop, ", derated" if derating else "",
                     time.perf_counter() - started)
         return out
-
-    # ------------------------------------------------------------------ internals
 
     def _check_size(self, trajs: list[Trajectory]) -> None:
         """Refuse trajectories or a batch too large to execute (before any work).
@@ -482,8 +496,10 @@ class VirtualCell:
               params: SwingParameters, drive: ToolDrive, swing: SwingTrajectory,
               factors: np.ndarray, rngs: list[np.random.Generator],
               names: list[str], metas: list[dict[str, Any]],
-              derating: tuple[float, float, float] | None = None) -> list[Execution]:
-        """Loads, curvature, capacity, drop and recordings of experiments ``idx``."""
+              derating: tuple[float, float, float] | None = None, truth: bool = True
+              ) -> list[tuple[Recording, RunTruth | None]]:
+        """Loads, curvature, capacity, drop and recordings of experiments ``idx`` (and
+        their ground truths when ``truth``)."""
         p = SwingParameters(params.mass_kg[idx], params.pivot_m[idx], params.length_m[idx],
                             params.inertia_kgm2[idx], params.stiffness_nm_rad[idx],
                             params.damping_nms_rad[idx], params.locked[idx])
@@ -511,9 +527,17 @@ class VirtualCell:
             gone = np.zeros(Kf, dtype=bool) if drop_t is None else np.arange(Kf) >= first[c]
             meas[gone] = np.nan
             wr_meas = self._wrench.measure(np.where(gone[:, None], 0.0, wr_f), rngs[i])
+            rec = Recording(
+                t=m.t, curvature=meas, tcp=m.tcp, trajectory=trajs[i], dropped=dropped,
+                drop_time_s=drop_t, observation=pickups[i].observation, wrench=wr_meas,
+                frame_rate_hz=self._mocap.rate_hz, experiment_id=names[i],
+                metadata=metas[i], derating=derated[c])
+            if not truth:
+                out.append((rec, None))
+                continue
             dem = test.demand[c, :Kf]
             k_peak = int(np.argmax(dem[:attached]))
-            truth = RunTruth(
+            run_truth = RunTruth(
                 t=m.t, curvature=readonly(th_f), swing=readonly(s.angle[c, :Kf]),
                 demand=readonly(dem), wrench=readonly(wr_f),
                 cup_peak_ratio=readonly(state.cup_ratio[c, :attached].max(axis=0)),
@@ -523,12 +547,7 @@ class VirtualCell:
                 nominal_demand=readonly(test.nominal_demand[c, :Kf]),
                 held_peak_demand=float(held[c]),
                 margin=float(1.0 / held[c]) if held[c] > 0 else math.inf)
-            rec = Recording(
-                t=m.t, curvature=meas, tcp=m.tcp, trajectory=trajs[i], dropped=dropped,
-                drop_time_s=drop_t, observation=pickups[i].observation, wrench=wr_meas,
-                frame_rate_hz=self._mocap.rate_hz, experiment_id=names[i],
-                metadata=metas[i], derating=derated[c])
-            out.append(Execution(rec, truth, pickups[i]))
+            out.append((rec, run_truth))
         return out
 
     def _metadata(self) -> dict[str, Any]:
