@@ -20,7 +20,8 @@ FOS of every sample and edge:
 
 Steps 2-5 run as compiled kernels (:mod:`fosplan.models.fos_kernels`) where they apply
 (Model 2 on Eq. 4's control features with parsed active terms, the margin model on its
-six inputs): about 0.4 ms for 200 samples and four edges instead of 3-6 ms. The numpy
+six inputs): a few compiled loops instead of some 1500 small numpy calls for 200
+samples and four edges (timed in ``benchmarks/bench_models.py``). The numpy
 functions (:func:`motion_features`, :func:`margin_inputs` with
 :func:`~fosplan.models.swing_response.swing_overshoot`) are the reference they are
 tested against to 1e-9 and the fallback elsewhere. The model constants of the kernels
