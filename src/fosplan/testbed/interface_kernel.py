@@ -112,25 +112,31 @@ def _loads(angle, rate, accel, gravity, lin, omega, alpha, const, per_sample):  
 
 
 @numba.njit(cache=True, fastmath=False)
-def _interp(x, xp, fp):  # pragma: no cover
-    """:func:`numpy.interp` of one value inside ``[xp[0], xp[-1]]`` (its arithmetic)."""
+def _interp(x, xp, fp, guess):  # pragma: no cover
+    """:func:`numpy.interp` of one value inside ``[xp[0], xp[-1]]`` (its arithmetic).
+
+    ``guess`` is a likely interval (the previous frame's); the interval found, the last
+    ``j`` with ``xp[j] <= x``, is the same whatever the guess. Returns ``(value, j)``.
+    """
     if math.isnan(x):
-        return x
-    j = np.searchsorted(xp, x, side="right") - 1
+        return x, guess
     last = xp.size - 1
+    j = guess
+    if not (0 <= j < last and xp[j] <= x < xp[j + 1]):
+        j = np.searchsorted(xp, x, side="right") - 1
     if j < 0:
-        return fp[0]
+        return fp[0], 0
     if j >= last:
-        return fp[last]
+        return fp[last], last - 1
     if xp[j] == x:
-        return fp[j]
+        return fp[j], j
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
     out = slope * (x - xp[j]) + fp[j]
     if math.isnan(out):
         out = slope * (x - xp[j + 1]) + fp[j + 1]
         if math.isnan(out) and fp[j] == fp[j + 1]:
             out = fp[j]
-    return out
+    return out, j
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -159,6 +165,7 @@ def _interface(com, rod, force, moment, edge_const, dirs, unit, rows, per_cup, l
     arm = np.empty((4, 2))
     log_cos = np.empty(4)
     peel = np.empty(4)
+    guess = np.zeros(4, dtype=np.int64)
     for j in range(n_b):
         weight, cx, cy, cz = edge_const[j, 0], edge_const[j, 1], edge_const[j, 2], edge_const[j, 3]
         rigid = edge_const[j, 4] != 0.0
@@ -184,7 +191,7 @@ def _interface(com, rod, force, moment, edge_const, dirs, unit, rows, per_cup, l
                 share[e] = sh
                 beta = edge_const[j, 9 + e] * lam * sh
                 beta = min(max(beta, 0.0), beta_max)
-                sag = _interp(beta, beta_grid, theta_grid)
+                sag, guess[e] = _interp(beta, beta_grid, theta_grid, guess[e])
                 dot = ux * vx + uy * vy + uz * vz
                 th = sag + math.asin(min(max(dot, -1.0), 1.0))                  # Eq. C3
                 w = edge_const[j, 13 + e] * sh * fz                              # Eq. W3
@@ -216,6 +223,8 @@ def _interface(com, rod, force, moment, edge_const, dirs, unit, rows, per_cup, l
                 fw, mx, my, le = 0.0, 0.0, 0.0, 0.0
                 for e in range(4):
                     pc = per_cup[j, e, c]
+                    if pc == 0.0:   # not in edge e's outer row: every term is 0
+                        continue
                     fw += wall[e] * pc
                     mx += peel[e] * pc * unit[j, e, 0]
                     my += peel[e] * pc * unit[j, e, 1]
