@@ -84,3 +84,24 @@ def test_kernel_choice_is_checked(monkeypatch: pytest.MonkeyPatch) -> None:
         simulate_swing(p, d, kernel="numba")
     # "auto" falls back to the numpy reference
     assert simulate_swing(p, d, kernel="auto").angle.shape[0] == 2
+
+
+def test_the_kernel_forms_the_drive_channels_as_numpy_does() -> None:
+    # c0 = a - g + alpha x p0 + omega x (omega x p0), then omega and alpha: numpy's
+    # operations in numpy's order, so the channels are equal bit for bit
+    from fosplan.testbed.swing_kernel import hot_samples
+
+    rng = np.random.default_rng(5)
+    B = 9
+    d = _drive(B, 1.0, rng)
+    p0 = rng.normal(0, 0.05, (3, B))
+    g, acc, w, e = (x.transpose(1, 2, 0) for x in (d.gravity, d.linear_acceleration,
+                                                    d.angular_velocity,
+                                                    d.angular_acceleration))
+    p = p0[None]
+    c0 = acc - g + np.cross(e, p, axis=1) + np.cross(w, np.cross(w, p, axis=1), axis=1)
+    ref = np.concatenate([c0, w, e], axis=1)
+    out = hot_samples(d.gravity, d.linear_acceleration, d.angular_velocity,
+                      d.angular_acceleration, p0)
+    assert out.shape == (d.n_samples, 9, B)
+    np.testing.assert_array_equal(out, ref)

@@ -230,14 +230,16 @@ def simulate_swing(params: SwingParameters, drive: ToolDrive, *,
     store = np.empty((total // every + 1, 6, B))
     h, h2 = dt, dt / 2.0
     rk4 = method == "rk4"
+    if method == "rk2" and kernel != "numpy" and kernel_available():
+        from fosplan.testbed.swing_kernel import hot_samples, integrate_rk2
+
+        hot = hot_samples(drive.gravity, drive.linear_acceleration, drive.angular_velocity,
+                          drive.angular_acceleration, P.p0)
+        store = integrate_rk2(hot, P, np.stack([a, b, ad, bd]), total, every, per_sample, h)
+        return _finish(store, dt * every)
     hot = _hot_samples(drive, P.p0)
     last_k = hot.shape[0] - 1
     frac = np.arange(per_sample + 1) / per_sample
-    if method == "rk2" and kernel != "numpy" and kernel_available():
-        from fosplan.testbed.swing_kernel import integrate_rk2
-
-        store = integrate_rk2(hot, P, np.stack([a, b, ad, bd]), total, every, per_sample, h)
-        return _finish(store, dt * every)
 
     def at(i: int) -> np.ndarray:
         """Drive at fine index i (linear between samples, held after the last)."""

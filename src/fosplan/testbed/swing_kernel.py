@@ -25,7 +25,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["integrate_rk2"]
+__all__ = ["hot_samples", "integrate_rk2"]
 
 logger = logging.getLogger(__name__)
 
@@ -123,6 +123,52 @@ def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
             a, b = a + h * ad2, b + h * bd2
             ad, bd = ad + h * k2a, bd + h * k2b
     return store
+
+
+@numba.njit(cache=True, fastmath=False)
+def _hot(gravity, lin, omega, alpha, p0):  # pragma: no cover
+    """The 9 drive channels of :func:`.swing._hot_samples`, time-major (K, 9, B)."""
+    n_b, n_k = gravity.shape[0], gravity.shape[1]
+    out = np.empty((n_k, 9, n_b))
+    for j in range(n_b):
+        px, py, pz = p0[0, j], p0[1, j], p0[2, j]
+        for k in range(n_k):
+            wx, wy, wz = omega[j, k, 0], omega[j, k, 1], omega[j, k, 2]
+            ex, ey, ez = alpha[j, k, 0], alpha[j, k, 1], alpha[j, k, 2]
+            # numpy.cross: c0 = a1 b2 - a2 b1, c1 = a2 b0 - a0 b2, c2 = a0 b1 - a1 b0
+            epx, epy, epz = ey * pz - ez * py, ez * px - ex * pz, ex * py - ey * px
+            wpx, wpy, wpz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
+            wwx, wwy, wwz = wy * wpz - wz * wpy, wz * wpx - wx * wpz, wx * wpy - wy * wpx
+            out[k, 0, j] = lin[j, k, 0] - gravity[j, k, 0] + epx + wwx
+            out[k, 1, j] = lin[j, k, 1] - gravity[j, k, 1] + epy + wwy
+            out[k, 2, j] = lin[j, k, 2] - gravity[j, k, 2] + epz + wwz
+            out[k, 3, j], out[k, 4, j], out[k, 5, j] = wx, wy, wz
+            out[k, 6, j], out[k, 7, j], out[k, 8, j] = ex, ey, ez
+    return out
+
+
+def hot_samples(gravity: np.ndarray, linear_acceleration: np.ndarray,
+                angular_velocity: np.ndarray, angular_acceleration: np.ndarray,
+                p0: np.ndarray) -> np.ndarray:
+    """The drive channels of the integrator at the samples, compiled (:func:`.swing._hot_samples`).
+
+    ``c0 = a - g + α × p0 + ω × (ω × p0)``, then ω and α, with numpy's operations in
+    numpy's order, so the result is the reference's bit for bit.
+
+    Parameters
+    ----------
+    gravity, linear_acceleration, angular_velocity, angular_acceleration : ndarray, shape (B, K, 3)
+        The tool drive in tool axes (m/s^2, m/s^2, rad/s, rad/s^2).
+    p0 : ndarray, shape (3, B)
+        Pivots, m.
+
+    Returns
+    -------
+    ndarray, shape (K, 9, B)
+    """
+    f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    return _hot(f(gravity), f(linear_acceleration), f(angular_velocity),
+                f(angular_acceleration), f(p0))
 
 
 def integrate_rk2(hot: np.ndarray, constants: Any, state: np.ndarray, total: int, every: int,
