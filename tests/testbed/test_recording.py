@@ -74,3 +74,14 @@ def test_measured_margin_is_optional_and_checked() -> None:
     with pytest.raises(ValidationError, match="derating must be a VacuumDerating or None, got "
                        "float"):
         make(derating=0.62)
+
+
+def test_the_frame_rate_is_checked_against_the_median_step() -> None:
+    # one late frame (a step 3x too long) does not move the median step: accepted; a
+    # median step off by more than 1 % is refused, and the message names it
+    t = np.arange(10) / 240.0
+    t[6:] += 2 / 240.0
+    make(t=t)
+    with pytest.raises(ValidationError, match=r"median step 0\.00423729 s"):
+        make(t=np.arange(10) / 236.0)   # 1.7 % off
+    make(t=np.arange(10) / 239.0)  # 0.4 % off: within FRAME_RATE_TOL

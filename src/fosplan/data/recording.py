@@ -214,7 +214,11 @@ class Recording:
         check_increasing("t", t, unit="s")
         steps = np.diff(t)
         rate = check_positive("frame_rate_hz", self.frame_rate_hz, unit="Hz")
-        if n > 1:
+        # the steps that pass form an interval, so when the shortest and the longest
+        # pass, so does the median (the test; its value names a failure)
+        if n > 1 and not (math.isclose(rate * float(steps.min()), 1.0, rel_tol=FRAME_RATE_TOL)
+                          and math.isclose(rate * float(steps.max()), 1.0,
+                                           rel_tol=FRAME_RATE_TOL)):
             step = float(np.median(steps))
             if not math.isclose(rate * step, 1.0, rel_tol=FRAME_RATE_TOL):
                 raise ValidationError(
