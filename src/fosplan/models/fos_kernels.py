@@ -14,7 +14,11 @@ loops over the samples and edges:
   on the sample times (its uniform and non-uniform formulas), and the linear
   interpolation at the waypoints;
 - :func:`motion_inputs`: Model 1 (Eq. 3), Model 2's active terms on the clamped inputs
-  and the clipped envelope (Eq. 6), the loads (Eq. 9): the Model 3 inputs;
+  and the clipped envelope (Eq. 6), the loads (Eq. 9): the Model 3 inputs. The terms
+  are grouped by their factors of X (:func:`split_terms`), so that a sample's factors
+  of U and the sums of a group are evaluated once for the four edges, in loops over
+  blocks of samples that the compiler vectorises; the sines and cosines there are
+  fdlibm's (:func:`_sin_quadrant`, within 1 ulp of libm's);
 - :func:`swing_psi`: the swing oscillator of
   :mod:`fosplan.models.swing_response` (its reference loop, step for step);
 - :func:`margin_log_fos`: the harm features of :mod:`fosplan.models.margin_harm` and
@@ -32,6 +36,7 @@ which also lets LLVM vectorise the square roots and divisions of :func:`rq_block
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -40,10 +45,12 @@ __all__ = [
     "FACTOR_COS",
     "FACTOR_ID",
     "FACTOR_SIN",
+    "SplitTerms",
     "margin_log_fos",
     "motion_inputs",
     "paper_control",
     "rq_block",
+    "split_terms",
     "swing_equilibrium",
     "swing_psi",
 ]
@@ -247,11 +254,132 @@ def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
     return out, singular
 
 
+class SplitTerms(NamedTuple):
+    """Model 2's active terms split into the factors of X and those of U.
+
+    A term is a coefficient times a product of factors; its factors of X are constant
+    per edge and those of U shared by the edges of a sample, so the envelope of
+    edge j at sample t is ``sum_g x_g[j] s_g[t]`` with ``s_g[t]`` the sum of the U parts
+    of the terms of group g (terms with the same X part) and ``x_g[j]`` that X part
+    (:func:`split_terms`, read by :func:`motion_inputs`).
+
+    Attributes
+    ----------
+    u_part : ndarray of int64, shape (K, width)
+        Factor columns (1-based, 0 the constant 1) of U in each term, terms ordered
+        by group.
+    x_part : ndarray of int64, shape (G, width)
+        Factor columns of X of each group.
+    start : ndarray of int64, shape (G + 1,)
+        The terms of group g are ``start[g]:start[g + 1]``.
+    coef : ndarray, shape (K,)
+        Their coefficients, rad per unit of the term.
+    """
+
+    u_part: np.ndarray
+    x_part: np.ndarray
+    start: np.ndarray
+    coef: np.ndarray
+
+
+def split_terms(f_col: np.ndarray, products: np.ndarray, coef: np.ndarray,
+                p_x: int) -> SplitTerms:
+    """Group Model 2's active terms by their factors of X (:class:`SplitTerms`).
+
+    Parameters
+    ----------
+    f_col : ndarray of int, shape (F,)
+        Input column of Z = [X, U] of every distinct factor.
+    products : ndarray of int, shape (K, width)
+        Factor columns (1-based, 0 the constant 1) multiplied into each term.
+    coef : ndarray, shape (K,)
+        Coefficients of the terms, rad per unit of the term.
+    p_x : int
+        Columns of X.
+
+    Returns
+    -------
+    SplitTerms
+    """
+    prod = np.asarray(products, dtype=np.int64)
+    is_x = np.zeros(len(f_col) + 1, dtype=bool)
+    is_x[1:] = np.asarray(f_col) < p_x
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for r, row in enumerate(prod):
+        key = tuple(sorted(int(c) for c in row if is_x[c]))
+        groups.setdefault(key, []).append(r)
+    width = prod.shape[1]
+    order = [r for rows in groups.values() for r in rows]
+    u_part = np.where(is_x[prod], 0, prod)[order] if order else prod.copy()
+    x_part = np.zeros((len(groups), width), dtype=np.int64)
+    start = np.zeros(len(groups) + 1, dtype=np.int64)
+    for g, (key, rows) in enumerate(groups.items()):
+        x_part[g, :len(key)] = key
+        start[g + 1] = start[g] + len(rows)
+    return SplitTerms(np.ascontiguousarray(u_part, dtype=np.int64), x_part, start,
+                      np.ascontiguousarray(np.asarray(coef, dtype=np.float64)[order]))
+
+
+# fdlibm's (FreeBSD msun) argument reduction by π/2 for |x| < 2^20 π/2 (e_rem_pio2.c,
+# "medium" case, one round: π/2 = _PIO2_1 + _PIO2_1T to 33 + 53 bits) and its kernels
+# of sin and cos on [-π/4, π/4] (k_sin.c, k_cos.c), accurate to < 1 ulp there.
+_INVPIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_1T = 6.07710050650619224932e-11
+# 1.5 · 2^52: adding and subtracting it rounds a double of magnitude < 2^51 to an integer.
+_ROUND = 6755399441055744.0
+# Arguments of the compiled sin and cos, rad: |x| below this (2^19 π/2), where n π/2
+# with n = round(2x/π) is exact in _PIO2_1 (n of 20 bits, _PIO2_1 of 33).
+_TRIG_MAX = 823549.6
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, \
+    -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, \
+    1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, \
+    2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, \
+    -1.13596475577881948265e-11
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _sin_quadrant(x, shift):  # pragma: no cover
+    """sin(x + shift π/2) for |x| < :data:`_TRIG_MAX`, without branches (vectorisable):
+    fdlibm's reduction and kernels, the quadrant by selects."""
+    fn = (x * _INVPIO2 + _ROUND) - _ROUND
+    n = int(fn) + shift
+    r = x - fn * _PIO2_1
+    w = fn * _PIO2_1T
+    y0 = r - w
+    y1 = (r - y0) - w
+    # k_sin.c with a tail (iy = 1)
+    z = y0 * y0
+    zz = z * z
+    rs = _S2 + z * (_S3 + z * _S4) + z * zz * (_S5 + z * _S6)
+    s = y0 - ((z * (0.5 * y1 - z * y0 * rs) - y1) - z * y0 * _S1)
+    # k_cos.c
+    rc = z * (_C1 + z * (_C2 + z * _C3)) + zz * zz * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    one_hz = 1.0 - hz
+    c = one_hz + (((1.0 - one_hz) - hz) + (z * rc - y0 * y1))
+    v = c if n & 1 else s
+    return -v if n & 2 else v
+
+
+# Samples per block of motion_inputs: its factor and group arrays stay in the L1 cache.
+_BLOCK = 64
+
+
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
 def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg,
-                  f_col, f_kind, f_harm, products, coef, lo, hi, amp_max, mass,
-                  gravity):  # pragma: no cover
+                  f_col, f_kind, f_harm, u_part, x_part, start, coef, lo, hi, amp_max,
+                  mass, gravity):  # pragma: no cover
     """Model 3 inputs from the TCP motion and U: Models 1 and 2 and the loads.
+
+    Model 2's terms are evaluated by groups (:class:`SplitTerms`): every factor of U
+    once per sample, every factor of X once per edge, the U part of a group once per
+    sample and the envelope of an edge as one sum over the groups, in loops over
+    blocks of samples that the compiler vectorises (the sines and cosines by
+    :func:`_sin_quadrant` where their argument allows).
 
     Parameters
     ----------
@@ -275,10 +403,8 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
     f_col, f_kind, f_harm : ndarray of int, shape (F,)
         Model 2's distinct factors: input column of Z = [X, U], kind
         (:data:`FACTOR_ID`, :data:`FACTOR_SIN`, :data:`FACTOR_COS`) and harmonic.
-    products : ndarray of int, shape (K, width)
-        Factor columns (1-based, 0 the constant 1) multiplied into each active term.
-    coef : ndarray, shape (K,)
-        Their coefficients, rad per unit of the term.
+    u_part, x_part, start, coef : ndarray
+        Model 2's active terms by groups (:func:`split_terms`).
     lo, hi : ndarray, shape (p_x + p_u,)
         Training box of Z (inputs are clamped to it).
     amp_max : float
@@ -299,56 +425,90 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
     n_e = edges.shape[0]
     p_x = x_pkg.shape[1]
     n_f = f_col.shape[0]
+    n_g = x_part.shape[0]
+    width = u_part.shape[1]
     feats = np.empty((n_t, n_e, 4))
     ths = np.empty((n_t, n_e))
     ref = np.empty(n_e)
-    # Factors of X are constant per edge and factors of U shared by the edges of a
-    # sample: each is evaluated once, on the clamped input.
+    # the X part of every group and edge, from the factors on the clamped X
     fac_x = np.ones((n_e, n_f + 1))
-    fac = np.empty(n_f + 1)
-    fac[0] = 1.0
     for j in range(n_e):
         for f in range(n_f):
             col = f_col[f]
             if col < p_x:
                 fac_x[j, f + 1] = _factor(x_pkg[j, col], lo[col], hi[col], f_kind[f],
                                           f_harm[f])
-    for t in range(n_t):
+    x_g = np.ones((n_e, n_g))
+    for j in range(n_e):
+        for g in range(n_g):
+            for s_ in range(x_part.shape[1]):
+                x_g[j, g] *= fac_x[j, x_part[g, s_]]
+    # the factors of U, a row per factor (row 0 the constant 1), a column per sample
+    fac = np.ones((n_f + 1, _BLOCK))
+    sums = np.empty((n_g, _BLOCK))
+    term = np.empty(_BLOCK)
+    for t0 in range(0, n_t, _BLOCK):
+        nb = min(_BLOCK, n_t - t0)
         for f in range(n_f):
             col = f_col[f]
-            if col >= p_x:
-                fac[f + 1] = _factor(u[t, col - p_x], lo[col], hi[col], f_kind[f],
-                                     f_harm[f])
-        # Eq. 9: φ = R^T m (g - a), L_l,j = φ · v_j, L_a = φ_z
-        w0 = mass * (gravity[0] - acc[t, 0])
-        w1 = mass * (gravity[1] - acc[t, 1])
-        w2 = mass * (gravity[2] - acc[t, 2])
-        ph0 = rot[t, 0, 0] * w0 + rot[t, 1, 0] * w1 + rot[t, 2, 0] * w2
-        ph1 = rot[t, 0, 1] * w0 + rot[t, 1, 1] * w1 + rot[t, 2, 1] * w2
-        ph2 = rot[t, 0, 2] * w0 + rot[t, 1, 2] * w1 + rot[t, 2, 2] * w2
-        for j in range(n_e):
-            # Eq. 3 with the tilt of edge_tilt: arcsin(clip(v_j · R^T(-z), -1, 1))
-            s = (-rot[t, 2, 0]) * edges_unit[j, 0] + (-rot[t, 2, 1]) * edges_unit[j, 1] \
-                + (-rot[t, 2, 2]) * edges_unit[j, 2]
-            tilt = math.asin(min(max(s, -1.0), 1.0))
-            if t == 0:
-                ref[j] = tilt if ref_tilt.shape[0] == 0 else ref_tilt[j]
-            ths[t, j] = theta0[j] + kappa * (tilt - ref[j])
-            # Eq. 6 on the clamped Z = [X_j, U_t], then clipped to [0, amp_max]
-            for f in range(n_f):
-                if f_col[f] < p_x:
-                    fac[f + 1] = fac_x[j, f + 1]
-            amp = 0.0
-            for r in range(products.shape[0]):
-                term = 1.0
-                for s_ in range(products.shape[1]):
-                    term *= fac[products[r, s_]]
-                amp += term * coef[r]
-            amp = min(max(amp, 0.0), amp_max)
-            feats[t, j, 0] = ths[t, j] + amp
-            feats[t, j, 1] = amp
-            feats[t, j, 2] = ph0 * edges[j, 0] + ph1 * edges[j, 1] + ph2 * edges[j, 2]
-            feats[t, j, 3] = ph2
+            if col < p_x:
+                continue
+            c, lo_, hi_, kind, h = col - p_x, lo[col], hi[col], f_kind[f], f_harm[f]
+            row = fac[f + 1]
+            if kind == FACTOR_ID:
+                for i in range(nb):
+                    row[i] = min(max(u[t0 + i, c], lo_), hi_)
+            elif max(abs(h * lo_), abs(h * hi_)) < _TRIG_MAX:
+                shift = 0 if kind == FACTOR_SIN else 1
+                for i in range(nb):
+                    row[i] = _sin_quadrant(h * min(max(u[t0 + i, c], lo_), hi_), shift)
+            else:
+                for i in range(nb):
+                    row[i] = _factor(u[t0 + i, c], lo_, hi_, kind, h)
+        # Eq. 6: the U part of every group, sum over its terms
+        for g in range(n_g):
+            srow = sums[g]
+            for i in range(nb):
+                srow[i] = 0.0
+            for r in range(start[g], start[g + 1]):
+                cr = coef[r]
+                for i in range(nb):
+                    term[i] = cr
+                for s_ in range(width):
+                    a = u_part[r, s_]
+                    if a != 0:
+                        frow = fac[a]
+                        for i in range(nb):
+                            term[i] *= frow[i]
+                for i in range(nb):
+                    srow[i] += term[i]
+        for i in range(nb):
+            t = t0 + i
+            # Eq. 9: φ = R^T m (g - a), L_l,j = φ · v_j, L_a = φ_z
+            w0 = mass * (gravity[0] - acc[t, 0])
+            w1 = mass * (gravity[1] - acc[t, 1])
+            w2 = mass * (gravity[2] - acc[t, 2])
+            ph0 = rot[t, 0, 0] * w0 + rot[t, 1, 0] * w1 + rot[t, 2, 0] * w2
+            ph1 = rot[t, 0, 1] * w0 + rot[t, 1, 1] * w1 + rot[t, 2, 1] * w2
+            ph2 = rot[t, 0, 2] * w0 + rot[t, 1, 2] * w1 + rot[t, 2, 2] * w2
+            for j in range(n_e):
+                # Eq. 3 with the tilt of edge_tilt: arcsin(clip(v_j · R^T(-z), -1, 1))
+                s = (-rot[t, 2, 0]) * edges_unit[j, 0] \
+                    + (-rot[t, 2, 1]) * edges_unit[j, 1] \
+                    + (-rot[t, 2, 2]) * edges_unit[j, 2]
+                tilt = math.asin(min(max(s, -1.0), 1.0))
+                if t == 0:
+                    ref[j] = tilt if ref_tilt.shape[0] == 0 else ref_tilt[j]
+                ths[t, j] = theta0[j] + kappa * (tilt - ref[j])
+                # Eq. 6 on the clamped Z = [X_j, U_t], then clipped to [0, amp_max]
+                amp = 0.0
+                for g in range(n_g):
+                    amp += x_g[j, g] * sums[g, i]
+                amp = min(max(amp, 0.0), amp_max)
+                feats[t, j, 0] = ths[t, j] + amp
+                feats[t, j, 1] = amp
+                feats[t, j, 2] = ph0 * edges[j, 0] + ph1 * edges[j, 1] + ph2 * edges[j, 2]
+                feats[t, j, 3] = ph2
     return feats, ths
 
 

@@ -42,7 +42,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Final, NamedTuple
+from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
 import numpy as np
 
@@ -75,6 +75,9 @@ from fosplan.models.swing_response import (
     swing_overshoot,
 )
 from fosplan.robot import Robot
+
+if TYPE_CHECKING:
+    from fosplan.models.fos_kernels import SplitTerms
 
 __all__ = [
     "DEFAULT_THRESHOLD",
@@ -332,7 +335,8 @@ class _Kinematics(NamedTuple):
 @dataclass(frozen=True, eq=False)
 class _KernelChain:
     """Constants of the compiled FOS chain (:mod:`fosplan.models.fos_kernels`) of one
-    predictor: Model 1's κ, Model 2's history, active terms, input box and envelope cap.
+    predictor: Model 1's κ, Model 2's history, active terms (as parsed and by groups of
+    their X part), input box and envelope cap.
     ``key`` identifies the fitted state they were taken from."""
 
     key: tuple[Any, ...]
@@ -340,6 +344,7 @@ class _KernelChain:
     n_waypoints: int
     step_s: float
     terms: KernelTerms
+    split: SplitTerms
     lo: np.ndarray
     hi: np.ndarray
     amp_max: float
@@ -366,8 +371,11 @@ def _kernel_chain(static: StaticCurvatureModel, amplitude: AmplitudeModel,
     terms = amplitude.kernel_terms()
     if terms is None:
         return None
+    from fosplan.models.fos_kernels import split_terms
+
+    split = split_terms(terms.column, terms.products, terms.coef, amplitude.n_features_x_)
     return _KernelChain(_model_key(static, amplitude, n_waypoints, step_s),
-                        float(static.kappa_), int(n_waypoints), float(step_s), terms,
+                        float(static.kappa_), int(n_waypoints), float(step_s), terms, split,
                         np.ascontiguousarray(amplitude.input_min_, dtype=np.float64),
                         np.ascontiguousarray(amplitude.input_max_, dtype=np.float64),
                         float(amplitude.amplitude_max_))
@@ -496,12 +504,12 @@ class FOSPredictor(ArtifactFiles):
                                     chain.n_waypoints, step)
         if singular:
             return None
-        k = chain.terms
+        k, g = chain.terms, chain.split
         feats, ths = motion_inputs(motion.rotation, motion.linear_acceleration, u, edges_unit,
-                                   edges,
-                                   state.theta0, ref, chain.kappa, x_pkg, k.column, k.kind,
-                                   k.harmonic, k.products, k.coef, chain.lo, chain.hi,
-                                   chain.amp_max, float(state.mass_kg), _GRAVITY)
+                                   edges, state.theta0, ref, chain.kappa, x_pkg, k.column,
+                                   k.kind, k.harmonic, g.u_part, g.x_part, g.start, g.coef,
+                                   chain.lo, chain.hi, chain.amp_max, float(state.mass_kg),
+                                   _GRAVITY)
         if not (np.isfinite(feats).all() and np.isfinite(ths).all()):
             return None
         return feats, ths, tt
