@@ -59,3 +59,18 @@ def test_demo_with_an_empty_recordings_folder_is_an_error(tmp_path: Path) -> Non
     empty.mkdir()
     with pytest.raises(FileFormatError, match="holds no MoCap run"):
         run_demo(tmp_path / "out", mocap_dir=empty)
+
+
+@pytest.mark.slow
+def test_table_two_in_a_worker_equals_table_two_here() -> None:
+    # the worker simulates the training campaign again from its seed: the same
+    # recordings, so the same Table II as from the demo's own recordings
+    from fosplan.evaluation.report import BackgroundTableTwo, _table_two
+    from fosplan.testbed.campaign import run_campaign
+
+    with BackgroundTableTwo(0, quick=True) as bg:
+        here = _table_two(run_campaign("training", 0, workers=2), quick=True)
+        there = bg.result()
+    for table in (here, there):  # a measured time, not a result
+        assert table["sindy"].pop("fit_seconds") > 0
+    assert there == here

@@ -6,7 +6,9 @@
 2. trains Models 1-3 and the threshold from those recordings only;
 3. builds the evaluation report (:func:`~fosplan.evaluation.report.build_report`):
    Tables II-VI next to the paper's, planning τ1-τ6 for every pickup of P11-P19 (in
-   background processes while Tables II-IV are computed) and executing the plans on
+   background processes while Tables III-IV are computed; Table II, which needs the
+   recordings only, starts in its own process as soon as the campaign is simulated,
+   while the models are fitted) and executing the plans on
    the virtual cell, with figures; the study beyond the paper on packages outside the
    training range is left to ``fosplan evaluate``, to keep the demo within minutes;
 4. when the real MoCap recordings are found beside the repository, adds Model 1 on
@@ -18,6 +20,7 @@ way) and builds reduced tables, for a first look in under a minute.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 from collections.abc import Callable
@@ -73,7 +76,7 @@ def run_demo(
     stage : callable
         Called with the name of each stage as it starts (progress display).
     """
-    from fosplan.evaluation.report import build_report
+    from fosplan.evaluation.report import BackgroundTableTwo, build_report
     from fosplan.models.predictor import FOSPredictor
 
     out_dir = Path(out_dir)
@@ -83,24 +86,32 @@ def run_demo(
     out_dir.mkdir(parents=True, exist_ok=True)
     res = DemoResult()
     training = None
-    if quick:
-        stage("embedded default model (quick: no training)")
-        predictor = FOSPredictor.default()
-        name = "embedded default (fosplan/models/default)"
-    else:
-        from fosplan.models.pipeline import fit_predictor
-        from fosplan.testbed.campaign import run_campaign
+    table_two = None
+    stack = contextlib.ExitStack()
+    with stack:  # the background Table II ends with it, also on an error
+        if quick:
+            stage("embedded default model (quick: no training)")
+            predictor = FOSPredictor.default()
+            name = "embedded default (fosplan/models/default)"
+        else:
+            from fosplan.models.pipeline import fit_predictor
+            from fosplan.testbed.campaign import run_campaign
 
-        stage("training campaign on the virtual cell (P1-P10)")
-        training = run_campaign("training", seed, workers=workers)
-        stage("training Models 1-3 and the threshold")
-        predictor, _ = fit_predictor(training, seed=seed, progress=stage)
-        predictor.save(out_dir / "model", overwrite=True)
-        res.files.append(out_dir / "model")
-        name = str(out_dir / "model")
-    report = build_report(predictor, out_dir, training=training, seed=seed + 1,
-                          repeats=3 if quick else 10, quick=quick, model_name=name,
-                          workers=workers, out_of_range=False, stage=stage)
+            stage("training campaign on the virtual cell (P1-P10)")
+            training = run_campaign("training", seed, workers=workers)
+            if workers > 1:
+                # Table II needs the recordings only: on the second core while the models fit
+                stage("Table II: started in a background process")
+                table_two = stack.enter_context(BackgroundTableTwo(seed))
+            stage("training Models 1-3 and the threshold")
+            predictor, _ = fit_predictor(training, seed=seed, progress=stage)
+            predictor.save(out_dir / "model", overwrite=True)
+            res.files.append(out_dir / "model")
+            name = str(out_dir / "model")
+        report = build_report(predictor, out_dir, training=training, seed=seed + 1,
+                              repeats=3 if quick else 10, quick=quick, model_name=name,
+                              workers=workers, out_of_range=False, table_two=table_two,
+                              stage=stage)
     del training
     res.figures.update(report)
     res.files += [out_dir / "report.md", out_dir / "evaluation.json"]

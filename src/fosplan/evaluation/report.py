@@ -43,7 +43,8 @@ from fosplan.models.fos_calibration import confusion
 from fosplan.models.pipeline import evaluate_rules
 from fosplan.models.predictor import FOSPredictor, PackageState
 
-__all__ = ["PAPER_TABLE_III", "build_report", "evaluate_model", "render_markdown"]
+__all__ = ["PAPER_TABLE_III", "BackgroundTableTwo", "build_report", "evaluate_model",
+           "render_markdown"]
 
 logger = logging.getLogger(__name__)
 
@@ -53,6 +54,63 @@ PAPER_TABLE_III: Final = {"safe_and_survived": 53.9, "safe_but_dropped": 0.0,
                           "f1": 0.81, "threshold": PAPER_FOS_THRESHOLD}
 CELLS: Final = ("safe_and_survived", "safe_but_dropped", "unsafe_but_survived",
                 "unsafe_and_dropped")
+
+
+def _table_two(training: Sequence[Recording], quick: bool) -> dict[str, Any]:
+    """Table II's figures: Model 2 and its baselines on a split of ``training``."""
+    kw = {"max_samples": 3000, "thresholds": (0.002, 0.005, 0.02)} if quick else {}
+    d = evaluate_on_recordings(training, seed=0, model_kwargs=kw).to_dict()
+    return {"table": d["table"], "kappa": d["kappa"], "sindy": d["sindy"], "rows": d["rows"]}
+
+
+def _table_two_job(campaign_seed: int, quick: bool) -> dict[str, Any]:
+    """In a worker: simulate the training campaign again (deterministic) and Table II."""
+    from threadpoolctl import threadpool_limits
+
+    from fosplan.testbed.campaign import run_campaign
+
+    with threadpool_limits(1):  # the other processes use the other core
+        return _table_two(run_campaign("training", campaign_seed, workers=1), quick)
+
+
+class BackgroundTableTwo:
+    """Table II computed in a worker process while the models are trained.
+
+    Table II needs the training recordings only, not the trained models: ``fosplan
+    demo`` starts it right after the training campaign, so that it runs on the second
+    core while Models 1-3 are fitted on the first. The worker simulates the training
+    campaign again from its seed (a few seconds; the campaign is deterministic, so the
+    recordings are the same) rather than receiving them. Use it as a context manager
+    (or call :meth:`close`).
+
+    Parameters
+    ----------
+    campaign_seed : int
+        Seed of the training campaign (:func:`fosplan.testbed.campaign.run_campaign`).
+    quick : bool
+        The reduced Model 2 settings of the quick report.
+    """
+
+    def __init__(self, campaign_seed: int, *, quick: bool = False) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        self._future = self._pool.submit(_table_two_job, int(campaign_seed), bool(quick))
+
+    def result(self) -> dict[str, Any]:
+        """Table II's figures (waits for the worker)."""
+        return self._future.result()
+
+    def close(self) -> None:
+        """Stop the worker (a pending table is cancelled)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> BackgroundTableTwo:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _figures(predictor: FOSPredictor, t5: dict[str, Any], out: Path, seed: int
@@ -122,6 +180,7 @@ def build_report(
     model_name: str = "",
     workers: int = 1,
     out_of_range: bool = True,
+    table_two: BackgroundTableTwo | None = None,
     stage: Callable[[str], None] = lambda name: None,
 ) -> dict[str, Any]:
     """Compute Tables II-VI and the figures for ``predictor``; write them into ``out``.
@@ -147,6 +206,9 @@ def build_report(
     out_of_range : bool
         Also run the study beyond the paper, mean vs lower bound on packages outside
         the training range (about 25 s; not in quick mode).
+    table_two : BackgroundTableTwo, optional
+        Table II already started in a worker for the campaign ``training`` came from
+        (its result replaces computing Table II from ``training`` here).
     """
     t0 = time.perf_counter()
     out = Path(out)
@@ -169,7 +231,7 @@ def build_report(
                 workers=workers))
         _tables_two_to_five(predictor, res, training, thresholds, quick=quick, seed=seed,
                             repeats=repeats, workers=workers, background=background,
-                            stage=stage)
+                            table_two=table_two, stage=stage)
     mean_pred = predictor.with_options(conservative_z=None,
                                        threshold=float(thresholds.get("mean", PAPER_FOS_THRESHOLD)))
     if not quick:
@@ -200,17 +262,17 @@ def _tables_two_to_five(predictor: FOSPredictor, res: dict[str, Any],
                         training: Sequence[Recording] | None, thresholds: dict[str, float],
                         *, quick: bool, seed: int, repeats: int, workers: int,
                         background: BackgroundPlanning | None,
+                        table_two: BackgroundTableTwo | None,
                         stage: Callable[[str], None]) -> None:
     """Tables II-V of :func:`build_report` into ``res``."""
     from fosplan.testbed.campaign import build_campaign, run_campaign, run_experiments
 
-    if training is not None:
+    if table_two is not None:
+        stage("Table II: Model 2 on a split of the training campaign (background process)")
+        res["table_ii"] = table_two.result()
+    elif training is not None:
         stage("Table II: Model 2 on a split of the training campaign")
-        kw = {"max_samples": 3000, "thresholds": (0.002, 0.005, 0.02)} if quick else {}
-        ev2 = evaluate_on_recordings(training, seed=0, model_kwargs=kw)
-        d = ev2.to_dict()
-        res["table_ii"] = {"table": d["table"], "kappa": d["kappa"], "sindy": d["sindy"],
-                           "rows": d["rows"]}
+        res["table_ii"] = _table_two(training, quick)
     stage("Table III: evaluation campaign on the virtual cell")
     if quick:
         specs = build_campaign("evaluation")[::10]
