@@ -67,6 +67,17 @@ def test_same_seed_same_result_in_any_chunking_and_process_count(monkeypatch) ->
     assert one[0].metadata["slowdown"] == 1.0 and one[3].metadata["family"] == "static"
 
 
+def test_chunks_in_threads_give_the_same_result(caplog) -> None:
+    # too little work for worker processes: with workers=2 the chunks run in two threads
+    # of this process (the kernels release the GIL), each with its own robot
+    one = run_experiments(_specs(), 7, workers=1)
+    with caplog.at_level("INFO", logger="fosplan.testbed.campaign"):
+        two = run_experiments(_specs(), 7, workers=2, chunk=1)
+    assert "in 2 thread(s)" in caplog.text
+    _same(one, two)
+    assert one[0].trajectory is two[0].trajectory  # timed once, by the calling thread
+
+
 def test_dask_local_cluster_gives_the_same_result() -> None:
     LocalCluster = pytest.importorskip("dask.distributed").LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,

@@ -42,8 +42,8 @@ import multiprocessing
 import os
 import re
 import threading
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -456,12 +456,10 @@ def _chunk_cell(cell: str | None = None) -> tuple[Robot, GripperSpec]:
     return cells[cell]
 
 
+@lru_cache(maxsize=1)
 def _table_one() -> dict[str, PackageSpec]:
-    """:func:`~fosplan.testbed.catalogue.table_one`, built once per thread (read only)."""
-    specs = getattr(_THREAD, "table_one", None)
-    if specs is None:
-        specs = _THREAD.table_one = table_one()
-    return specs
+    """:func:`~fosplan.testbed.catalogue.table_one`, built once per process (read only)."""
+    return table_one()
 
 
 @lru_cache(maxsize=512)
@@ -469,21 +467,24 @@ def _cached_trajectory(move: str, slowdown: float, robot: Robot) -> Trajectory:
     return _trajectory(move, slowdown, robot)
 
 
-#: Pickups kept per thread (:func:`_chunk_pickup`): a campaign draws one per (package,
+#: Pickups kept per process (:func:`_chunk_pickup`): a campaign draws one per (package,
 #: pickup index), about 10 x 8 for the training campaign; a Table I cloud is ~0.3 MB.
 PICKUP_CACHE_SIZE: Final = 256
+_PICKUPS: dict[tuple[object, ...], tuple[PackageSpec, Pickup]] = {}
+_PICKUPS_LOCK = threading.Lock()
 
 
 def _chunk_pickup(cell: VirtualCell, spec: PackageSpec, pickup: int, seed: int,
                   key: tuple[object, ...]) -> Pickup:
-    """The pickup ``(spec.name, pickup)`` of a campaign with ``seed``, drawn once per thread.
+    """The pickup ``(spec.name, pickup)`` of a campaign with ``seed``, drawn once.
 
     Every experiment with the same (package, pickup) draws its pickup from the same
     random stream (keyed by ``"pickup:{package}:{pickup}"`` and the seed), so the
     pickups are equal: one drawn pickup serves all of them (a real cell's repeats
     reuse the package). ``key`` holds what else the pickup depends on (cell prior and
-    cell file). The cache is per thread, as :func:`_chunk_cell` is, and bounded by
-    :data:`PICKUP_CACHE_SIZE` (oldest out first).
+    cell file), with the gripper's cups. The cache is shared by the threads of the
+    process (a pickup is immutable; two threads drawing the same one at once draw equal
+    pickups) and bounded by :data:`PICKUP_CACHE_SIZE` (oldest out first).
 
     Parameters
     ----------
@@ -502,26 +503,29 @@ def _chunk_pickup(cell: VirtualCell, spec: PackageSpec, pickup: int, seed: int,
     -------
     Pickup
     """
-    cache = getattr(_THREAD, "pickups", None)
-    if cache is None:
-        cache = _THREAD.pickups = {}
-    k = (*key, seed, spec.name, pickup)
-    got = cache.get(k)
+    g = cell.gripper
+    k = (*key, g.cup_positions_m.tobytes(), g.cup_radius_m, g.vacuum_kpa, seed, spec.name,
+         pickup)
+    with _PICKUPS_LOCK:
+        got = _PICKUPS.get(k)
     if got is None or (got[0] is not spec and got[0] != spec):
         root = np.random.SeedSequence(seed)
         p_rng = np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"pickup:{spec.name}:{pickup}"),)))
         got = (spec, cell.pickup(spec, p_rng))
-        cache.pop(k, None)
-        cache[k] = got
-        while len(cache) > PICKUP_CACHE_SIZE:
-            cache.pop(next(iter(cache)))
+        with _PICKUPS_LOCK:
+            _PICKUPS.pop(k, None)
+            _PICKUPS[k] = got
+            while len(_PICKUPS) > PICKUP_CACHE_SIZE:
+                _PICKUPS.pop(next(iter(_PICKUPS)))
     return got[1]
 
 
 def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
                prior: str = DEFAULT_CELL_PRIOR, derate: bool = False,
-               cell_config: str | None = None) -> list[Recording]:
+               cell_config: str | None = None,
+               trajectories: Mapping[tuple[str, float], Trajectory] | None = None
+               ) -> list[Recording]:
     """Run experiments in one batch (a worker's unit of work) on the cell prior ``prior``.
 
     ``derate`` measures every experiment's margin by vacuum derating
@@ -529,21 +533,24 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
     robot and gripper (None: the shipped cell). The joint paths and timed trajectories
     are cached per process: TOPP-RA runs once per (move, speed) and worker, not once per
     chunk; so are the pickups (:func:`_chunk_pickup`), drawn once per (package, pickup).
+    ``trajectories`` gives the timed trajectories by (move, slowdown) instead (a chunk
+    run in a thread takes those timed by the calling thread's robot).
     """
     robot, gripper = _chunk_cell(cell_config)
     cell = VirtualCell(robot, gripper=gripper, prior=prior)
     packages = _table_one()
-    pickups, trajectories, rngs, metadata = [], [], [], []
+    pickups, trajs, rngs, metadata = [], [], [], []
     root = np.random.SeedSequence(seed)
     for s in specs:
         spec: PackageSpec = packages[s.package]
         pickups.append(_chunk_pickup(cell, spec, s.pickup, seed, (prior, cell_config)))
-        trajectories.append(_cached_trajectory(s.move, float(s.slowdown), cell.robot))
+        trajs.append(_cached_trajectory(s.move, float(s.slowdown), cell.robot)
+                     if trajectories is None else trajectories[s.move, float(s.slowdown)])
         rngs.append(np.random.default_rng(np.random.SeedSequence(
             root.entropy, spawn_key=(*_seed_key(f"run:{s.experiment_id}"),))))
         metadata.append({"family": s.family, "move": s.move, "slowdown": s.slowdown,
                          "pickup": s.pickup, "seed": seed})
-    return cell.execute_batch(pickups, trajectories, rngs,
+    return cell.execute_batch(pickups, trajs, rngs,
                               ids=[s.experiment_id for s in specs], derate=derate,
                               metadata=metadata)
 
@@ -611,14 +618,15 @@ def run_experiments(
 
     ``workers`` is the most local processes used: fewer (down to running in this
     process) when the estimated work would not pay for their start
-    (:func:`useful_workers`). The result does not depend on ``workers``, ``scheduler`` or
-    ``chunk``: every
-    experiment's random streams are keyed by its id and the seed. The recordings come
-    back in the order of ``specs``; the chunks group experiments of similar duration
-    (a chunk integrates for its longest trajectory), the longest first. ``prior`` names the
-    cell prior (:mod:`fosplan.testbed.priors`); ``derate`` measures every experiment's
-    margin by vacuum derating (``Recording.derating``; it draws no random number, so
-    the recordings are otherwise the same). ``cell_config`` is a ``cell.toml``
+    (:func:`useful_workers`); in this process the chunks then run in ``workers``
+    threads (the compiled kernels release the GIL). The result does not depend on
+    ``workers``, ``scheduler`` or ``chunk``: every experiment's random streams are keyed
+    by its id and the seed. The recordings come back in the order of ``specs``; the
+    chunks group experiments of similar duration (a chunk integrates for its longest
+    trajectory), the longest first. ``prior`` names the cell prior
+    (:mod:`fosplan.testbed.priors`); ``derate`` measures every experiment's margin by
+    vacuum derating (``Recording.derating``; it draws no random number, so the
+    recordings are otherwise the same). ``cell_config`` is a ``cell.toml``
     (:mod:`fosplan.data.cell_config`) whose robot and gripper the cell runs (None: the
     shipped cell); on a Dask cluster every worker must be able to read it and its URDF.
     """
@@ -652,13 +660,29 @@ def run_experiments(
     elif (procs := useful_workers(
             workers, EXECUTION_S_PER_TRANSPORT_S * sum(
                 _duration_estimate(s, robot) + SETTLE_ESTIMATE_S for s in specs))) <= 1:
+        threads = min(workers, len(chunks))
         if workers > 1:
             logger.info("%d experiments: too little work for %d worker processes to pay for "
-                        "their start; running them here", len(specs), workers)
-        for i, c in enumerate(chunks):
-            results[i] = _run_chunk(c, seed, prior, derate, cfg)
-            done += len(c)
-            progress(done, len(specs))
+                        "their start; running them here in %d thread(s)", len(specs), workers,
+                        threads)
+        if threads <= 1:
+            for i, c in enumerate(chunks):
+                results[i] = _run_chunk(c, seed, prior, derate, cfg)
+                done += len(c)
+                progress(done, len(specs))
+        else:
+            # The compiled kernels release the GIL, so chunks in threads overlap. Each
+            # thread has its own robot (_chunk_cell); the trajectories are timed here,
+            # once, by this thread's robot, as the serial path times them.
+            timed = {(s.move, float(s.slowdown)): _cached_trajectory(s.move, float(s.slowdown),
+                                                                    robot) for s in specs}
+            with ThreadPoolExecutor(max_workers=threads) as tpool:
+                futs = [tpool.submit(_run_chunk, c, seed, prior, derate, cfg, timed)
+                        for c in chunks]
+                for i, f in enumerate(futs):
+                    results[i] = f.result()
+                    done += len(chunks[i])
+                    progress(done, len(specs))
     else:
         # Spawned, not forked: the calling process may run threads (a Dask client, a
         # service, a test runner), and a fork taken while one of them holds a lock
@@ -697,8 +721,8 @@ def run_campaign(
         Root of every random stream of the campaign.
     workers : int, optional
         Most local worker processes (default: the CPU count; fewer when the campaign is
-        too small for them to pay for their start, :func:`useful_workers`); ignored with
-        ``scheduler``.
+        too small for them to pay for their start, :func:`useful_workers`, and then as
+        many threads in this process); ignored with ``scheduler``.
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:8786``), or a
         ``dask.distributed`` cluster's address.

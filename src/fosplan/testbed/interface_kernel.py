@@ -7,7 +7,8 @@ W2-W5, V2) and the demand/capacity ratios (Eq. V1, V3, V4). In numpy each of the
 a few dozen operations on (B, N, cups) arrays, several of them three-operand
 ``einsum`` calls; for the cell's batches the time goes to temporaries and call
 overhead. The kernels here evaluate one frame of one run at a time in a compiled loop
-instead. They are compiled on first use and cached on disk by numba.
+instead. They are compiled on first use and cached on disk by numba, and release the
+GIL (a campaign runs its chunks in threads).
 
 The arithmetic is that of the numpy functions, term for term: the swing loads are
 :func:`fosplan.testbed.pendulum.swing_dynamics` with the accelerations given, the sag
@@ -32,7 +33,7 @@ __all__ = ["content_loads_kernel", "interface_kernel"]
 logger = logging.getLogger(__name__)
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _loads(angle, rate, accel, gravity, lin, omega, alpha, const, per_sample):  # pragma: no cover
     """Eq. W1 of every stored state: :func:`~fosplan.testbed.pendulum.swing_dynamics`."""
     n_b, n_n = angle.shape[0], angle.shape[1]
@@ -139,7 +140,7 @@ def _interp(x, xp, fp, guess):  # pragma: no cover
     return out, j
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _interface(com, rod, force, moment, edge_const, dirs, unit, rows, per_cup, lip_share,
                seal, factors, cups, centroid, force_map, tilt_map, friction_arm, radius,
                nominal, mu, beta_grid, theta_grid):  # pragma: no cover

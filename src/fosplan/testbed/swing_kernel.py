@@ -6,8 +6,9 @@ the cell's batches (tens to a few hundred experiments) the time goes to numpy's 
 overhead, not to arithmetic. The two swing angles of one experiment need about 200
 floating-point operations per evaluation; this module integrates every experiment's
 whole transport in one compiled loop instead (the campaign runs batches in parallel
-processes). The functions are compiled on first use and cached on disk by numba, so a
-new process loads them instead of compiling them again.
+processes, or threads: the kernels release the GIL). The functions are compiled on
+first use and cached on disk by numba, so a new process loads them instead of
+compiling them again.
 
 The arithmetic is that of :func:`fosplan.testbed.pendulum.swing_accelerations`,
 term for term and in the same order, and the drive is interpolated the same way, so
@@ -69,7 +70,7 @@ def _accel(a, b, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
     return qa / ma * free, qb * inv_mb
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
     """The midpoint rule of every experiment of the batch, one after the other."""
     n_k, _, n_b = hot.shape
@@ -125,7 +126,7 @@ def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
     return store
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def _hot(gravity, lin, omega, alpha, p0):  # pragma: no cover
     """The 9 drive channels of :func:`.swing._hot_samples`, time-major (K, 9, B)."""
     n_b, n_k = gravity.shape[0], gravity.shape[1]
