@@ -40,10 +40,12 @@ __all__ = ["DropTest", "derate", "drop_test"]
 logger = logging.getLogger(__name__)
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
-    out = np.array(a, copy=True)
-    out.setflags(write=False)
-    return out
+def _sealed(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only in place: for fresh arrays that nothing else holds (the
+    kernels' outputs, the demands computed here); a copy, as ``readonly`` makes, would
+    only cost time."""
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,8 +160,8 @@ def drop_test(suction: SuctionModel, instances: Sequence[PackageInstance],
     nominal[beyond] = 0.0
     return DropTest(
         dt_s=dt_s, curvature=edge.curvature, state=state, cup=cup,
-        seal_quality=readonly(seal), beyond=_frozen(beyond), demand=readonly(demand),
-        nominal_demand=readonly(nominal), first_drop=_frozen(suction.first_drop(demand, dt_s)),
+        seal_quality=readonly(seal), beyond=_sealed(beyond), demand=_sealed(demand),
+        nominal_demand=_sealed(nominal), first_drop=_sealed(suction.first_drop(demand, dt_s)),
         held_demand=readonly(suction.held_demand(nominal, dt_s)),
         dwell_steps=suction.dwell_steps(dt_s))
 
@@ -233,11 +235,10 @@ def _compiled_interface(suction: SuctionModel, instances: Sequence[PackageInstan
         layout.centroid_m, layout.force_map, layout.tilt_map, layout.friction_arm_m,
         suction.gripper.cup_radius_m, suction.nominal_cup_force_n,
         suction.friction_coefficient, beta_grid, theta_grid)
-    edge = EdgeState(readonly(theta), readonly(wall), readonly(hinge), edges.sheet_rigidity_nm2)
-    f_n = readonly(f_n)
-    cup = CupLoads(f_n, readonly(opening), readonly(eta), readonly(tangential),
-                   readonly(torsion))
-    state = InterfaceState(readonly(ratio), readonly(friction), readonly(capacity), f_n)
+    edge = EdgeState(_sealed(theta), _sealed(wall), _sealed(hinge), edges.sheet_rigidity_nm2)
+    f_n = _sealed(f_n)
+    cup = CupLoads(f_n, _sealed(opening), _sealed(eta), _sealed(tangential), _sealed(torsion))
+    state = InterfaceState(_sealed(ratio), _sealed(friction), _sealed(capacity), f_n)
     return edge, cup, state, demand, nominal
 
 

@@ -129,7 +129,9 @@ def content_loads(params: SwingParameters, drive: ToolDrive,
                                    drive.linear_acceleration, drive.angular_velocity,
                                    drive.angular_acceleration, const,
                                    max(round(per_sample), 1))
-        return ContentLoads(*(readonly(a) for a in out))
+        for a in out:   # fresh arrays of the kernel: made read-only, not copied
+            a.setflags(write=False)
+        return ContentLoads(*out)
     n = swing.n_steps
     # drive at the stored states, time-major (N, 12, B) -> 12 arrays of (N, B)
     fine = _fine_drive(drive, np.arange(n), max(round(per_sample), 1))
