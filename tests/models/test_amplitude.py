@@ -299,3 +299,71 @@ def test_artifact_keeps_the_input_box() -> None:
     swapped = dict(arrays, input_min=arrays["input_max"], input_max=arrays["input_min"])
     with pytest.raises(ArtifactError, match="ordered"):
         AmplitudeModel.from_artifact(params, swapped)
+
+
+class _PySindyModel(AmplitudeModel):
+    """Model 2 with every STLSQ fit run by PySINDy's own optimizer (the reference)."""
+
+    def _stlsq(self, rows, lam, final=False):
+        return self._pysindy_stlsq(rows.theta, rows.a, lam, final)
+
+
+def _history_rows(n: int = 1500, seed: int = 2):
+    """Rows whose U holds a waypoint history: neighbouring columns correlate at ~0.99,
+    as Eq. 4's waypoints 0.02 s apart do, which is what makes STLSQ's ridge steps
+    ill-conditioned."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.2, 2.0, size=(n, 1))
+    base = rng.normal(size=(n, 2))
+    u = np.hstack([base + 0.1 * k * rng.normal(size=(n, 2)) for k in range(4)])
+    a = 0.3 * x[:, 0] + 0.2 * np.sin(u[:, 0]) + 0.1 * x[:, 0] * u[:, 3] + 0.05 * u[:, 5] ** 2
+    return x, u, a + rng.normal(0, 0.005, size=n), np.repeat(np.arange(n // 100), 100)
+
+
+# STLSQ from the Gram matrix repeats PySINDy's steps on ΘᵀΘ instead of Θ: the same
+# thresholding decisions, coefficients equal to round-off of the ridge solves. Both
+# solve the normal equations of the ridge step, whose Gram matrices differ in the last
+# bits (summed in another order); with a penalty of 1e-6 per row on near-collinear
+# columns the condition number reaches ~1e8, so the small coefficients agree to 1e-9
+# of the largest one, not to 1e-9 of themselves.
+@pytest.mark.parametrize("unbias", [True, False])
+@pytest.mark.parametrize("alpha", [1e-6, 0.01, 1.0])
+def test_gram_stlsq_equals_pysindy(unbias: bool, alpha: float) -> None:
+    from fosplan.models.amplitude import _GramRows
+
+    x, u, a, _ = _history_rows()
+    model = AmplitudeModel(threshold=0.0, alpha=alpha, unbias=unbias).fit(x, u, a)
+    theta = model._theta(np.hstack([x, u]))
+    rows = _GramRows(theta, a)
+    for lam in (0.0, 1e-3, 5e-3, 2e-2, 0.1, 10.0):
+        fast = model._stlsq(rows, lam)
+        ref = model._pysindy_stlsq(theta, a, lam)
+        np.testing.assert_array_equal(fast != 0, ref != 0)
+        np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert not model._stlsq(rows, 10.0).any()   # λ above every coefficient: the zero model
+
+
+# Every way of choosing λ (a split of the groups, held-out rows, a group k-fold with a
+# penalty grid) picks the same λ and coefficients as PySINDy's STLSQ, and reports the
+# same validation errors.
+@pytest.mark.parametrize("mode", ["split", "validation", "cv"])
+def test_threshold_choice_equals_pysindy(mode: str) -> None:
+    x, u, a, groups = _history_rows()
+    kw = {"threshold": None, "thresholds": (1e-3, 5e-3, 2e-2, 0.1), "random_state": 0,
+          "unbias": mode != "cv", "max_samples": 1200}
+    fit = {"groups": groups}
+    if mode == "validation":
+        xv, uv, av, _ = _history_rows(400, seed=9)
+        fit = {"validation": (xv, uv, av)}
+    if mode == "cv":
+        kw.update(cv=3, alphas=(0.01, 0.1))
+    fast = AmplitudeModel(**kw).fit(x, u, a, **fit)
+    ref = _PySindyModel(**kw).fit(x, u, a, **fit)
+    assert (fast.threshold_, fast.alpha_) == (ref.threshold_, ref.alpha_)
+    assert fast.active_terms_ == ref.active_terms_ and fast.active_terms_
+    np.testing.assert_allclose(fast.coef_, ref.coef_, rtol=1e-9,
+                               atol=1e-9 * np.abs(ref.coef_).max())
+    assert fast.validation_mse_.keys() == ref.validation_mse_.keys()
+    np.testing.assert_allclose(list(fast.validation_mse_.values()),
+                               list(ref.validation_mse_.values()), rtol=1e-9)
+    assert fast.rmse_ == pytest.approx(ref.rmse_, rel=1e-9)

@@ -6,7 +6,9 @@ predicted dynamic curvature is θ̂_j = A + θ_j^s (Sec. IV-B).
 
 :class:`AmplitudeModel` fits the sparse map A = Ξ Θ(X, U) of Eq. 5-6 with PySINDy's
 libraries and its STLSQ optimizer. This is a *static* regression Θ(X, U) -> A (no
-time derivative is identified), so the optimizer is fitted on the library matrix.
+time derivative is identified), so the optimizer is fitted on the library matrix;
+plain STLSQ takes PySINDy's steps on the Gram matrix ΘᵀΘ, formed once for every λ
+of the validation grid (same coefficients to round-off, tested against PySINDy).
 Its pieces live beside it:
 
 * :mod:`fosplan.models.envelope`: :func:`amplitude_envelope` measures A from a
@@ -24,7 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 import numpy as np
@@ -79,6 +81,167 @@ AMPLITUDE_ARTIFACT_KIND: Final = "amplitude-model"
 #: 16 and 1024 (the shipped model has 3 and 98; the library is rebuilt from them on load).
 _MAX_X_FEATURES: Final = 16
 _MAX_INPUTS: Final = 1024
+
+
+#: Iterations of STLSQ at most (PySINDy's default ``max_iter``).
+_STLSQ_MAX_ITER: Final = 20
+
+
+class _GramRows:
+    """Rows (Θ, A) of one STLSQ fit, solved through the Gram matrix ΘᵀΘ of their columns.
+
+    PySINDy's ``STLSQ`` fits ridge regressions on the unit-RMS columns of Θ that
+    survive each threshold, every one from the rows; :meth:`stlsq` takes the same
+    steps on the Gram matrix instead. ΘᵀΘ and ΘᵀA are formed once per row set (the
+    sum of those of its parts when they are known) and serve every λ and every
+    iteration; the first ridge step, on every column, is the same for every λ and is
+    solved once per penalty. Only the final unpenalised refit (``unbias``) reads the
+    rows again, on the kept columns, as PySINDy does.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (N, n_terms)
+        Library matrix Θ of the rows.
+    a : ndarray, shape (N,)
+        Envelope of the rows, rad.
+    gram : callable, optional
+        Returns (ΘᵀΘ, ΘᵀA) of shapes (n_terms, n_terms) and (n_terms,) when asked
+        (the default computes them from the rows).
+    """
+
+    def __init__(self, theta: np.ndarray, a: np.ndarray,
+                 gram: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        self.theta, self.a = theta, a
+        self._gram_of = gram
+        self._gram: tuple[np.ndarray, np.ndarray] | None = None
+        self._scaled: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # PySINDy's scaling: columns of zero RMS are left out (coefficient 0)
+        rms = np.sqrt(np.mean(theta**2, axis=0))
+        self.keep = rms > 1e-12 * max(float(rms.max()), 1.0) if rms.size else rms > 0
+        self.rms = rms[self.keep]
+
+    @property
+    def n_rows(self) -> int:
+        """Rows N."""
+        return int(self.a.shape[0])
+
+    def gram(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ΘᵀΘ, ΘᵀA), shapes (n_terms, n_terms) and (n_terms,), computed once."""
+        if self._gram is None:
+            self._gram = (self._gram_of() if self._gram_of is not None else
+                          (self.theta.T @ self.theta, self.theta.T @ self.a))
+        return self._gram
+
+    def with_rows(self, other: _GramRows, theta: np.ndarray, a: np.ndarray) -> _GramRows:
+        """The rows of ``self`` and ``other`` together, given as (``theta``, ``a``)."""
+        def gram() -> tuple[np.ndarray, np.ndarray]:
+            (g1, m1), (g2, m2) = self.gram(), other.gram()
+            return g1 + g2, m1 + m2
+
+        return _GramRows(theta, a, gram)
+
+    def without(self, other: _GramRows, theta: np.ndarray, a: np.ndarray) -> _GramRows:
+        """The rows of ``self`` that are not those of ``other``, given as (``theta``, ``a``)."""
+        def gram() -> tuple[np.ndarray, np.ndarray]:
+            (g1, m1), (g2, m2) = self.gram(), other.gram()
+            return g1 - g2, m1 - m2
+
+        return _GramRows(theta, a, gram)
+
+    def _unit_rms(self, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gram matrix and moment of the unit-RMS kept columns, and the first ridge step."""
+        if alpha not in self._scaled:
+            g, m = self.gram()
+            k = self.keep
+            gs = g[np.ix_(k, k)] / np.outer(self.rms, self.rms)
+            ms = m[k] / self.rms
+            self._scaled[alpha] = (gs, ms, _ridge(gs, ms, alpha))
+        return self._scaled[alpha]
+
+    def stlsq(self, lam: float, alpha: float, unbias: bool) -> np.ndarray | None:
+        """Coefficients of PySINDy's ``STLSQ(lam, alpha, unbias)`` in original units.
+
+        Parameters
+        ----------
+        lam : float
+            Threshold on the unit-RMS coefficients, rad.
+        alpha : float
+            Ridge penalty on the unit-RMS columns (> 0; PySINDy's ``alpha``).
+        unbias : bool
+            Unpenalised least-squares refit on the kept terms.
+
+        Returns
+        -------
+        ndarray, shape (n_terms,) or None
+            None when a penalised Gram matrix is not numerically positive definite
+            (the caller then runs PySINDy).
+        """
+        n = int(self.keep.sum())
+        coef = np.zeros(self.theta.shape[1])
+        if n == 0:
+            return coef
+        try:
+            gs, ms, first = self._unit_rms(alpha)
+        except np.linalg.LinAlgError:
+            return None
+        # STLSQ's loop (pysindy.optimizers.STLSQ._reduce): ridge on the kept columns,
+        # then the coefficients below λ are dropped; it stops when no column was ever
+        # dropped or the kept set repeats. Its initial least-squares guess only enters
+        # that test through which of its entries are zero: none are on a dense Θ.
+        ind = np.ones(n, dtype=bool)
+        last = np.ones(n, dtype=bool)
+        c = np.zeros(n)
+        for it in range(_STLSQ_MAX_ITER):
+            if not ind.any():
+                c = np.zeros(n)
+                break
+            sub = np.flatnonzero(ind)
+            if it == 0:
+                step = first
+            else:
+                try:
+                    step = _ridge(gs[np.ix_(sub, sub)], ms[sub], alpha)
+                except np.linalg.LinAlgError:
+                    return None
+            c = np.zeros(n)
+            c[sub] = step
+            ind = np.abs(c) >= lam
+            c[~ind] = 0.0
+            nonzero = c != 0
+            if ind.sum() == n or np.array_equal(nonzero, last):
+                break
+            last = nonzero
+        else:
+            logger.warning("Model 2: STLSQ did not converge in %d iterations (λ = %.3g)",
+                           _STLSQ_MAX_ITER, lam)
+        kept = np.abs(c) > 1e-14
+        if unbias and kept.any():
+            from sklearn.linear_model import LinearRegression
+
+            cols = np.flatnonzero(self.keep)[kept]
+            x = self.theta[:, cols] / self.rms[kept]
+            c = np.zeros(n)
+            c[kept] = LinearRegression(fit_intercept=False).fit(x, self.a).coef_
+        coef[self.keep] = c / self.rms
+        return coef
+
+
+def _ridge(gram: np.ndarray, moment: np.ndarray, alpha: float) -> np.ndarray:
+    """w = (G + α I)^-1 m by Cholesky (scikit-learn's ``ridge_regression``, "cholesky").
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When G + α I is not numerically positive definite.
+    """
+    from scipy import linalg
+
+    a = gram.copy()
+    a.flat[:: a.shape[0] + 1] += alpha
+    with warnings.catch_warnings():
+        # ill-conditioned but positive definite: scikit-learn solves it and so do we
+        warnings.simplefilter("ignore", linalg.LinAlgWarning)
+        return linalg.solve(a, moment, assume_a="pos", overwrite_a=True)
 
 
 class AmplitudeModel(Estimator, ArtifactFiles):
@@ -360,8 +523,25 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                            "full library")
         self._active_ = terms if ok else None
 
-    def _stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float,
-               final: bool = False) -> np.ndarray:
+    def _stlsq(self, rows: _GramRows, lam: float, final: bool = False) -> np.ndarray:
+        """Ξ of STLSQ with threshold ``lam`` (rad) on ``rows``, in original units.
+
+        PySINDy's ``STLSQ`` (with ``EnsembleOptimizer`` for a final ``"ensemble"`` fit)
+        is the reference; plain STLSQ runs its steps on the Gram matrix of the rows
+        (:class:`_GramRows`), which gives the same coefficients to round-off.
+        """
+        alpha = float(self.alpha_) * rows.n_rows
+        if not (final and self.optimizer == "ensemble") and alpha > 0:
+            coef = rows.stlsq(float(lam), alpha, bool(self.unbias))
+            if coef is not None:
+                if not coef.any():
+                    logger.info("Model 2: λ = %.3g removes every term", lam)
+                return coef
+        return self._pysindy_stlsq(rows.theta, rows.a, lam, final)
+
+    def _pysindy_stlsq(self, theta: np.ndarray, a: np.ndarray, lam: float,
+                       final: bool = False) -> np.ndarray:
+        """:meth:`_stlsq` through PySINDy's optimizers (the reference)."""
         import pysindy as ps
 
         rms = np.sqrt(np.mean(theta**2, axis=0))
@@ -389,16 +569,19 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             logger.info("Model 2: λ = %.3g removes every term", lam)
         return coef
 
-    def _cv_mse(self, theta: np.ndarray, a: np.ndarray, g: np.ndarray) -> dict[float, float]:
+    def _cv_mse(self, rows: _GramRows, g: np.ndarray) -> dict[float, float]:
         """Validation MSE per λ pooled over a group k-fold (``cv``)."""
         from sklearn.model_selection import GroupKFold
 
+        theta, a = rows.theta, rows.a
         k = min(int(self.cv), int(np.unique(g).size))
         sse = {float(lam): 0.0 for lam in self.thresholds}
         for tr, te in GroupKFold(n_splits=k).split(theta, a, g):
+            held = _GramRows(theta[te], a[te])
+            fold = rows.without(held, theta[tr], a[tr])
             for lam in sse:
-                c = self._stlsq(theta[tr], a[tr], lam)
-                sse[lam] += float(np.sum((theta[te] @ c - a[te]) ** 2))
+                c = self._stlsq(fold, lam)
+                sse[lam] += float(np.sum((held.theta @ c - held.a) ** 2))
         return {lam: v / a.size for lam, v in sse.items()}
 
     # -- API ----------------------------------------------------------------------
@@ -472,7 +655,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         names = input_names("x", xa.shape[1]) + input_names("u", ua.shape[1], self.features)
         self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
         self._lib_, self._cols_, self.feature_names_ = spec.build(z, xa.shape[1], names)
-        theta = self._theta(z)
+        rows = _GramRows(self._theta(z), a)
 
         self.validation_mse_ = None
         self.alpha_ = float(self.alpha)
@@ -488,23 +671,27 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                 okv = np.isfinite(av)
                 if not okv.any():
                     raise ValidationError("validation holds no finite amplitude")
-                th_tr, a_tr = theta, a
+                rows_tr: _GramRows | None = rows
                 th_val, a_val = self._theta(np.hstack([xv, uv])[okv]), av[okv]
             elif self.cv is not None and g is not None and np.unique(g).size >= 2:
-                th_tr = None
+                rows_tr = None
             else:
                 val = self._split(a.size, g, rng)
-                th_tr, a_tr, th_val, a_val = theta[~val], a[~val], theta[val], a[val]
+                held = _GramRows(rows.theta[val], a[val])
+                rows_tr = _GramRows(rows.theta[~val], a[~val])
+                # the Gram matrix of all rows is the sum of those of the two parts
+                rows = rows_tr.with_rows(held, rows.theta, a)
+                th_val, a_val = held.theta, held.a
             alphas = [float(self.alpha)] if self.alphas is None else [float(v) for v in
                                                                       self.alphas]
             by_alpha: dict[float, dict[float, float]] = {}
             for alpha in alphas:
                 self.alpha_ = alpha
-                if th_tr is None:
-                    by_alpha[alpha] = self._cv_mse(theta, a, g)
+                if rows_tr is None:
+                    by_alpha[alpha] = self._cv_mse(rows, g)
                 else:
                     by_alpha[alpha] = {
-                        float(lam): float(np.mean((th_val @ self._stlsq(th_tr, a_tr, lam)
+                        float(lam): float(np.mean((th_val @ self._stlsq(rows_tr, lam)
                                                    - a_val) ** 2))
                         for lam in np.asarray(self.thresholds, dtype=np.float64)}
             # The largest λ (sparsest model), then the largest penalty, whose validation
@@ -523,7 +710,8 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             self.threshold_ = float(self.threshold)
         if self.optimizer == "ensemble":  # drawn last: STLSQ fits keep their random stream
             self._seed_ = int(rng.integers(2**32 - 1))
-        self.coef_ = self._stlsq(theta, a, self.threshold_, final=True)
+        self.coef_ = self._stlsq(rows, self.threshold_, final=True)
+        theta = rows.theta
         self.active_terms_ = [n for n, c in zip(self.feature_names_, self.coef_, strict=True)
                               if c != 0]
         self.n_samples_ = int(a.size)
