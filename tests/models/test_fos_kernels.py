@@ -48,6 +48,15 @@ def _motions() -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     traj = min_jerk_move(Q0, Q0 + np.deg2rad([30, 10, 0, 15, 0, 35, 20]), ROBOT.limits)
     t = np.arange(64) * 2.0**-7                                  # exactly uniform steps
     out["uniform"] = (t, *traj.sample(t))
+    # the planner's refinements: 1-3 s at dt = 4 ms (250-750 samples)
+    traj_long = min_jerk_move(Q0, Q0 + np.deg2rad([60, 25, 0, 30, 0, 40, 90]), ROBOT.limits,
+                              duration=3.0)
+    t = np.arange(750) * 0.004
+    out["long"] = (t, *traj_long.sample(t))
+    traj_one = min_jerk_move(Q0, Q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), ROBOT.limits,
+                             duration=1.0)
+    t = np.linspace(0.0, 1.0, 251)
+    out["planner"] = (t, *traj_one.sample(t))
     rng = np.random.default_rng(3)
     t = np.sort(rng.uniform(0.0, traj.duration, 90))             # irregular
     out["irregular"] = (t, *traj.sample(t))
@@ -119,6 +128,41 @@ def test_control_features_at_a_gimbal_lock_come_from_the_reference() -> None:
     np.testing.assert_array_equal(got, want)
 
 
+def test_sine_and_cosine_equal_libm_to_an_ulp() -> None:
+    # fdlibm's reduction and kernels: within 1 ulp of numpy's (libm's) sin and cos,
+    # near the multiples of π/2 (where the reduction cancels) to 1e-16 absolute
+    rng = np.random.default_rng(6)
+    mult = np.arange(-40, 41)[:, None] * (np.pi / 2)
+    x = np.concatenate([rng.uniform(-20, 20, 20000), rng.uniform(-1e5, 1e5, 20000),
+                        (mult + rng.uniform(-1e-6, 1e-6, (81, 50))).ravel(),
+                        mult.ravel(), [0.0, -0.0, 1e-300, fos_kernels._TRIG_MAX * 0.999]])
+    for shift, want in ((0, np.sin(x)), (1, np.cos(x))):
+        got = np.array([fos_kernels._sin_quadrant(v, shift) for v in x])
+        np.testing.assert_allclose(got, want, rtol=2.3e-16, atol=1e-16)
+
+
+def test_split_terms_regroup_every_term() -> None:
+    # factors: X columns 0, 1 and U columns 2, 3, 4; terms of 3 factors, including the
+    # constant, X only, U only, repeated factors and the same X part in another order
+    f_col = np.array([0, 1, 2, 3, 4, 2])
+    products = np.array([[0, 0, 0], [1, 0, 0], [3, 0, 0], [1, 3, 4], [3, 1, 0], [2, 1, 6],
+                         [1, 2, 5], [3, 4, 5], [1, 1, 3], [2, 2, 0]])
+    coef = np.linspace(-1.0, 2.0, products.shape[0])
+    split = fos_kernels.split_terms(f_col, products, coef, 2)
+    rng = np.random.default_rng(7)
+    fac = np.concatenate([[1.0], rng.normal(size=f_col.shape[0])])
+    want = float(np.sum(coef * np.prod(fac[products], axis=1)))
+    is_x = np.concatenate([[False], f_col < 2])
+    assert not is_x[split.u_part[split.u_part > 0]].any()
+    assert is_x[split.x_part[split.x_part > 0]].all()
+    got = sum(np.prod(fac[split.x_part[g]])
+              * np.sum(split.coef[a:b] * np.prod(fac[split.u_part[a:b]], axis=1))
+              for g, (a, b) in enumerate(zip(split.start[:-1], split.start[1:], strict=True)))
+    assert split.start[-1] == products.shape[0]
+    assert split.x_part.shape[0] == 5      # (), (1), (1, 1), (1, 2), (2, 2)
+    assert got == pytest.approx(want, rel=1e-14)
+
+
 @pytest.mark.parametrize("name", ["wide", "uniform", "irregular", "two"])
 def test_swing_loop_equals_the_reference_loop_and_the_filter(name: str) -> None:
     t, tcp = _tcp(name)
@@ -182,7 +226,8 @@ def _assert_same(got, want) -> None:
 
 
 @pytest.mark.parametrize("model", ["margin", "paper-mean", "paper-lower"])
-@pytest.mark.parametrize("name", ["wide", "wrist", "uniform", "irregular", "two", "one"])
+@pytest.mark.parametrize("name", ["wide", "wrist", "uniform", "irregular", "two", "one",
+                                  "long", "planner"])
 def test_predictions_equal_the_numpy_reference(default, reference, model: str,
                                                name: str) -> None:
     p = _predictors(default)[model]
@@ -279,10 +324,13 @@ def test_gpr_posterior_equals_the_numpy_reference(rq_alpha: float) -> None:
     x = np.column_stack([rng.uniform(0, 0.5, 120), rng.uniform(0, 0.2, 120),
                          rng.uniform(-20, 20, 120), rng.uniform(5, 25, 120)])
     gp = FOSModel(optimize=False, rq_alpha=rq_alpha).fit(x, 2 - (x[:, 2] / 20) ** 2)
-    # 40000 queries: three blocks of 2^21 / 120 = 17476 rows
+    # 40000 queries: 157 blocks of 256 rows in the compiled std path, three of
+    # 2^21 / 120 = 17476 rows in the reference's and in the compiled mean for α != 1/2
     z = rng.normal(size=(40000, 4)) * 1.5
     mean, std = gp._posterior(z, True)
     want_mean, want_std = gp._posterior_reference(z, True)
     _close(mean, want_mean)
     _close(std, want_std)
+    _close(gp._posterior(z, False)[0], want_mean)
     _close(gp._posterior(z[:5], False)[0], mean[:5])
+    assert gp._posterior(z[:5], False)[1] is None

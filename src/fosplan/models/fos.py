@@ -83,8 +83,11 @@ _MAX_LOADED_TRAIN: Final = 5000
 _JITTER: Final = 1e-10
 # Query rows per block in predict: keeps the (rows, n_train) kernel block in cache.
 _CHUNK: Final = 64
-# Elements of one kernel block in the std path (16 MiB of float64).
+# Elements of one kernel block in the numpy std path (16 MiB of float64).
 _STD_BLOCK: Final = 2**21
+# Query rows per kernel block in the compiled std path: the block (256 x n_train) and
+# L^-1 stay in the L2 cache through the triangular product.
+_STD_ROWS: Final = 256
 # Whether the compiled kernel block (fosplan.models.fos_kernels) can run.
 _COMPILED: Final = importlib.util.find_spec("numba") is not None
 
@@ -397,28 +400,35 @@ class FOSModel(Estimator, ArtifactFiles):
                    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Posterior mean and (optionally) std at standardized queries z (m, 4), FOS.
 
-        One kernel block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`,
-        compiled) serves both the mean and the std; :meth:`_posterior_reference` is the
-        numpy path it is tested against.
+        The mean alone at α = 1/2 takes one kernel row at a time
+        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled); otherwise one kernel
+        block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`) serves
+        both the mean and the std. :meth:`_posterior_reference` is the numpy path they
+        are tested against.
         """
         if not _COMPILED:
             return self._posterior_reference(z, return_std)
         from scipy.linalg.blas import dtrmm
 
-        from fosplan.models.fos_kernels import rq_block
+        from fosplan.models.fos_kernels import posterior_std, rq_block, rq_mean
 
         m = z.shape[0]
         mean = np.empty(m)
+        if not return_std and self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES:
+            rq_mean(z, self._cross, self._xnorm, self._c2, self._weights, mean)
+            return mean, None
         std = np.empty(m) if return_std else None
-        rows = max(_CHUNK, _STD_BLOCK // self.n_train_)
+        rows = _STD_ROWS if return_std else max(_CHUNK, _STD_BLOCK // self.n_train_)
+        block = np.empty((min(rows, m), self.n_train_))
         for s in range(0, m, rows):
             zs = z[s:s + rows]
-            k = np.empty((zs.shape[0], self.n_train_))
-            if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k):
+            k = block[:zs.shape[0]]
+            if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k,
+                            self._weights, mean[s:s + rows]):
                 np.log1p(k, out=k)
                 k *= -self.rq_alpha_
                 np.exp(k, out=k)
-            mean[s:s + rows] = k @ self._weights
+                mean[s:s + rows] = k @ self._weights
             if std is not None:
                 # var = c - |L^-1 k*|^2, k* = c k (Alg. 2.1 of Rasmussen & Williams, line
                 # 5), by a triangular product (half the flops of a GEMM) that scales by c
@@ -426,8 +436,7 @@ class FOSModel(Estimator, ArtifactFiles):
                 # wants; a copy of it would cost as much as the kernel block).
                 v = dtrmm(self.constant_value_, self._inverse_factor(), k.T, side=0,
                           lower=1, overwrite_b=1)
-                var = self.constant_value_ - np.einsum("ij,ij->j", v, v)
-                std[s:s + rows] = np.sqrt(np.maximum(var, 0.0))
+                posterior_std(v.T, self.constant_value_, std[s:s + rows])
         return mean, std
 
     def _posterior_reference(self, z: np.ndarray, return_std: bool

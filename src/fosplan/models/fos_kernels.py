@@ -49,7 +49,9 @@ __all__ = [
     "margin_log_fos",
     "motion_inputs",
     "paper_control",
+    "posterior_std",
     "rq_block",
+    "rq_mean",
     "split_terms",
     "swing_equilibrium",
     "swing_psi",
@@ -652,14 +654,61 @@ def margin_log_fos(feats, theta0, eq, psi, edges, coef, intercept, weight_featur
     return out
 
 
+@numba.njit(cache=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+def _dot(a, b, n):  # pragma: no cover
+    """sum(a[:n] * b[:n]), vectorised (the order of the sum is the compiler's)."""
+    acc = 0.0
+    for k in range(n):
+        acc += a[k] * b[k]
+    return acc
+
+
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
-def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
+def _rq_half_row(z, i, cross, xnorm, c2, scale, row):  # pragma: no cover
+    """``row = scale / sqrt(1 + |z_i - x|^2 c2)`` over the training points (α = 1/2,
+    four inputs) in one vectorised pass, the squared distance formed as
+    :func:`rq_block` forms it (a reciprocal square root by Newton's iteration from a
+    guess of the bits, 4 steps for round-off, is slower here than the square root and
+    the division)."""
+    z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+    zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
+    for k in range(xnorm.shape[0]):
+        d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
+        row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
+    """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, without
+    storing the kernel block (a row of it at a time, in the L1 cache).
+
+    Parameters
+    ----------
+    z : ndarray, shape (m, 4)
+        Standardized queries.
+    cross, xnorm, c2
+        As for :func:`rq_block`.
+    weights : ndarray, shape (n,)
+        c K^-1 y, FOS.
+    out : ndarray, shape (m,)
+        The mean, FOS, written in place.
+    """
+    n = xnorm.shape[0]
+    row = np.empty(n)
+    for i in range(z.shape[0]):
+        _rq_half_row(z, i, cross, xnorm, c2, 1.0, row)
+        out[i] = _dot(row, weights, n)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def rq_block(z, cross, xnorm, c2, exponent, scale, out, weights, mean):  # pragma: no cover
     """Rational-quadratic kernel block ``scale · (1 + |z - x|^2 c2)^(-exponent)``.
 
     ``|z - x|^2 c2`` is formed as :meth:`fosplan.models.fos.FOSModel._kernel_block`
     forms it (``z · cross + |x|^2 c2 + |z|^2 c2``, clamped at 0). For an exponent of
-    0.5 or 1 the power is a square root or a division; otherwise ``out`` holds the
-    clamped ``|z - x|^2 c2`` and the caller applies the power.
+    0.5 or 1 the power is a square root and a division or a division, and
+    ``mean`` receives ``out · weights``; otherwise ``out`` holds the clamped
+    ``|z - x|^2 c2`` and the caller applies the power.
 
     Parameters
     ----------
@@ -677,6 +726,10 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
         Factor of the block (c, or 1).
     out : ndarray, shape (m, n)
         Written in place.
+    weights : ndarray, shape (n,)
+        Weights of the mean (c K^-1 y, FOS).
+    mean : ndarray, shape (m,)
+        ``out · weights`` when the power was applied.
 
     Returns
     -------
@@ -688,20 +741,16 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
     half = exponent == 0.5
     one = exponent == 1.0
     for i in range(m):
+        row = out[i]
+        if d_feat == 4 and half:
+            # Model 3's four inputs and α = 1/2 (the bound the fits reach)
+            _rq_half_row(z, i, cross, xnorm, c2, scale, row)
+            mean[i] = _dot(row, weights, n)
+            continue
         zn = 0.0
         for f in range(d_feat):
             zn += z[i, f] * z[i, f]
         zn *= c2
-        row = out[i]
-        if d_feat == 4 and half:
-            # Model 3's four inputs and α = 1/2 (the bound the fits reach) in one
-            # vectorised pass over the training points, the sums in the order below
-            z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-            for k in range(n):
-                d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
-                    + z3 * cross[3, k]
-                row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-            continue
         # loops over the training points innermost (vectorised), one pass per step
         zi = z[i, 0]
         for k in range(n):
@@ -718,4 +767,16 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out):  # pragma: no cover
         elif one:
             for k in range(n):
                 row[k] = scale / (1.0 + row[k])
+        if half or one:
+            mean[i] = _dot(row, weights, n)
     return half or one
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def posterior_std(v, constant, out):  # pragma: no cover
+    """``sqrt(max(c - |v_i|^2, 0))`` of every row of ``v`` (m, n): the posterior std
+    from v = L^-1 k* (Alg. 2.1 of Rasmussen & Williams, line 5-6), FOS."""
+    n = v.shape[1]
+    for i in range(v.shape[0]):
+        row = v[i]
+        out[i] = math.sqrt(max(constant - _dot(row, row, n), 0.0))
