@@ -282,3 +282,26 @@ def test_a_law_longer_than_the_bound_is_not_sampled(robot: Robot,
     assert "path position s =" in res.reason
     with pytest.raises(ValidationError, match="max_duration_s"):
         retime(path, robot.limits, fos, initial=fast, max_duration_s=0.0)
+
+
+def test_a_rival_plan_stops_the_cut_iterations(robot: Robot,
+                                               paths: dict[str, JointPath]) -> None:
+    # give_up_s below the refined duration: the cut iterations stop at the first law
+    # longer than it, with a reason; above it, the result is the unbounded one exactly
+    path = paths["tau6"]
+    fos = AccelerationFOS.with_safe_limit(robot, 2.5, threshold=THRESHOLD)
+    fast = time_optimal(path, robot.limits)
+    free = retime(path, robot.limits, fos, threshold=THRESHOLD, initial=fast)
+    assert free.status is RefineStatus.SUCCESS and free.iterations >= 2
+    bound = 0.5 * (fast.trajectory.duration + free.trajectory.duration)
+    res = retime(path, robot.limits, fos, threshold=THRESHOLD, initial=fast, give_up_s=bound)
+    assert res.status is RefineStatus.NOT_CONVERGED
+    assert f"more than give_up_s = {bound:.4g} s" in res.reason
+    assert res.iterations < free.iterations
+    loose = retime(path, robot.limits, fos, threshold=THRESHOLD, initial=fast,
+                   give_up_s=10 * free.trajectory.duration)
+    assert loose.status is RefineStatus.SUCCESS
+    np.testing.assert_array_equal(loose.trajectory.q, free.trajectory.q)
+    for bad in (0.0, -1.0, "3", True):
+        with pytest.raises(ValidationError, match="give_up_s"):
+            retime(path, robot.limits, fos, initial=fast, give_up_s=bad)  # type: ignore[arg-type]

@@ -122,6 +122,7 @@ def retime(
     max_repairs: int = 5,
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
     solver: str = "compiled",
+    give_up_s: float = math.inf,
 ) -> RetimeResult:
     """Slow the time-optimal traversal of ``path`` down where the predicted FOS is too low.
 
@@ -169,6 +170,13 @@ def retime(
         The TOPP-RA solve of every iteration
         (:func:`~fosplan.planning.topp.solve_rest_to_rest`): the compiled reachability
         kernel, or toppra's own solver wrapper (the reference).
+    give_up_s : float, default inf
+        Stop the cut iterations (NOT_CONVERGED) as soon as a TOPP-RA law with cuts
+        lasts longer than this, s. The cuts only slow the law down and the relaxation
+        speeds it up by a few per cent at most (5 % on the shipped tasks), so a caller
+        that already holds a feasible plan of duration ``D`` passes ``1.5 D``: the
+        refinement stops where it can no longer win, instead of iterating on ever
+        longer laws.
 
     Returns
     -------
@@ -188,6 +196,9 @@ def retime(
     band = check_positive("band", band, unit="(FOS)", strict=False)
     relax_slack = check_positive("relax_slack", relax_slack, unit="(fraction)", strict=False)
     max_duration_s = check_positive("max_duration_s", max_duration_s, unit="s")
+    if not isinstance(give_up_s, (int, float)) or isinstance(give_up_s, bool) \
+            or not give_up_s > 0:  # inf allowed: no rival plan
+        raise ValidationError(f"give_up_s = {give_up_s!r} s must be a number > 0 s")
     if relax_slack > 1.0:
         raise ValidationError.out_of_range("relax_slack", relax_slack, lower=0.0, upper=1.0)
     if solver not in SOLVERS:
@@ -231,7 +242,8 @@ def retime(
     # Steps 2 and 3: cuts until an iterate is feasible.
     target = threshold + margin
     feasible, best_bad, why = _cut_iterations(r, first, target=target, threshold=threshold,
-                                              max_iterations=max_iterations, history=history)
+                                              max_iterations=max_iterations, history=history,
+                                              give_up_s=give_up_s)
     if feasible is None:
         return done(RefineStatus.NOT_CONVERGED, why, best_bad)
 
@@ -280,8 +292,8 @@ def _first_iterate(r: Retimer, initial: TimingResult,
 
 
 def _cut_iterations(r: Retimer, first: Iterate, *, target: float, threshold: float,
-                    max_iterations: int, history: list[RetimeIteration]
-                    ) -> tuple[Iterate | None, Iterate, str]:
+                    max_iterations: int, history: list[RetimeIteration],
+                    give_up_s: float = math.inf) -> tuple[Iterate | None, Iterate, str]:
     """Cut iterations from ``first`` until an iterate has FOS >= ``threshold`` (steps 2-3).
 
     Every iteration adds cuts at the current iterate (probing the extremes on the
@@ -304,6 +316,10 @@ def _cut_iterations(r: Retimer, first: Iterate, *, target: float, threshold: flo
         raw = r.solve(cuts)
         if isinstance(raw, str):
             return None, best_bad, f"TOPP-RA failed: {raw}"
+        if raw.duration > give_up_s:
+            return None, best_bad, (f"the law with {cuts.count} FOS cuts lasts "
+                                    f"{raw.duration:.4g} s, more than give_up_s = "
+                                    f"{give_up_s:.4g} s (a faster plan is at hand)")
         nxt = r.timed(raw)
         if isinstance(nxt, str):
             return None, best_bad, nxt
