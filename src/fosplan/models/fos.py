@@ -376,7 +376,8 @@ class FOSModel(Estimator, ArtifactFiles):
         std : ndarray, shape (...)
             Only when ``return_std``: posterior standard deviation, FOS units.
         """
-        check_fitted(self)
+        if not self.__sklearn_is_fitted__():  # the same test, without sklearn's call
+            check_fitted(self)
         xa = check_features("x", x)
         lead = xa.shape[:-1]
         flat = xa.reshape(-1, N_FEATURES)

@@ -181,19 +181,6 @@ def _gradient(f, t, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
-def _search_right(tt, x):  # pragma: no cover
-    """``numpy.searchsorted(tt, x, side="right")`` for a sorted ``tt``."""
-    lo, hi = 0, tt.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if tt[mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
     """U of Eq. 4 (``features="paper"``): 19 n columns per sample.
 
@@ -241,13 +228,18 @@ def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
     t0 = tt[0]
     for k in range(n):
         c0 = width * k
+        # tau grows with i: the searchsorted(tt, tau, side="right") of the reference
+        # by a pointer that only moves forward (O(T) per waypoint, the same index)
+        right = 0
         for i in range(n_t):
             tau = max(tt[i] - k * step, t0)
             if last == 0:
                 for c in range(18):
                     out[i, c0 + c] = chans[0, c]
             else:
-                hi = min(max(_search_right(tt, tau), 1), last)
+                while right < n_t and tt[right] <= tau:
+                    right += 1
+                hi = min(max(right, 1), last)
                 lo = hi - 1
                 w = (tau - tt[lo]) / (tt[hi] - tt[lo])
                 for c in range(18):
