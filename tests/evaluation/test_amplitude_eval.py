@@ -242,3 +242,41 @@ def test_the_command_defaults_are_the_evaluation_defaults() -> None:
     assert cli.DEFAULT_FEATURES == amp.DEFAULT_FEATURES
     assert cli.DEFAULT_OPTIMIZER == amp.DEFAULT_OPTIMIZER
     assert set(amp.MODEL2_SETTINGS) == {"paper", "inertial"}
+
+
+def _baseline_rows(n: int = 1500, seed: int = 4):
+    from fosplan.models.training import AmplitudeRows
+
+    rng = np.random.default_rng(seed)
+    x, u = rng.uniform(0, 1, (n, 3)), rng.normal(size=(n, 12))
+    a = 0.1 * np.abs(u[:, 0]) + 0.05 * x[:, 0] ** 2 + rng.normal(0, 0.01, n)
+    a[::41] = np.nan
+    return AmplitudeRows(x, u, a, np.repeat([f"run{i}" for i in range(5)], n // 5),
+                         np.zeros(n, dtype=int), np.arange(n, dtype=float), np.zeros(n))
+
+
+def test_baselines_equal_their_scikit_learn_fits_on_the_row_major_inputs() -> None:
+    """The trees read column-major inputs and the ridge scales its rows once for every
+    penalty: both give bit for bit what scikit-learn gives on np.hstack([X, U])."""
+    from sklearn.ensemble import HistGradientBoostingRegressor
+
+    from fosplan.evaluation.amplitude import GradientBoostingBaseline, RidgeBaseline
+
+    rows = _baseline_rows()
+    train, val = rows.select(rows.t >= 600), rows.select(rows.t < 600)
+    fin = train.finite()
+    z, z_all = np.hstack([fin.X, fin.U]), np.hstack([rows.X, rows.U])
+    ref = HistGradientBoostingRegressor(
+        max_iter=200, learning_rate=0.05, max_leaf_nodes=15, min_samples_leaf=40,
+        early_stopping=False, random_state=3).fit(z, fin.A)
+    gb = GradientBoostingBaseline(random_state=3).fit(train)
+    np.testing.assert_array_equal(gb.predict(rows), ref.predict(z_all))
+    for held in (val, None):        # penalty chosen on held-out rows, or on group folds
+        ridge = RidgeBaseline().fit(train, held)
+        pipe = RidgeBaseline._pipe(ridge.alpha_).fit(z, fin.A)
+        np.testing.assert_array_equal(ridge.predict(rows), pipe.predict(z_all))
+    v = val.finite()
+    zv = np.hstack([v.X, v.U])
+    mse = {a: np.mean((RidgeBaseline._pipe(a).fit(z, fin.A).predict(zv) - v.A) ** 2)
+           for a in RidgeBaseline().alphas}
+    assert RidgeBaseline().fit(train, val).alpha_ == min(mse, key=mse.__getitem__)

@@ -131,3 +131,9 @@ def test_rows_select_and_concat() -> None:
     assert both.groups == ["a", "c"] and len(both) == 4
     with pytest.raises(ValidationError, match="no rows"):
         AmplitudeRows.concat([])
+    # finite() keeps the rows with an envelope; the read-only rows themselves when all have
+    assert rows.finite() is rows
+    gappy = AmplitudeRows(rows.X, rows.U, np.where(rows.A == 2.0, np.nan, rows.A), rows.group,
+                          rows.edge, rows.t, rows.theta_static)
+    assert gappy.finite().A.tolist() == [0.0, 1.0, 3.0, 4.0, 5.0]
+    assert gappy.finite().finite() is not gappy and not rows.finite().A.flags.writeable

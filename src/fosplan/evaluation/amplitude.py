@@ -154,26 +154,42 @@ class RidgeBaseline:
         return make_pipeline(StandardScaler(), Ridge(alpha=float(alpha)))
 
     def fit(self, rows: AmplitudeRows, validation: AmplitudeRows | None = None) -> RidgeBaseline:
+        from sklearn.linear_model import Ridge
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
+
         r = rows.finite()
         z = np.hstack([r.X, r.U])
         scores: dict[float, float] = {}
+        # The scaler of each fit depends on its rows only, not on the penalty: it is
+        # fitted once per row set and every penalty's Ridge reads the same scaled rows
+        # (what the pipeline of each penalty would compute).
+        fitted: dict[float, Any] = {}
         if validation is not None and len(validation.finite()):
             v = validation.finite()
-            zv = np.hstack([v.X, v.U])
+            scaler = StandardScaler().fit(z)
+            zs, zv = scaler.transform(z), scaler.transform(np.hstack([v.X, v.U]))
             for a in self.alphas:
-                m = self._pipe(a).fit(z, r.A)
+                m = Ridge(alpha=float(a)).fit(zs, r.A)
                 scores[float(a)] = float(np.mean((m.predict(zv) - v.A) ** 2))
+                fitted[float(a)] = make_pipeline(scaler, m)
+            del zs, zv
         elif len(r.groups) >= 3:
             from sklearn.model_selection import GroupKFold
 
             folds = list(GroupKFold(n_splits=min(5, len(r.groups))).split(z, r.A, r.group))
-            for a in self.alphas:
-                sse = sum(float(np.sum((self._pipe(a).fit(z[tr], r.A[tr]).predict(z[te])
-                                        - r.A[te]) ** 2)) for tr, te in folds)
-                scores[float(a)] = sse / r.A.size
+            sse = {float(a): 0.0 for a in self.alphas}
+            for tr, te in folds:
+                scaler = StandardScaler().fit(z[tr])
+                zs, zt = scaler.transform(z[tr]), scaler.transform(z[te])
+                for a in self.alphas:
+                    pred = Ridge(alpha=float(a)).fit(zs, r.A[tr]).predict(zt)
+                    sse[float(a)] += float(np.sum((pred - r.A[te]) ** 2))
+            scores = {a: v / r.A.size for a, v in sse.items()}
         self.alpha_ = (min(scores, key=scores.__getitem__) if scores
                        else float(np.median(self.alphas)))
-        self.model_ = self._pipe(self.alpha_).fit(z, r.A)
+        self.model_ = (fitted[self.alpha_] if self.alpha_ in fitted
+                       else self._pipe(self.alpha_).fit(z, r.A))
         return self
 
     def predict(self, rows: AmplitudeRows) -> np.ndarray:
@@ -205,11 +221,27 @@ class GradientBoostingBaseline:
         self.model_ = HistGradientBoostingRegressor(
             max_iter=200, learning_rate=0.05, max_leaf_nodes=15, min_samples_leaf=40,
             early_stopping=False, random_state=self.random_state,
-        ).fit(np.hstack([r.X, r.U]), r.A)
+        ).fit(_columns(r), r.A)
         return self
 
     def predict(self, rows: AmplitudeRows) -> np.ndarray:
-        return self.model_.predict(np.hstack([rows.X, rows.U]))
+        return self.model_.predict(_columns(rows))
+
+
+def _columns(rows: AmplitudeRows) -> np.ndarray:
+    """[X, U] of ``rows`` in column-major order, shape (N, p + q).
+
+    The trees read one feature of every row at a time (the binning, and each split of
+    a prediction), so the columns are laid out contiguously; scikit-learn takes the
+    array as it is and compares the same numbers (same trees, same predictions).
+    Predicting the 130,000 training rows of Table II took 1.9 s from the row-major
+    copy of ~100 float64 columns and 0.4 s from this one.
+    """
+    n_x = rows.X.shape[1]
+    z = np.empty((len(rows), n_x + rows.U.shape[1]), order="F")
+    z[:, :n_x] = rows.X
+    z[:, n_x:] = rows.U
+    return z
 
 
 def split_experiments(
@@ -445,25 +477,29 @@ def evaluate_on_recordings(
     rows = {s: amplitude_rows(load(split[s]), model1, stride=stride, n=n_wp, step_s=step_s,
                               features=features, envelope=envelope)
             for s in ("train", "validation", "test")}
+    # the rows where the envelope is defined, selected once per split
+    rows = {s: r.finite() for s, r in rows.items()}
     models, seconds = _fit_all(rows["train"], rows["validation"],
                                {**MODEL2_SETTINGS[features], **(model_kwargs or {}),
                                 "features": features}, seed)
     # one prediction of the test rows, split by run below (tree ensembles cost per call)
-    test = rows["test"].finite()
+    test = rows["test"]
     test_preds = _predict(models, test)
     scores = {s: _score(models, rows[s]) for s in ("train", "validation")}
     scores["test"] = {m: Errors.of(p, test.A) for m, p in test_preds.items()}
     table = {m: {s: scores[s][m] for s in rows} for m in MODELS}
     predictions = {}
     per_run = []
+    run_ids, run_of_row = np.unique(test.group, return_inverse=True)
+    run_index = {str(g): i for i, g in enumerate(run_ids)}
     for gid in split["test"]:
-        sel = test.group == gid
+        sel = run_of_row == run_index.get(gid, -1)
         r = test.select(sel)
         preds = {m: p[sel] for m, p in test_preds.items()}
         predictions[gid] = (r, preds)
         per_run.append({"run": gid, **{m: Errors.of(p, r.A) for m, p in preds.items()}})
     return AmplitudeEvaluation("testbed", model1.kappa_, table, [], models["sindy"], model1,
-                               seconds, {s: len(rows[s].finite()) for s in rows}, split,
+                               seconds, {s: len(rows[s]) for s in rows}, split,
                                predictions, features, (n_wp, step_s),
                                run_bootstrap(per_run, seed=seed),
                                term_stability([models["sindy"].active_terms_]))

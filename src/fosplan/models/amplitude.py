@@ -629,18 +629,22 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         ok = np.isfinite(a)
         if not ok.all():
             logger.info("Model 2: dropping %d of %d rows where A is NaN", int((~ok).sum()), ok.size)
-        z = np.hstack([xa, ua])[ok]
+        if not ok.all():
+            xa, ua = xa[ok], ua[ok]
         a = a[ok]
-        if z.shape[0]:
-            self.input_min_, self.input_max_ = z.min(axis=0), z.max(axis=0)
+        if a.size:
+            self.input_min_ = np.concatenate([xa.min(axis=0), ua.min(axis=0)])
+            self.input_max_ = np.concatenate([xa.max(axis=0), ua.max(axis=0)])
         g = g[ok] if g is not None else None
         rng = np.random.default_rng(self.random_state)
         self._seed_ = 0
         if self.max_samples is not None and a.size > int(self.max_samples):
             idx = np.sort(rng.choice(a.size, size=int(self.max_samples), replace=False))
             logger.info("Model 2: subsampling %d of %d rows (max_samples)", idx.size, a.size)
-            z, a = z[idx], a[idx]
+            xa, ua, a = xa[idx], ua[idx], a[idx]
             g = g[idx] if g is not None else None
+        # Z = [X, U] of the rows fitted only (not of every row before the subsample)
+        z = np.hstack([xa, ua])
         spec = self._library_spec()
         n_terms = spec.n_terms(xa.shape[1], ua.shape[1])
         mb = z.shape[0] * n_terms * 8 / 2**20

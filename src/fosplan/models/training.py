@@ -277,8 +277,10 @@ class AmplitudeRows:
         return self.select(np.isin(self.group, list(groups)))
 
     def finite(self) -> AmplitudeRows:
-        """The rows where A is defined."""
-        return self.select(np.isfinite(self.A))
+        """The rows where A is defined (these rows themselves when A is defined on all:
+        the arrays are read-only, so no copy is needed)."""
+        ok = np.isfinite(self.A)
+        return self if ok.all() else self.select(ok)
 
     @classmethod
     def concat(cls, parts: Iterable[AmplitudeRows]) -> AmplitudeRows:
