@@ -181,7 +181,7 @@ def _gradient(f, t, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
-def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
+def paper_control(tt, pos, rot, vel, acc, n, step, by_column=False):  # pragma: no cover
     """U of Eq. 4 (``features="paper"``): 19 n columns per sample.
 
     Parameters
@@ -196,16 +196,19 @@ def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
         Waypoints (>= 1).
     step : float
         Their spacing, s (> 0).
+    by_column : bool
+        Return U transposed, a row per column (the layout :func:`motion_inputs` reads
+        in its vectorised loops over samples).
 
     Returns
     -------
-    u : ndarray, shape (T, 19 n)
+    u : ndarray, shape (T, 19 n), or (19 n, T) when ``by_column``
         As :func:`~fosplan.models.amplitude_inputs.control_features`.
     singular : int
         Samples in gimbal lock (scipy warns there; the caller uses the reference then).
     """
     n_t = tt.shape[0]
-    chans = np.empty((n_t, 18))
+    chans = np.empty((18, n_t))
     ang = np.empty((n_t, 3))
     singular = _euler_xyz(rot, ang)
     _unwrap(ang)
@@ -216,16 +219,19 @@ def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
         _gradient(dang, tt, ddang)
     for t in range(n_t):
         for c in range(3):
-            chans[t, c] = pos[t, c]
-            chans[t, 3 + c] = ang[t, c]
-            chans[t, 6 + c] = vel[t, c]
-            chans[t, 9 + c] = dang[t, c]
-            chans[t, 12 + c] = acc[t, c]
-            chans[t, 15 + c] = ddang[t, c]
+            chans[c, t] = pos[t, c]
+            chans[3 + c, t] = ang[t, c]
+            chans[6 + c, t] = vel[t, c]
+            chans[9 + c, t] = dang[t, c]
+            chans[12 + c, t] = acc[t, c]
+            chans[15 + c, t] = ddang[t, c]
     width = 19
-    out = np.empty((n_t, width * n))
+    out = np.empty((width * n, n_t)) if by_column else np.empty((n_t, width * n))
     last = n_t - 1
     t0 = tt[0]
+    lo = np.zeros(n_t, dtype=np.int64)
+    wt = np.zeros(n_t)
+    gap = np.empty(n_t)
     for k in range(n):
         c0 = width * k
         # tau grows with i: the searchsorted(tt, tau, side="right") of the reference
@@ -233,18 +239,36 @@ def paper_control(tt, pos, rot, vel, acc, n, step):  # pragma: no cover
         right = 0
         for i in range(n_t):
             tau = max(tt[i] - k * step, t0)
-            if last == 0:
-                for c in range(18):
-                    out[i, c0 + c] = chans[0, c]
-            else:
+            if last > 0:
                 while right < n_t and tt[right] <= tau:
                     right += 1
                 hi = min(max(right, 1), last)
-                lo = hi - 1
-                w = (tau - tt[lo]) / (tt[hi] - tt[lo])
-                for c in range(18):
-                    out[i, c0 + c] = chans[lo, c] * (1.0 - w) + chans[hi, c] * w
-            out[i, c0 + 18] = tau - max(tt[i] - (k + 1) * step, t0)
+                lo[i] = hi - 1
+                wt[i] = (tau - tt[hi - 1]) / (tt[hi] - tt[hi - 1])
+            gap[i] = tau - max(tt[i] - (k + 1) * step, t0)
+        for c in range(18):
+            src = chans[c]
+            if last == 0:
+                v = src[0]
+                if by_column:
+                    out[c0 + c, 0] = v
+                else:
+                    out[0, c0 + c] = v
+                continue
+            if by_column:
+                dst = out[c0 + c]
+                for i in range(n_t):
+                    j = lo[i]
+                    dst[i] = src[j] * (1.0 - wt[i]) + src[j + 1] * wt[i]
+            else:
+                for i in range(n_t):
+                    j = lo[i]
+                    out[i, c0 + c] = src[j] * (1.0 - wt[i]) + src[j + 1] * wt[i]
+        for i in range(n_t):
+            if by_column:
+                out[c0 + 18, i] = gap[i]
+            else:
+                out[i, c0 + 18] = gap[i]
     return out, singular
 
 
@@ -381,8 +405,8 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
         TCP orientation.
     acc : ndarray, shape (T, 3)
         TCP linear acceleration, m/s^2, base frame.
-    u : ndarray, shape (T, p_u)
-        Model 2's control input (:func:`paper_control`).
+    u : ndarray, shape (p_u, T)
+        Model 2's control input, transposed (:func:`paper_control` ``by_column``).
     edges_unit, edges : ndarray, shape (4, 3)
         Edge directions v_j normalised (for the tilt) and as given (for the loads).
     theta0 : ndarray, shape (4,)
@@ -449,16 +473,17 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
                 continue
             c, lo_, hi_, kind, h = col - p_x, lo[col], hi[col], f_kind[f], f_harm[f]
             row = fac[f + 1]
+            src = u[c]
             if kind == FACTOR_ID:
                 for i in range(nb):
-                    row[i] = min(max(u[t0 + i, c], lo_), hi_)
+                    row[i] = min(max(src[t0 + i], lo_), hi_)
             elif max(abs(h * lo_), abs(h * hi_)) < _TRIG_MAX:
                 shift = 0 if kind == FACTOR_SIN else 1
                 for i in range(nb):
-                    row[i] = _sin_quadrant(h * min(max(u[t0 + i, c], lo_), hi_), shift)
+                    row[i] = _sin_quadrant(h * min(max(src[t0 + i], lo_), hi_), shift)
             else:
                 for i in range(nb):
-                    row[i] = _factor(u[t0 + i, c], lo_, hi_, kind, h)
+                    row[i] = _factor(src[t0 + i], lo_, hi_, kind, h)
         # Eq. 6: the U part of every group, sum over its terms
         for g in range(n_g):
             srow = sums[g]

@@ -501,7 +501,7 @@ class FOSPredictor(ArtifactFiles):
                 return None
         u, singular = paper_control(tt, motion.position, motion.rotation,
                                     motion.linear_velocity, motion.linear_acceleration,
-                                    chain.n_waypoints, step)
+                                    chain.n_waypoints, step, True)
         if singular:
             return None
         k, g = chain.terms, chain.split
