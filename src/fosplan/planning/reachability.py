@@ -110,13 +110,53 @@ def stage_rows(params: list[tuple[Any, ...]], identical: list[bool], n_stages: i
 
 
 @numba.njit(cache=True)
-def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi):  # pragma: no cover
+def _u_bounds(ra, rb, rc, n, x):  # pragma: no cover
+    """Largest lower and smallest upper bound on ``u`` of the rows at this ``x``, and rows.
+
+    The rows with ``ra = 0`` are not looked at (the caller keeps ``x`` within their
+    bounds). Returns ``(u_lo, p, u_hi, q)`` with ``p``, ``q`` the bounding rows (-1 if
+    none).
+    """
+    u_lo, u_hi = -math.inf, math.inf
+    p_lo, q_hi = -1, -1
+    for k in range(n):
+        a = ra[k]
+        if a == 0.0:
+            continue
+        v = -(rb[k] * x + rc[k]) / a
+        if a > 0.0:
+            if v < u_hi:
+                u_hi, q_hi = v, k
+        elif v > u_lo:
+            u_lo, p_lo = v, k
+    return u_lo, p_lo, u_hi, q_hi
+
+
+@numba.njit(cache=True)
+def _feasible(u_lo, u_hi):  # pragma: no cover
+    """``u_lo <= u_hi`` up to round-off (1e-12 of their size): in doubt, no."""
+    return u_lo <= u_hi + 1e-12 * max(1.0, abs(u_lo), abs(u_hi))
+
+
+@numba.njit(cache=True)
+def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi, ra, rb, rc, warm):  # pragma: no cover
     """Smallest and largest ``x`` of stage ``i`` from which ``K_{i+1}`` is reachable.
 
     ``(nan, nan)`` when the stage's polygon is empty. Lower bounds on ``u`` (rows with a
     negative ``u`` coefficient, the bound ``u >= low``, ``x + 2 delta u >= k_lo``) are
     paired with upper bounds; each pair, combined with positive weights, is a row in
-    ``x`` alone.
+    ``x`` alone, and the largest ``x`` is the smallest of their bounds (and of the rows
+    in ``x`` alone). ``ra, rb, rc`` are work arrays of at least ``R + 4`` rows.
+
+    The search for it starts from an upper bound of it (the rows in ``x`` alone, or the
+    pair that bounded the previous stage, ``warm``, updated in place) and walks down:
+    where no ``u`` is feasible at the current ``x``, the bounding lower and upper rows
+    there form a pair whose bound lies below; where some ``u`` is feasible, the current
+    bound is the largest ``x`` (every pair bound is an upper bound of it). Each step is
+    one pass over the rows and lands on a pair bound, so the walk ends in a few steps on
+    the same value as eliminating every pair, which is done where the walk is in doubt.
+    The smallest ``x`` is ``max(0, x-only bounds)`` when some ``u`` is feasible there
+    (``K_i`` is clipped at 0).
     """
     R = A.shape[1]
     x_lo, x_hi = low[i, 1], high[i, 1]
@@ -124,9 +164,6 @@ def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi):  # pragma: no cover
         return math.nan, math.nan
     # the rows, the two u bounds and the two rows of the next stage's set
     n = R + 4
-    ra = np.empty(n)
-    rb = np.empty(n)
-    rc = np.empty(n)
     for k in range(R):
         ra[k], rb[k], rc[k] = A[i, k], B[i, k], C[i, k]
     ra[R], rb[R], rc[R] = -1.0, 0.0, low[i, 0]
@@ -134,9 +171,8 @@ def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi):  # pragma: no cover
     ra[R + 2], rb[R + 2], rc[R + 2] = -2.0 * delta, -1.0, k_lo
     ra[R + 3], rb[R + 3], rc[R + 3] = 2.0 * delta, 1.0, -k_hi
     infeasible = False
-    for p in range(n):
-        ap = ra[p]
-        if ap == 0.0:
+    for p in range(n):  # the rows in x alone
+        if ra[p] == 0.0:
             bb, cc = rb[p], rc[p]
             if bb > 0.0:
                 x_hi = min(x_hi, -cc / bb)
@@ -144,8 +180,38 @@ def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi):  # pragma: no cover
                 x_lo = max(x_lo, -cc / bb)
             elif cc > _ROW_TOL:
                 infeasible = True
-            continue
-        if ap > 0.0:
+    if infeasible:
+        return math.nan, math.nan
+    bottom = max(x_lo, 0.0)
+    u_lo, _, u_hi, _ = _u_bounds(ra, rb, rc, n, bottom)
+    if bottom <= x_hi and _feasible(u_lo, u_hi):
+        top = x_hi
+        p, q = warm[0], warm[1]
+        if 0 <= p < n and 0 <= q < n and ra[p] < 0.0 and ra[q] > 0.0:
+            bb = ra[q] * rb[p] - ra[p] * rb[q]
+            if bb > 0.0:
+                top = min(top, -(ra[q] * rc[p] - ra[p] * rc[q]) / bb)
+        for _ in range(64):
+            if top < bottom:
+                break
+            u_lo, p, u_hi, q = _u_bounds(ra, rb, rc, n, top)
+            if _feasible(u_lo, u_hi):
+                return bottom, top
+            if p < 0 or q < 0:
+                break
+            bb = ra[q] * rb[p] - ra[p] * rb[q]
+            if not bb > 0.0:
+                break
+            nxt = -(ra[q] * rc[p] - ra[p] * rc[q]) / bb
+            if not nxt < top:
+                break
+            top = nxt
+            warm[0], warm[1] = p, q
+    # every pair
+    best_p, best_q = -1, -1
+    for p in range(n):
+        ap = ra[p]
+        if ap >= 0.0:
             continue
         # p bounds u from below; pair it with every upper bound q
         for q in range(n):
@@ -155,11 +221,16 @@ def _x_range(A, B, C, low, high, i, delta, k_lo, k_hi):  # pragma: no cover
             bb = aq * rb[p] - ap * rb[q]
             cc = aq * rc[p] - ap * rc[q]
             if bb > 0.0:
-                x_hi = min(x_hi, -cc / bb)
+                v = -cc / bb
+                if v < x_hi:
+                    x_hi = v
+                    best_p, best_q = p, q
             elif bb < 0.0:
                 x_lo = max(x_lo, -cc / bb)
             elif cc > _ROW_TOL * (aq - ap):
                 infeasible = True
+    if best_p >= 0:
+        warm[0], warm[1] = best_p, best_q
     if infeasible or x_lo > x_hi + _ROW_TOL * max(1.0, abs(x_hi)):
         return math.nan, math.nan
     return min(x_lo, x_hi), x_hi
@@ -197,8 +268,12 @@ def _reachability(A, B, C, low, high, deltas, x_start, x_end):  # pragma: no cov
     K = np.zeros((n_grid, 2))
     xs = np.full(n_grid, math.nan)
     K[N, 0] = K[N, 1] = x_end
+    n_rows = A.shape[1] + 4
+    ra, rb, rc = np.empty(n_rows), np.empty(n_rows), np.empty(n_rows)
+    warm = np.full(2, -1, dtype=np.int64)
     for i in range(N - 1, -1, -1):
-        lo, hi = _x_range(A, B, C, low, high, i, deltas[i], K[i + 1, 0], K[i + 1, 1])
+        lo, hi = _x_range(A, B, C, low, high, i, deltas[i], K[i + 1, 0], K[i + 1, 1],
+                          ra, rb, rc, warm)
         if math.isnan(lo) or math.isnan(hi):
             return xs, K, 1
         K[i, 0] = max(lo, 0.0)
