@@ -8,7 +8,9 @@ terms), and the whole FOS chain (Models 1-3 and loads) with the GPR mean and wit
 lower confidence bound (which needs the posterior std). The embedded predictor
 (``FOSPredictor.default()``) is timed as the planner calls it
 (``for_planning(state)(t, q, qd, qdd)``, TCP motion included) with each of its deciding
-models: the margin model it ships with, Model 3's GPR mean and its lower bound.
+models: the margin model it ships with, Model 3's GPR mean and its lower bound; Model 3
+(of the embedded and of the trained predictor) also on the 600 samples at dt = 4 ms of a
+planner refinement.
 """
 
 from __future__ import annotations
@@ -80,6 +82,7 @@ def run(repeats: int = 7) -> list[dict[str, object]]:
                    time_call(lambda: mean_only.predict(state, sub), repeats), target_s=0.005))
     out.append(row(f"FOS predict (lower bound), {WAYPOINTS} waypoints x 4 edges",
                    time_call(lambda: predictor.predict(state, sub), repeats)))
+    out += planner_rows(predictor, "trained predictor", repeats)
     return out + default_rows(repeats)
 
 
@@ -87,26 +90,50 @@ def default_rows(repeats: int = 7) -> list[dict[str, object]]:
     """The embedded predictor as the planner calls it: 200 waypoints x 4 edges.
 
     Targets: 1 ms for the margin model and the GPR mean, 2 ms for the GPR's lower bound
-    (its posterior std is a triangular product of 336^2 x 800 / 2 multiply-adds).
+    (its posterior std is a triangular product of 336^2 x 800 / 2 multiply-adds). The
+    GPR is also timed on a refinement's length: 600 samples at dt = 4 ms.
     """
-    robot = Robot()
     predictor = FOSPredictor.default()
+    out = planner_rows(predictor, "FOSPredictor.default()", repeats,
+                       (("margin model (shipped)", "margin", None, 0.001),))
+    return out + planner_rows(predictor, "FOSPredictor.default()", repeats)
+
+
+#: The deciding models of :func:`planner_rows`: label, fos_model, conservative z and the
+#: target for 200 waypoints (s).
+GPR_DECISIONS = (("Model 3 GPR mean", "paper", None, 0.001),
+                 ("Model 3 GPR lower bound, z = 1.645", "paper", 1.645, 0.002))
+#: Samples of a planner refinement (2.4 s at dt = 4 ms).
+LONG_SAMPLES = 600
+
+
+def planner_rows(predictor: FOSPredictor, name: str, repeats: int,
+                 decisions: tuple[tuple[str, str, float | None, float], ...] = GPR_DECISIONS,
+                 ) -> list[dict[str, object]]:
+    """``for_planning(state)(t, q, qd, qdd)`` of ``predictor`` (TCP motion included) with
+    each deciding model: 200 waypoints of the benchmark move and, for Model 3,
+    :data:`LONG_SAMPLES` at dt = 4 ms of the same move slowed to 2.4 s."""
+    robot = Robot()
     q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
-    traj = min_jerk_move(q0, q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), robot.limits)
+    dq = np.deg2rad([40, 20, 0, 20, 0, 30, 45])
+    traj = min_jerk_move(q0, q0 + dq, robot.limits)
     t = np.linspace(0, traj.duration, WAYPOINTS)
-    q, qd, qdd = traj.sample(t)
+    long = min_jerk_move(q0, q0 + dq, robot.limits, duration=LONG_SAMPLES * 0.004)
+    t_long = np.arange(LONG_SAMPLES) * 0.004
+    samplings = [(f"{WAYPOINTS} waypoints", t, *traj.sample(t)),
+                 (f"{LONG_SAMPLES} samples at 4 ms", t_long, *long.sample(t_long))]
     state = PackageState.from_spec(robot_spec(), np.array(THETA0))
     out = []
-    for label, p, target in (
-            ("margin model (shipped)", predictor, 0.001),
-            ("Model 3 GPR mean", predictor.with_options(fos_model="paper",
-                                                        conservative_z=None), 0.001),
-            ("Model 3 GPR lower bound, z = 1.645",
-             predictor.with_options(fos_model="paper", conservative_z=1.645), 0.002)):
-        fos = p.for_planning(state)
-        out.append(row(f"FOSPredictor.default() for_planning, {label}, {WAYPOINTS} "
-                       "waypoints x 4 edges (TCP motion included)",
-                       time_call(lambda f=fos: f(t, q, qd, qdd), repeats), target_s=target))
+    for label, model, z, target in decisions:
+        fos = predictor.with_options(fos_model=model, conservative_z=z).for_planning(state)
+        for i, (size, tt, q, qd, qdd) in enumerate(samplings):
+            if model == "margin" and i > 0:
+                continue
+            extra = {"target_s": target} if i == 0 else {}
+            out.append(row(f"{name} for_planning, {label}, {size} x 4 edges (TCP motion "
+                           "included)",
+                           time_call(lambda f=fos, a=(tt, q, qd, qdd): f(*a), repeats),
+                           **extra))
     return out
 
 
