@@ -456,6 +456,22 @@ def _chunk_cell(cell: str | None = None) -> tuple[Robot, GripperSpec]:
     return cells[cell]
 
 
+def _chunk_virtual_cell(cell: str | None, prior: str) -> VirtualCell:
+    """The virtual cell of every chunk a thread runs on (cell file, prior).
+
+    A cell holds no state between executions, so one per thread serves all its chunks
+    (on the robot of :func:`_chunk_cell`), and the caches keyed by its suction model
+    (:func:`fosplan.testbed.drop_test.drop_test`'s per-package rows) hold across chunks.
+    """
+    cells = getattr(_THREAD, "virtual_cells", None)
+    if cells is None:
+        cells = _THREAD.virtual_cells = {}
+    if (cell, prior) not in cells:
+        robot, gripper = _chunk_cell(cell)
+        cells[cell, prior] = VirtualCell(robot, gripper=gripper, prior=prior)
+    return cells[cell, prior]
+
+
 @lru_cache(maxsize=1)
 def _table_one() -> dict[str, PackageSpec]:
     """:func:`~fosplan.testbed.catalogue.table_one`, built once per process (read only)."""
@@ -536,8 +552,7 @@ def _run_chunk(specs: Sequence[ExperimentSpec], seed: int,
     ``trajectories`` gives the timed trajectories by (move, slowdown) instead (a chunk
     run in a thread takes those timed by the calling thread's robot).
     """
-    robot, gripper = _chunk_cell(cell_config)
-    cell = VirtualCell(robot, gripper=gripper, prior=prior)
+    cell = _chunk_virtual_cell(cell_config, prior)
     packages = _table_one()
     pickups, trajs, rngs, metadata = [], [], [], []
     root = np.random.SeedSequence(seed)
