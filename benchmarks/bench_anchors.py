@@ -26,7 +26,10 @@ holds on a shared machine even when the absolute times do not:
    kernel on as many random training points as the embedded model holds, at 800 query
    points.
 3. **Planning vs a bare TOPP-RA solve.** :func:`fosplan.planning.plan` against toppra's
-   ``TOPPRA(...).compute_trajectory`` with the same joint limits, grid and path.
+   ``TOPPRA(...).compute_trajectory`` with the same joint limits, grid and path; and
+   the TOPP-RA solve alone, fosplan's compiled reachability kernel against toppra's
+   Seidel solver on the same constraint objects (with the largest difference of the
+   path velocities).
 
 Run through ``benchmarks/run.py`` (``--only anchors``); :func:`section` writes the
 Markdown section of ``benchmarks/results.md``.
@@ -532,6 +535,24 @@ def planning_rows(repeats: int) -> list[dict[str, object]]:
     rows.append(row(f"anchor planning: bare toppra TOPPRA.compute_trajectory, tau1, "
                     f"{DEFAULT_GRID_POINTS} grid points, joint v/a limits", t_bare,
                     duration_s=float(bare().duration)))
+    # The TOPP-RA solve itself: the compiled reachability kernel against toppra's
+    # Seidel LP on the same constraint objects, path and grid (joint limits alone).
+    from fosplan.planning.topp import solve_rest_to_rest
+
+    cons = joint_limit_constraints(robot.limits)
+    ref, _ = solve_rest_to_rest(cons, path, grid, solver_wrapper="seidel")
+    got, _ = solve_rest_to_rest(cons, path, grid, solver_wrapper="compiled")
+    t_seidel = time_call(lambda: solve_rest_to_rest(cons, path, grid,
+                                                    solver_wrapper="seidel"), repeats)
+    t_kernel = time_call(lambda: solve_rest_to_rest(cons, path, grid,
+                                                    solver_wrapper="compiled"), repeats)
+    rows.append(row(f"anchor TOPP-RA: compiled reachability kernel, tau1, "
+                    f"{DEFAULT_GRID_POINTS} grid points", t_kernel,
+                    ratio_to_toppra_seidel=_ratio(t_kernel, t_seidel),
+                    max_rel_diff_sd=float(np.max(np.abs(got - ref)
+                                                 / np.maximum(np.abs(ref), 1e-12)))))
+    rows.append(row(f"anchor TOPP-RA: toppra TOPPRA.compute_parameterization (seidel), tau1, "
+                    f"{DEFAULT_GRID_POINTS} grid points", t_seidel))
     return rows
 
 
