@@ -334,3 +334,9 @@ def test_gpr_posterior_equals_the_numpy_reference(rq_alpha: float) -> None:
     _close(gp._posterior(z, False)[0], want_mean)
     _close(gp._posterior(z[:5], False)[0], mean[:5])
     assert gp._posterior(z[:5], False)[1] is None
+    # queries so far out that two square roots of 1 + |z - x|^2 c2 would overflow in a
+    # product (the compiled α = 1/2 row then divides one at a time)
+    far = z[:50] * 1e146
+    for got, want in zip(gp._posterior(far, True), gp._posterior_reference(far, True),
+                         strict=True):
+        _close(got, want)

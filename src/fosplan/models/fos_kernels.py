@@ -680,18 +680,53 @@ def _dot(a, b, n):  # pragma: no cover
     return acc
 
 
+# Bound on |z|^2 c2 + max |x|^2 c2 below which every 1 + |z - x|^2 c2 of a kernel row
+# (<= 1 + 2 (|z|^2 + |x|^2) c2, with round-off) is below 1e300, so that the product of
+# two of their square roots is finite.
+_PAIR_MAX = 1e290
+
+
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
-def _rq_half_row(z, i, cross, xnorm, c2, scale, row):  # pragma: no cover
+def _max(a):  # pragma: no cover
+    """Largest element of a non-empty 1-D array (NaN if one is NaN)."""
+    out = a[0]
+    for k in range(1, a.shape[0]):
+        v = a[k]
+        if v > out or v != v:
+            out = v
+    return out
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, scale, row):  # pragma: no cover
     """``row = scale / sqrt(1 + |z_i - x|^2 c2)`` over the training points (α = 1/2,
-    four inputs) in one vectorised pass, the squared distance formed as
-    :func:`rq_block` forms it (a reciprocal square root by Newton's iteration from a
-    guess of the bits, 4 steps for round-off, is slower here than the square root and
-    the division)."""
+    four inputs), the squared distance formed as :func:`rq_block` forms it.
+
+    The square roots and divisions share one unit of the processor, which bounds the
+    kernel: the reciprocals of the square roots a, b of two training points come from
+    one division, 1/a = b / (a b) and 1/b = a / (a b) (within 2 ulp of 1 / sqrt), where
+    a b cannot overflow (:data:`_PAIR_MAX`). A reciprocal square root by Newton's
+    iteration (a guess from the bits, 4 steps for round-off) is slower.
+    """
+    n = xnorm.shape[0]
     z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
     zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
-    for k in range(xnorm.shape[0]):
+    if not zn + xnorm_max < _PAIR_MAX:
+        for k in range(n):
+            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
+            row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+        return
+    for k in range(n):
         d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-        row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+        row[k] = math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+    h = n // 2
+    for k in range(h):
+        a, b = row[k], row[k + h]
+        r = scale / (a * b)
+        row[k] = b * r
+        row[k + h] = a * r
+    for k in range(2 * h, n):
+        row[k] = scale / row[k]
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
@@ -712,8 +747,9 @@ def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
     """
     n = xnorm.shape[0]
     row = np.empty(n)
+    xnorm_max = _max(xnorm)
     for i in range(z.shape[0]):
-        _rq_half_row(z, i, cross, xnorm, c2, 1.0, row)
+        _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, 1.0, row)
         out[i] = _dot(row, weights, n)
 
 
@@ -757,11 +793,12 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out, weights, mean):  # pragm
     d_feat = z.shape[1]
     half = exponent == 0.5
     one = exponent == 1.0
+    xnorm_max = _max(xnorm)
     for i in range(m):
         row = out[i]
         if d_feat == 4 and half:
             # Model 3's four inputs and α = 1/2 (the bound the fits reach)
-            _rq_half_row(z, i, cross, xnorm, c2, scale, row)
+            _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, scale, row)
             mean[i] = _dot(row, weights, n)
             continue
         zn = 0.0
