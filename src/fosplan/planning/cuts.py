@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 
+import numba
 import numpy as np
 
 __all__ = ["CutSet", "concat_ranges", "ray_root"]
@@ -59,40 +60,21 @@ class CutSet:
         """Add cuts (arrays of equal length); returns how many were given."""
         if stage.size == 0:
             return 0
-        self._merge(*self._prune(np.column_stack([stage, a, b, beta])))
-        return int(stage.size)
-
-    def _prune(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The tightest of ``rows`` per key (sorted by key), their keys and distances."""
-        stage = rows[:, 0].astype(np.int64)
+        rows = np.column_stack([stage, a, b, beta]).astype(np.float64)
+        stage_i = rows[:, 0].astype(np.int64)
         na, nb = rows[:, 1] * self.us, rows[:, 2] * self.xs
         norm = np.hypot(na, nb)
         ok = norm > 0
-        rows, stage, na, nb, norm = rows[ok], stage[ok], na[ok], nb[ok], norm[ok]
+        rows, stage_i, na, nb, norm = rows[ok], stage_i[ok], na[ok], nb[ok], norm[ok]
         rel = rows[:, 3] / norm  # beta per unit scaled normal (distance of the line)
         sector = np.floor((np.arctan2(na, nb) + np.pi) / (2 * np.pi) * self.sectors)
         sector = np.minimum(sector.astype(np.int64), self.sectors - 1)
-        key = stage * self.sectors + sector
-        order = np.lexsort((rel, key))  # stable: of equal cuts the first is kept
-        key = key[order]
-        first = np.concatenate([[True], key[1:] != key[:-1]])
-        return rows[order][first], key[first], rel[order][first]
-
-    def _merge(self, rows: np.ndarray, key: np.ndarray, rel: np.ndarray) -> None:
-        """Merge pruned new cuts into the held ones: per key the tighter (the held on a tie)."""
-        pos = np.searchsorted(self._key, key)
-        hit = pos < self._key.shape[0]
-        hit[hit] = self._key[pos[hit]] == key[hit]
-        tighter = hit.copy()
-        tighter[hit] = rel[hit] < self._rel[pos[hit]]
-        self._rows[pos[tighter]] = rows[tighter]
-        self._rel[pos[tighter]] = rel[tighter]
-        new = ~hit
-        if new.any():
-            at = pos[new]
-            self._rows = np.insert(self._rows, at, rows[new], axis=0)
-            self._key = np.insert(self._key, at, key[new])
-            self._rel = np.insert(self._rel, at, rel[new])
+        key = stage_i * self.sectors + sector
+        order = np.argsort(key, kind="stable")  # ties keep the order given
+        self._key, self._rel, self._rows = _merge(
+            self._key, self._rel, self._rows, np.ascontiguousarray(key[order]),
+            np.ascontiguousarray(rel[order]), np.ascontiguousarray(rows[order]))
+        return int(stage.size)
 
     @property
     def count(self) -> int:
@@ -110,6 +92,43 @@ class CutSet:
         beta = np.ones((self.n_stages + 1, k))
         a[stage, rank], b[stage, rank], beta[stage, rank] = rows[:, 1], rows[:, 2], rows[:, 3]
         return a, b, beta
+
+
+@numba.njit(cache=True)
+def _merge(key, rel, rows, new_key, new_rel, new_rows):  # pragma: no cover
+    """Merge new cuts (sorted by key, ties in the order given) into the held ones.
+
+    The held cuts have one row per key, sorted by key. Per key the result keeps the
+    tightest cut (the smallest ``rel``); on a tie the held one, then the first given.
+    """
+    n, m = key.shape[0], new_key.shape[0]
+    out_key = np.empty(n + m, dtype=np.int64)
+    out_rel = np.empty(n + m)
+    out_rows = np.empty((n + m, rows.shape[1]))
+    i = j = k = 0
+    while i < n or j < m:
+        if j < m and (i >= n or new_key[j] < key[i]):
+            # a key not held: the tightest of its new cuts (the first on a tie)
+            kk, best = new_key[j], j
+            j += 1
+            while j < m and new_key[j] == kk:
+                if new_rel[j] < new_rel[best]:
+                    best = j
+                j += 1
+            out_key[k], out_rel[k] = kk, new_rel[best]
+            out_rows[k] = new_rows[best]
+        else:
+            kk = key[i]
+            out_key[k], out_rel[k] = kk, rel[i]
+            out_rows[k] = rows[i]
+            i += 1
+            while j < m and new_key[j] == kk:  # new cuts on a held key
+                if new_rel[j] < out_rel[k]:
+                    out_rel[k] = new_rel[j]
+                    out_rows[k] = new_rows[j]
+                j += 1
+        k += 1
+    return out_key[:k], out_rel[:k], out_rows[:k]
 
 
 def concat_ranges(counts: np.ndarray) -> np.ndarray:
