@@ -187,3 +187,7 @@ def test_execute_batch_records_what_run_batch_records(cell: VirtualCell,
         assert rec.experiment_id == ref.experiment_id and rec.metadata["k"] == k
         assert rec.metadata["source"] == "fosplan.testbed.VirtualCell"
         assert run.pickup is picks[k] and run.truth.t is not None
+    with pytest.raises(ShapeError, match="2 metadata entries for 3 pickups"):
+        cell.execute_batch(picks, trajs, 5, metadata=[{}, {}])
+    with pytest.raises(ValidationError, match=r"metadata\[1\] is a int, not a mapping"):
+        cell.execute_batch(picks, trajs, 5, metadata=[{}, 3, {}])

@@ -415,9 +415,14 @@ class VirtualCell:
         if metadata is None:
             metas = [base] * B
         else:
+            metadata = list(metadata)
+            if len(metadata) != B:
+                raise ShapeError(f"{len(metadata)} metadata entries for {B} pickups")
+            for i, m in enumerate(metadata):
+                if not isinstance(m, Mapping):
+                    raise ValidationError(f"metadata[{i}] is a {type(m).__name__}, not a "
+                                          "mapping")
             metas = [{**base, **m} for m in metadata]
-            if len(metas) != B:
-                raise ShapeError(f"{len(metas)} metadata entries for {B} pickups")
 
         for i, tr in enumerate(trajs):
             if not isinstance(tr, Trajectory):
