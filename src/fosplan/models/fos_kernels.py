@@ -23,14 +23,23 @@ loops over the samples and edges:
   :mod:`fosplan.models.swing_response` (its reference loop, step for step);
 - :func:`margin_log_fos`: the harm features of :mod:`fosplan.models.margin_harm` and
   the log-linear margin model;
-- :func:`rq_block`: the rational-quadratic kernel block of Model 3's GPR.
+- :func:`rq_mean`, :func:`rq_block`, :func:`posterior_std`: Model 3's GPR, its mean a
+  kernel row at a time (nothing of size queries x training points is stored), or the
+  rational-quadratic kernel block with the mean, for the triangular product of the std
+  and its row norms.
+
+Where the time goes for the planner's 200-750 samples x 4 edges: the GPR mean is
+bounded by one square root and half a division per query and training point (the two
+share one unit of the processor), its std by the triangular product with L^-1
+(n^2 / 2 multiply-adds per query, in BLAS), the features by the scalar arcsines and
+Euler angles (bit for bit scipy's).
 
 Every kernel follows its numpy reference operation for operation where the order of
 rounding matters, so the results agree with it to round-off (tested to 1e-9 relative,
 ``tests/models/test_fos_kernels.py``); the numpy code stays the reference and the
 fallback. The functions are compiled on first use and cached on disk by numba; they
 follow numpy's error model (a division by zero gives inf or NaN, as in the reference),
-which also lets LLVM vectorise the square roots and divisions of :func:`rq_block`.
+which also lets LLVM vectorise the square roots and divisions of the GPR kernels.
 """
 
 from __future__ import annotations
