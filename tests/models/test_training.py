@@ -137,3 +137,11 @@ def test_rows_select_and_concat() -> None:
                           rows.edge, rows.t, rows.theta_static)
     assert gappy.finite().A.tolist() == [0.0, 1.0, 3.0, 4.0, 5.0]
     assert gappy.finite().finite() is not gappy and not rows.finite().A.flags.writeable
+    # copy=False makes new float64 arrays read-only in place; views and others are copied
+    u = np.ones((n, 19))
+    kept = AmplitudeRows(rows.X[:, :2], u, rows.A, rows.group, rows.edge, rows.t,
+                         rows.theta_static, copy=False)
+    assert kept.U is u and not u.flags.writeable and kept.X.flags.owndata
+    copied = AmplitudeRows(rows.X, np.ones((n, 19)), rows.A, rows.group, rows.edge, rows.t,
+                           rows.theta_static)
+    assert not np.shares_memory(copied.X, rows.X) and not copied.U.flags.writeable

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass
 from typing import Final
 
 import numpy as np
@@ -239,6 +239,14 @@ class AmplitudeRows:
         Frame time, s.
     theta_static : ndarray, shape (N,)
         Model 1's θ_j^s at the frame, rad (θ̂_j = θ_j^s + A).
+
+    Parameters
+    ----------
+    copy : bool, default True
+        X, U, A, t and theta_static are copied into read-only float64 arrays. False:
+        float64 arrays that own their data are made read-only in place instead (for
+        arrays just built and referenced nowhere else, as :meth:`select` and
+        :meth:`concat` build them; U of a campaign is ~100 MB).
     """
 
     X: np.ndarray
@@ -248,15 +256,21 @@ class AmplitudeRows:
     edge: np.ndarray
     t: np.ndarray
     theta_static: np.ndarray
+    copy: InitVar[bool] = True
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, copy: bool) -> None:
         n = self.X.shape[0]
         for name in ("U", "A", "group", "edge", "t", "theta_static"):
             if getattr(self, name).shape[0] != n:
                 raise ShapeError(f"AmplitudeRows.{name} has {getattr(self, name).shape[0]} "
                                  f"rows, X has {n}")
         for name in ("X", "U", "A", "t", "theta_static"):
-            object.__setattr__(self, name, readonly(getattr(self, name)))
+            a = getattr(self, name)
+            if copy or not isinstance(a, np.ndarray) or a.dtype != np.float64 \
+                    or not a.flags.owndata:
+                object.__setattr__(self, name, readonly(a))
+            else:
+                a.setflags(write=False)
 
     def __len__(self) -> int:
         return int(self.X.shape[0])
@@ -270,7 +284,7 @@ class AmplitudeRows:
         """The rows where ``mask`` (bool, shape (N,)) is True."""
         m = np.asarray(mask, dtype=bool)
         return AmplitudeRows(self.X[m], self.U[m], self.A[m], self.group[m], self.edge[m],
-                             self.t[m], self.theta_static[m])
+                             self.t[m], self.theta_static[m], copy=False)
 
     def of_groups(self, groups: Iterable[str]) -> AmplitudeRows:
         """The rows of the given experiments."""
@@ -289,7 +303,7 @@ class AmplitudeRows:
         if not ps:
             raise ValidationError("no rows to concatenate (no recording gave a row)")
         return cls(*(np.concatenate([getattr(p, f) for p in ps]) for f in
-                     ("X", "U", "A", "group", "edge", "t", "theta_static")))
+                     ("X", "U", "A", "group", "edge", "t", "theta_static")), copy=False)
 
 
 def amplitude_rows_from_arrays(
@@ -373,6 +387,7 @@ def amplitude_rows_from_arrays(
         edge=np.repeat(np.asarray(edges, dtype=np.int64), k),
         t=np.tile(tt[keep], len(edges)),
         theta_static=np.concatenate([ths[keep, j] for j in edges]) if edges else np.empty(0),
+        copy=False,   # every array above is new
     )
 
 
