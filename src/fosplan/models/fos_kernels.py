@@ -500,6 +500,12 @@ def motion_inputs(rot, acc, u, edges_unit, edges, theta0, ref_tilt, kappa, x_pkg
                 srow[i] = 0.0
             for r in range(start[g], start[g + 1]):
                 cr = coef[r]
+                if width == 2:
+                    # one pass (row 0 of fac is 1: a product by it is exact)
+                    fa, fb = fac[u_part[r, 0]], fac[u_part[r, 1]]
+                    for i in range(nb):
+                        srow[i] += cr * fa[i] * fb[i]
+                    continue
                 for i in range(nb):
                     term[i] = cr
                 for s_ in range(width):
