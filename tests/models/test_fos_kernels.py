@@ -114,6 +114,16 @@ def test_control_features_equal_the_numpy_reference(name: str, n: int, step: flo
     np.testing.assert_array_equal(control_features(t, tcp, n=n, step_s=step), want)
 
 
+@pytest.mark.parametrize("name", ["long", "irregular", "two", "one"])
+def test_control_features_by_column_are_the_transpose(name: str) -> None:
+    t, tcp = _tcp(name)
+    args = (t, tcp.position, tcp.rotation, tcp.linear_velocity, tcp.linear_acceleration,
+            5, 0.02)
+    rows, _ = fos_kernels.paper_control(*args)
+    cols, _ = fos_kernels.paper_control(*args, True)
+    np.testing.assert_array_equal(cols, rows.T)
+
+
 def test_control_features_at_a_gimbal_lock_come_from_the_reference() -> None:
     # the TCP rotated by +90° about y: scipy's as_euler("xyz") warns and the kernel
     # hands the samples to it
