@@ -367,3 +367,27 @@ def test_threshold_choice_equals_pysindy(mode: str) -> None:
     np.testing.assert_allclose(list(fast.validation_mse_.values()),
                                list(ref.validation_mse_.values()), rtol=1e-9)
     assert fast.rmse_ == pytest.approx(ref.rmse_, rel=1e-9)
+
+
+# Θ evaluated from the term names repeats the libraries' own operations (products of at
+# most two factors), so it must equal PySINDy's transform bit for bit, in the same
+# column-major layout (the Gram matrix and the validation errors read it). Eq. 5 taken
+# literally names squared sines ("sin(1 m)^2"), which the term parser does not read:
+# that library keeps PySINDy's transform.
+@pytest.mark.parametrize(("kw", "compiled"), [
+    ({}, True), ({"include_cos": True, "fourier_frequencies": 2}, True),
+    ({"features": "inertial", "fourier_frequencies": 0}, True),
+    ({"library": "eq5", "degree": 2}, False)])
+def test_compiled_library_equals_pysindy_bit_for_bit(kw: dict, compiled: bool) -> None:
+    rng = np.random.default_rng(11)
+    n_u = 12 if kw.get("library") == "eq5" else 38
+    x = package_features(rng.uniform(0.5, 2, 300), rng.uniform(0, 0.3, 300), 0.09)
+    u = rng.normal(size=(300, n_u))
+    model = AmplitudeModel(threshold=0.01, **kw).fit(x, u, rng.normal(0, 0.01, 300))
+    assert (model._terms_ is not None) == compiled
+    z = np.hstack([x, u]) * 1.5            # rows other than the fitted ones
+    fast, ref = model._theta(z), model._library_theta(z)
+    np.testing.assert_array_equal(fast, ref)
+    assert fast.strides == ref.strides
+    if model._active_ is not None:
+        np.testing.assert_array_equal(model._active_.matrix(z), ref[:, model._active_.index])

@@ -502,7 +502,32 @@ class AmplitudeModel(Estimator, ArtifactFiles):
 
     def _theta(self, z: np.ndarray) -> np.ndarray:
         """The library matrix Θ(z), shape (N, n_terms), of rows z = [X, U]."""
+        terms = getattr(self, "_terms_", None)
+        if terms is not None:
+            return terms.matrix(z)
+        return self._library_theta(z)
+
+    def _library_theta(self, z: np.ndarray) -> np.ndarray:
+        """Θ(z) by PySINDy's library transform (the reference of :meth:`_theta`)."""
         return np.asarray(self._lib_.transform(z))[:, self._cols_]
+
+    def _compile_library(self, names: list[str], z_check: np.ndarray) -> None:
+        """Evaluate every library term directly from Z when that equals PySINDy's Θ.
+
+        Each term is a product of at most two factors (an input, or its sine or cosine),
+        which :class:`~fosplan.models.amplitude_library.ActiveTerms` computes with the
+        same operations as PySINDy's libraries, without their intermediate outputs
+        (Θ of Table II's 44,000 validation rows in less than half the time of the
+        library transform). It is used only
+        when it reproduces the library's Θ on ``z_check`` bit for bit; otherwise
+        :meth:`_theta` keeps PySINDy's transform.
+        """
+        self._terms_ = None
+        terms = compile_active_terms(self.feature_names_, names,
+                                     np.ones(len(self.feature_names_)))
+        if terms.parsed and terms.products.shape[1] <= 2 and z_check.size and np.array_equal(
+                terms.matrix(z_check), self._library_theta(z_check)):
+            self._terms_ = terms
 
     def _compile_active(self, names: list[str], z_check: np.ndarray) -> None:
         """Evaluate the active terms directly from Z, checked against the library.
@@ -516,7 +541,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         ok = terms.parsed
         if ok and z_check.size:
             fast = terms.matrix(z_check)
-            full = self._theta(z_check)[:, terms.index]
+            full = self._library_theta(z_check)[:, terms.index]
             ok = np.allclose(fast, full, rtol=1e-12, atol=1e-12)
         if not ok:
             logger.warning("Model 2: active terms could not be compiled; predict uses the "
@@ -659,6 +684,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         names = input_names("x", xa.shape[1]) + input_names("u", ua.shape[1], self.features)
         self.n_features_x_, self.n_features_u_ = xa.shape[1], ua.shape[1]
         self._lib_, self._cols_, self.feature_names_ = spec.build(z, xa.shape[1], names)
+        self._compile_library(names, z[: min(256, z.shape[0])])
         rows = _GramRows(self._theta(z), a)
 
         self.validation_mse_ = None

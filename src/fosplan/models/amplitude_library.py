@@ -224,18 +224,24 @@ class ActiveTerms:
                            np.ascontiguousarray(self.coef, dtype=np.float64))
 
     def matrix(self, z: np.ndarray) -> np.ndarray:
-        """The kept terms at rows ``z`` of shape (N, p): shape (N, k)."""
-        f = np.empty((z.shape[0], len(self.factor_specs) + 1))
-        f[:, 0] = 1.0
-        for c, (i, fn, k) in enumerate(self.factor_specs, start=1):
-            v = z[:, i]
-            f[:, c] = v if fn == "id" else (np.sin(k * v) if fn == "sin" else np.cos(k * v))
+        """The kept terms at rows ``z`` of shape (N, p): shape (N, k), column-major.
+
+        The factors and the products are formed one term at a time over all rows
+        (contiguous rows of a (k, N) array, whose transpose is returned): the same
+        products, in the same order, as gathering factor columns of a row-major
+        array, and the same column-major layout as the library's own Θ.
+        """
         if self.products.shape[1] == 0:
             return np.ones((z.shape[0], self.products.shape[0]))
-        out = f[:, self.products[:, 0]]
+        f = np.empty((len(self.factor_specs) + 1, z.shape[0]))
+        f[0] = 1.0
+        for c, (i, fn, k) in enumerate(self.factor_specs, start=1):
+            v = z[:, i]
+            f[c] = v if fn == "id" else (np.sin(k * v) if fn == "sin" else np.cos(k * v))
+        out = f[self.products[:, 0]]
         for s in range(1, self.products.shape[1]):
-            out *= f[:, self.products[:, s]]
-        return out
+            out *= f[self.products[:, s]]
+        return out.T
 
 
 def compile_active_terms(term_names: list[str], input_names: list[str],
