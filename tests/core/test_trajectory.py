@@ -201,17 +201,23 @@ def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int,
     t = np.unique(np.concatenate([np.linspace(a, b, 2001)
                                   for a, b in zip(traj.t[:-1], traj.t[1:], strict=True)]))
     dense = traj.sample(t)[order]
+    # the interpolant's coefficients carry the round-off of the sample values divided by
+    # h^order (sample and the kernel sum them in their own order)
+    h = np.diff(traj.t)[:, None]
+    noise = ((np.abs(traj.q[1:]) + np.abs(traj.q[:-1]) + h * (np.abs(traj.qd[1:])
+              + np.abs(traj.qd[:-1])) + h**2 * (np.abs(traj.qdd[1:])
+              + np.abs(traj.qdd[:-1]))) / h**order).max(axis=0)
     scale = 1.0 + np.abs(dense).max(axis=0)
-    assert (hi >= dense.max(axis=0) - 1e-9 * scale).all()
-    assert (lo <= dense.min(axis=0) + 1e-9 * scale).all()
+    assert (hi >= dense.max(axis=0) - 1e-9 * scale - 1e-13 * noise).all()
+    assert (lo <= dense.min(axis=0) + 1e-9 * scale + 1e-13 * noise).all()
     assert (hi <= dense.max(axis=0) + 1e-4 * scale).all()
     assert (lo >= dense.min(axis=0) - 1e-4 * scale).all()
     # the values are attained at the times given
     cols = np.arange(traj.n_joints)
     np.testing.assert_allclose(traj.sample(t_hi)[order][cols, cols], hi, rtol=1e-9,
-                               atol=1e-9 * scale.max())
+                               atol=1e-9 * scale.max() + 1e-13 * noise.max())
     np.testing.assert_allclose(traj.sample(t_lo)[order][cols, cols], lo, rtol=1e-9,
-                               atol=1e-9 * scale.max())
+                               atol=1e-9 * scale.max() + 1e-13 * noise.max())
 
 
 @pytest.mark.parametrize("kernel", ["numba", "numpy"])

@@ -44,58 +44,71 @@ def _horner(c, n, s):  # pragma: no cover
 def _roots_unit(c, n, out):  # pragma: no cover
     """Real roots in [0, 1] of ``sum_{i <= n} c[i] s^i`` (where it changes sign) into out.
 
-    Returns their number. The roots of the derivative split [0, 1] into intervals on
-    which the polynomial is monotone; each that brackets a sign change is bisected.
+    Returns their number (n <= 5). The derivatives of order ``n - 1``, ..., 1 are taken
+    in turn from the linear one up: the roots of each split [0, 1] into intervals on
+    which the next one is monotone, and each interval that brackets a sign change is
+    bisected. (A loop rather than a recursion: it compiles several times faster.)
     """
     while n > 0 and c[n] == 0.0:
         n -= 1
     if n == 0:
         return 0
-    if n == 1:
-        r = -c[0] / c[1]
-        if 0.0 <= r <= 1.0:
-            out[0] = r
-            return 1
-        return 0
-    d = np.empty(n)
-    for i in range(n):
-        d[i] = c[i + 1] * (i + 1)
+    # der[m]: the derivative of order n - m, of degree m (der[n] is the polynomial)
+    der = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        der[n, i] = c[i]
+    for m in range(n - 1, 0, -1):
+        for i in range(m + 1):
+            der[m, i] = der[m + 1, i + 1] * (i + 1)
     crit = np.empty(n + 1)
-    k = _roots_unit(d, n - 1, crit[1:])
-    crit[0] = 0.0
-    crit[k + 1] = 1.0
-    # the derivative's roots come back in increasing order (by induction)
-    found = 0
-    for i in range(k + 1):
-        a, b = crit[i], crit[i + 1]
-        fa, fb = _horner(c, n, a), _horner(c, n, b)
-        if fa == 0.0:
-            if found == 0 or out[found - 1] != a:
-                out[found] = a
-                found += 1
-            continue
-        if fa * fb > 0.0:
-            continue
-        if fb == 0.0:
-            continue  # b is found as the next interval's start (or below for s = 1)
-        for _ in range(_BISECT):
-            mid = 0.5 * (a + b)
-            if mid <= a or mid >= b:
-                break
-            fm = _horner(c, n, mid)
-            if fm == 0.0:
-                a = b = mid
-                break
-            if (fm > 0.0) == (fa > 0.0):
-                a, fa = mid, fm
-            else:
-                b = mid
-        out[found] = 0.5 * (a + b)
-        found += 1
-    if _horner(c, n, 1.0) == 0.0 and (found == 0 or out[found - 1] != 1.0):
-        out[found] = 1.0
-        found += 1
-    return found
+    roots = np.empty(n + 1)
+    k = 0  # roots of der[1] (linear)
+    if der[1, 1] != 0.0:
+        r = -der[1, 0] / der[1, 1]
+        if 0.0 <= r <= 1.0:
+            roots[0] = r
+            k = 1
+    for m in range(2, n + 1):
+        # der[m]'s roots from the roots of its derivative der[m - 1] (in roots[:k])
+        poly = der[m]
+        crit[0] = 0.0
+        for i in range(k):
+            crit[i + 1] = roots[i]
+        crit[k + 1] = 1.0
+        found = 0
+        for i in range(k + 1):
+            a, b = crit[i], crit[i + 1]
+            fa, fb = _horner(poly, m, a), _horner(poly, m, b)
+            if fa == 0.0:
+                if found == 0 or out[found - 1] != a:
+                    out[found] = a
+                    found += 1
+                continue
+            if fa * fb > 0.0 or fb == 0.0:
+                continue
+            for _ in range(_BISECT):
+                mid = 0.5 * (a + b)
+                if mid <= a or mid >= b:
+                    break
+                fm = _horner(poly, m, mid)
+                if fm == 0.0:
+                    a = b = mid
+                    break
+                if (fm > 0.0) == (fa > 0.0):
+                    a, fa = mid, fm
+                else:
+                    b = mid
+            out[found] = 0.5 * (a + b)
+            found += 1
+        if _horner(poly, m, 1.0) == 0.0 and (found == 0 or out[found - 1] != 1.0):
+            out[found] = 1.0
+            found += 1
+        for i in range(found):
+            roots[i] = out[i]
+        k = found
+    for i in range(k):
+        out[i] = roots[i]
+    return k
 
 
 @numba.njit(cache=True)
