@@ -85,8 +85,9 @@ _JITTER: Final = 1e-10
 _CHUNK: Final = 64
 # Elements of one kernel block in the numpy std path (16 MiB of float64).
 _STD_BLOCK: Final = 2**21
-# Query rows per kernel block in the compiled std path: the block (256 x n_train) and
-# L^-1 stay in the L2 cache through the triangular product.
+# Query rows per kernel block in the compiled std path (one triangular product each):
+# 96 to 384 rows time alike for ~300 training points, all 2400 rows of a 600-sample
+# trajectory in one block were slower.
 _STD_ROWS: Final = 256
 # Whether the compiled kernel block (fosplan.models.fos_kernels) can run.
 _COMPILED: Final = importlib.util.find_spec("numba") is not None
