@@ -85,10 +85,13 @@ def test_planning_in_processes_gives_the_same_table(predictor: FOSPredictor) -> 
     with BackgroundPlanning(predictor, workers=2, **kw) as bg:
         # started before the call, as the report does, handed to it afterwards
         two = table_five(predictor, background=bg, **kw)
-    keys = ("status", "optimized_s", "optimized_drops", "optimized_executions", "min_fos",
+    keys = ("status", "optimized_s", "optimized_drops", "optimized_executions",
             "conservative_s", "oracle_s", "infeasible_plans", "refined_plans")
     assert [{k: r[k] for k in keys} for r in one["rows"]] == \
         [{k: r[k] for k in keys} for r in two["rows"]]
+    # the workers run BLAS on one thread: sums in another order, FOS equal to round-off
+    assert [r["min_fos"] for r in two["rows"]] == pytest.approx(
+        [r["min_fos"] for r in one["rows"]], rel=1e-9)
     with BackgroundPlanning(predictor, workers=1, **kw) as bg, \
             pytest.raises(ValidationError, match="other arguments"):
         table_five(predictor, background=bg, **dict(kw, seed=5))

@@ -350,3 +350,19 @@ def test_gpr_posterior_equals_the_numpy_reference(rq_alpha: float) -> None:
     for got, want in zip(gp._posterior(far, True), gp._posterior_reference(far, True),
                          strict=True):
         _close(got, want)
+
+
+@pytest.mark.parametrize("name", ["wide", "long", "irregular", "two"])
+def test_features_of_a_recorded_motion_equal_the_reference(name: str) -> None:
+    # FOSPredictor.features (the tables' and the calibrations' path: a TCP motion as
+    # recorded) takes the compiled chain; motion_features is the reference
+    from fosplan.models.predictor import motion_features
+
+    pred = FOSPredictor.default()
+    t, tcp = _tcp(name)
+    for state in _states():
+        feats, ths = pred.features(state, t, tcp)
+        ref_f, ref_t = motion_features(pred.static, pred.amplitude, state, t, tcp,
+                                       n_waypoints=int(pred.n_waypoints), step_s=pred.step_s)
+        _close(feats, ref_f)
+        _close(ths, ref_t)

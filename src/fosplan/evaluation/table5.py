@@ -221,7 +221,8 @@ def table_five(
         Plan every pickup from its own observation (see the module docstring).
     workers : int
         Processes for the planning (1: in this process). The results do not depend
-        on it; only the planning latencies, measured inside each process, do.
+        on it beyond round-off (the workers run BLAS on one thread: the FOS may differ
+        in its last digits); the planning latencies, measured inside each process, do.
     background : BackgroundPlanning, optional
         Plans already started for the same arguments (``workers`` is then unused).
     prior : str

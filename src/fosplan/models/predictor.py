@@ -540,7 +540,17 @@ class FOSPredictor(ArtifactFiles):
     def features(self, state: PackageState, t: np.ndarray, tcp: TcpMotion,
                  reference_rotation: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Model 3 inputs along a TCP motion (:func:`motion_features`)."""
+        """Model 3 inputs along a TCP motion (:func:`motion_features`).
+
+        By the compiled chain where it applies (the same values to 1e-9, tested), else
+        by :func:`motion_features`, the reference.
+        """
+        if isinstance(tcp, TcpMotion):
+            fast = self._fast_features(state, t, _Kinematics(
+                tcp.position, tcp.rotation, tcp.linear_velocity, tcp.linear_acceleration),
+                reference_rotation)
+            if fast is not None:
+                return fast[0], fast[1]
         return motion_features(self.static, self.amplitude, state, t, tcp,
                                reference_rotation=reference_rotation,
                                n_waypoints=int(self.n_waypoints), step_s=self.step_s)
@@ -566,7 +576,10 @@ class FOSPredictor(ArtifactFiles):
         tcp = None
         if fast is None:
             tcp = make_tcp()
-            feats, ths = self.features(state, t, tcp, reference_rotation)
+            feats, ths = motion_features(self.static, self.amplitude, state, t, tcp,
+                                         reference_rotation=reference_rotation,
+                                         n_waypoints=int(self.n_waypoints),
+                                         step_s=self.step_s)
         else:
             feats, ths, _ = fast
         if self.fos_model == "margin":
