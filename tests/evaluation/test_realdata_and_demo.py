@@ -74,3 +74,19 @@ def test_table_two_in_a_worker_equals_table_two_here() -> None:
     for table in (here, there):  # a measured time, not a result
         assert table["sindy"].pop("fit_seconds") > 0
     assert there == here
+
+
+def test_model1_on_real_runs_in_a_worker_equals_here(mocap_dir: Path) -> None:
+    # the demo runs it in its own process from the start (BLAS on one thread there)
+    import contextlib
+
+    from fosplan.evaluation.demo import _model1_job, _submit
+
+    paths = [mocap_dir / "HHHLM.npz", mocap_dir / "HHLLL.npz"]
+    with contextlib.ExitStack() as stack:
+        there = _submit(stack, _model1_job, [str(p) for p in paths]).result()
+    here = model1_on_runs(paths).to_dict()
+    for key in ("kappa", "rmse_rad"):
+        assert there["model1"][key] == pytest.approx(here["model1"][key], rel=1e-9)
+    assert there["kappa_world_referenced"] == pytest.approx(here["kappa_world_referenced"],
+                                                            rel=1e-9)

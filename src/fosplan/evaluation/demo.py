@@ -12,7 +12,7 @@
    the virtual cell, with figures; the study beyond the paper on packages outside the
    training range is left to ``fosplan evaluate``, to keep the demo within minutes;
 4. when the real MoCap recordings are found beside the repository, adds Model 1 on
-   them.
+   them (computed in its own process from the start when ``workers > 1``).
 
 ``--quick`` skips the training (it uses the embedded default model, trained the same
 way) and builds reduced tables, for a first look in under a minute.
@@ -48,6 +48,26 @@ class DemoResult:
 def _shared_mocap_dir() -> Path | None:
     found = find_mocap_dir()
     return found if found is not None and found.is_dir() else None
+
+
+def _model1_job(paths: list[str]) -> dict[str, Any]:
+    """Model 1 on the real runs at ``paths`` (in a worker: BLAS on one thread)."""
+    from threadpoolctl import threadpool_limits
+
+    from fosplan.evaluation.realdata import model1_on_runs
+
+    with threadpool_limits(1):
+        return model1_on_runs([Path(p) for p in paths]).to_dict()
+
+
+def _submit(stack: contextlib.ExitStack, fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a one-process pool that ``stack`` shuts down; its future."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = stack.enter_context(ProcessPoolExecutor(
+        1, mp_context=multiprocessing.get_context("spawn")))
+    return pool.submit(fn, *args)
 
 
 def run_demo(
@@ -87,8 +107,15 @@ def run_demo(
     res = DemoResult()
     training = None
     table_two = None
+    chosen = (None if runs is None else
+              [p for p in runs if p.stem in ("HHHLM", "HHLLL")] if quick else runs)
+    side = contextlib.ExitStack()  # background work that outlives the report
+    model1_real = None
+    if chosen is not None and workers > 1:
+        # Model 1 on the real recordings needs nothing else: in its own process from now
+        model1_real = _submit(side, _model1_job, [str(p) for p in chosen])
     stack = contextlib.ExitStack()
-    with stack:  # the background Table II ends with it, also on an error
+    with side, stack:  # the background work ends with them, also on an error
         if quick:
             stage("embedded default model (quick: no training)")
             predictor = FOSPredictor.default()
@@ -112,19 +139,22 @@ def run_demo(
                               repeats=3 if quick else 10, quick=quick, model_name=name,
                               workers=workers, out_of_range=False, table_two=table_two,
                               stage=stage)
-    del training
-    res.figures.update(report)
-    res.files += [out_dir / "report.md", out_dir / "evaluation.json"]
-    res.files += [Path(p) for p in report.get("figures", {}).values()]
+        del training
+        res.figures.update(report)
+        res.files += [out_dir / "report.md", out_dir / "evaluation.json"]
+        res.files += [Path(p) for p in report.get("figures", {}).values()]
+        if chosen is not None:
+            stage("Model 1 on the real MoCap runs" + (" (background process)"
+                                                      if model1_real is not None else ""))
+            if model1_real is not None:
+                m1 = model1_real.result()
+            else:
+                from fosplan.evaluation.realdata import model1_on_runs
 
-    if runs is None:
+                m1 = model1_on_runs(chosen).to_dict()
+    if chosen is None:
         res.skipped.append("real MoCap recordings not found: Model 1 on real runs skipped")
     else:
-        stage("Model 1 on the real MoCap runs")
-        from fosplan.evaluation.realdata import model1_on_runs
-
-        chosen = [p for p in runs if p.stem in ("HHHLM", "HHLLL")] if quick else runs
-        m1 = model1_on_runs(chosen).to_dict()
         res.figures["model1_real"] = {**m1["model1"],
                                       "kappa_world_referenced": m1["kappa_world_referenced"],
                                       "runs": len(chosen), "paper": m1["paper"]}
