@@ -60,6 +60,28 @@ def _model1_job(paths: list[str]) -> dict[str, Any]:
         return model1_on_runs([Path(p) for p in paths]).to_dict()
 
 
+def _compile_job() -> None:
+    """Plan one refined transport with both FOS models: numba compiles (or loads) the
+    planning and prediction kernels once and caches them on disk, before the Table V
+    workers start (on a fresh checkout each worker would compile them again)."""
+    from threadpoolctl import threadpool_limits
+
+    from fosplan.models.predictor import FOSPredictor, PackageState
+    from fosplan.planning import joint_path, plan
+    from fosplan.robot import Robot
+    from fosplan.testbed import table_one
+
+    with threadpool_limits(1):
+        robot = Robot()
+        path = joint_path(robot, "tau1").path
+        base = FOSPredictor.default()
+        # heavy and curved: the margin model plans by the scaling search, the paper's
+        # Model 3 by the re-timing with cuts
+        state = PackageState.from_spec(table_one()["P19"], [0.35, 0.35, 0.35, 0.35])
+        for model in ("margin", "paper"):
+            plan(robot, path, base.with_options(fos_model=model).for_planning(state))
+
+
 def _submit(stack: contextlib.ExitStack, fn: Callable[..., Any], *args: Any) -> Any:
     """``fn(*args)`` in a one-process pool that ``stack`` shuts down; its future."""
     import multiprocessing
@@ -114,6 +136,8 @@ def run_demo(
     if chosen is not None and workers > 1:
         # Model 1 on the real recordings needs nothing else: in its own process from now
         model1_real = _submit(side, _model1_job, [str(p) for p in chosen])
+    if not quick and workers > 1:
+        _submit(side, _compile_job)  # the kernels of the later stages, compiled once
     stack = contextlib.ExitStack()
     with side, stack:  # the background work ends with them, also on an error
         if quick:
