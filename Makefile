@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The demo needs fosplan's runtime dependencies only (about 20 s less to install on a
+# fresh checkout than the development tools); the other targets install those too.
+RUNTIME_STAMP := $(VENV)/.installed-runtime
 
 .PHONY: demo test test-all bench lint clean default-model mutate
 
@@ -12,9 +15,13 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
-	touch $(STAMP)
+	touch $(STAMP) $(RUNTIME_STAMP)
 
-demo: $(STAMP)
+$(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	touch $(RUNTIME_STAMP)
+
+demo: $(RUNTIME_STAMP)
 	$(BIN)/fosplan demo
 
 lint: $(STAMP)
