@@ -87,8 +87,16 @@ def _submit(stack: contextlib.ExitStack, fn: Callable[..., Any], *args: Any) -> 
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    pool = stack.enter_context(ProcessPoolExecutor(
-        1, mp_context=multiprocessing.get_context("spawn")))
+    from fosplan.evaluation.table5 import stop_pool
+
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+
+    def stop(exc_type: object, *exc: object) -> bool:
+        # a failed demo does not wait for work whose result it will not use
+        stop_pool(pool, kill=exc_type is not None)
+        return False
+
+    stack.push(stop)
     return pool.submit(fn, *args)
 
 

@@ -36,6 +36,7 @@ from fosplan.evaluation.table5 import (
     EVALUATION_PACKAGES,
     PAPER_TABLE_V,
     BackgroundPlanning,
+    stop_pool,
     table_five,
 )
 from fosplan.models.fos import LOWER_BOUND_Z
@@ -102,15 +103,15 @@ class BackgroundTableTwo:
         """Table II's figures (waits for the worker)."""
         return self._future.result()
 
-    def close(self) -> None:
-        """Stop the worker (a pending table is cancelled)."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, *, kill: bool = False) -> None:
+        """Stop the worker (a pending table is cancelled; with ``kill`` a running one)."""
+        stop_pool(self._pool, kill=kill)
 
     def __enter__(self) -> BackgroundTableTwo:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(kill=exc_type is not None)
 
 
 def _figures(predictor: FOSPredictor, t5: dict[str, Any], out: Path, seed: int

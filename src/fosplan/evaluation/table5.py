@@ -84,6 +84,15 @@ class _Plan:
 _WORKER: dict[str, Any] = {}
 
 
+def stop_pool(pool: ProcessPoolExecutor, *, kill: bool = False) -> None:
+    """Shut ``pool`` down: pending work is cancelled; with ``kill`` (the caller failed and
+    wants no result) its running workers are terminated instead of awaited."""
+    if kill:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _worker_init(model_dir: str) -> None:
     # one BLAS thread per worker: the workers already use the cores
     from threadpoolctl import threadpool_limits
@@ -167,16 +176,17 @@ class BackgroundPlanning:
         for fut in self._futures:
             yield fut.result()
 
-    def close(self) -> None:
-        """Stop the workers (pending plans are cancelled) and remove the model copy."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, *, kill: bool = False) -> None:
+        """Stop the workers (pending plans are cancelled; with ``kill`` the running ones
+        too) and remove the model copy."""
+        stop_pool(self._pool, kill=kill)
         self._tmp.cleanup()
 
     def __enter__(self) -> BackgroundPlanning:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(kill=exc_type is not None)
 
 
 def _planning_key(predictor: FOSPredictor, tasks: Sequence[str], packages: Sequence[str],

@@ -402,10 +402,11 @@ class FOSModel(Estimator, ArtifactFiles):
                    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Posterior mean and (optionally) std at standardized queries z (m, 4), FOS.
 
-        The mean alone at α = 1/2 takes one kernel row at a time
-        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled); otherwise one kernel
-        block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`) serves
-        both the mean and the std. :meth:`_posterior_reference` is the numpy path they
+        The mean at α = 1/2 takes one kernel row at a time
+        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled), with or without the
+        std (so that both give the same mean bit for bit); one kernel block per slice
+        of queries (:func:`~fosplan.models.fos_kernels.rq_block`) serves the std (and
+        the mean at other α). :meth:`_posterior_reference` is the numpy path they
         are tested against.
         """
         if not _COMPILED:
@@ -416,21 +417,26 @@ class FOSModel(Estimator, ArtifactFiles):
 
         m = z.shape[0]
         mean = np.empty(m)
-        if not return_std and self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES:
+        by_rows = self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES
+        if by_rows:
+            # the mean by the same kernel whether or not the std is asked for, so that
+            # both calls give the same mean bit for bit
             rq_mean(z, self._cross, self._xnorm, self._c2, self._weights, mean)
-            return mean, None
+            if not return_std:
+                return mean, None
         std = np.empty(m) if return_std else None
+        block_mean = np.empty(m) if by_rows else mean
         rows = _STD_ROWS if return_std else max(_CHUNK, _STD_BLOCK // self.n_train_)
         block = np.empty((min(rows, m), self.n_train_))
         for s in range(0, m, rows):
             zs = z[s:s + rows]
             k = block[:zs.shape[0]]
             if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k,
-                            self._weights, mean[s:s + rows]):
+                            self._weights, block_mean[s:s + rows]):
                 np.log1p(k, out=k)
                 k *= -self.rq_alpha_
                 np.exp(k, out=k)
-                mean[s:s + rows] = k @ self._weights
+                block_mean[s:s + rows] = k @ self._weights
             if std is not None:
                 # var = c - |L^-1 k*|^2, k* = c k (Alg. 2.1 of Rasmussen & Williams, line
                 # 5), by a triangular product (half the flops of a GEMM) that scales by c
