@@ -28,7 +28,7 @@ from fosplan.data import read_dataset, read_mocap_run, read_point_cloud, write_p
 from fosplan.data.artifact import read_artifact
 from fosplan.data.npz import load_npz
 from fosplan.data.observation import read_observation
-from fosplan.errors import FosplanError
+from fosplan.errors import FileFormatError, FosplanError
 from fosplan.testbed.files import read_package_file, read_pickup
 
 #: Few examples per reader (the suite runs in ``make test``); a deadline well above a
@@ -347,3 +347,16 @@ def test_dataset_truncated_and_flipped(dataset_dir: Path, which: str,
                 assert rec.n_frames > 0
 
         read_cleanly(read, root)
+
+
+def test_dataset_with_a_column_name_that_is_not_utf8(dataset_dir: Path) -> None:
+    # a flipped byte in a Parquet footer's column name (found by the fuzz test above):
+    # the schema still parses, the name does not decode; the reader names the file
+    with sandbox(dataset_dir) as root:
+        target = root / dataset_dir.name / "experiments.parquet"
+        data = target.read_bytes()
+        at = data.find(b"experiment_id")  # the schema's first element of that name
+        assert at > 0
+        target.write_bytes(data[:at] + b"\x80" + data[at + 1:])
+        with pytest.raises(FileFormatError, match="experiments.parquet"):
+            read_dataset(target.parent)

@@ -645,7 +645,11 @@ def _read_table(path: Path, required: Sequence[str]) -> pd.DataFrame:
     meta = table.schema.metadata or {}
     if meta.get(b"fosplan_format") != DATASET_FORMAT.encode():
         raise FileFormatError(path, f"is not a table of a {DATASET_FORMAT} (foreign file)")
-    missing = [c for c in required if c not in table.column_names]
+    try:
+        names = table.column_names
+    except ValueError as exc:  # a damaged name: not UTF-8 (UnicodeDecodeError)
+        raise FileFormatError(path, f"column names cannot be read: {str(exc)[:200]}") from None
+    missing = [c for c in required if c not in names]
     if missing:
         raise FileFormatError(path, f"lacks columns {missing}")
     try:
