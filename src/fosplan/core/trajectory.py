@@ -289,7 +289,7 @@ class Trajectory:
             Derivative orders: positions, velocities, accelerations.
         kernel : {"auto", "numba", "numpy"}, default "auto"
             "numba": the compiled loop of :mod:`fosplan.core.extrema_kernel` (the same
-            values to round-off, about 20 times faster); "numpy": the array code below,
+            values to round-off, about 6 times faster); "numpy": the array code below,
             the reference; "auto": the compiled loop when numba is installed.
 
         Returns

@@ -60,7 +60,7 @@ class CutSet:
         """Add cuts (arrays of equal length); returns how many were given."""
         if stage.size == 0:
             return 0
-        rows = np.column_stack([stage, a, b, beta]).astype(np.float64)
+        rows = np.column_stack([stage, a, b, beta]).astype(np.float64, copy=False)
         stage_i = rows[:, 0].astype(np.int64)
         na, nb = rows[:, 1] * self.us, rows[:, 2] * self.xs
         norm = np.hypot(na, nb)

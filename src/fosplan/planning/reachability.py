@@ -14,18 +14,21 @@ cuts of :mod:`fosplan.planning.retime`). The algorithm is
 
 toppra 0.6.10 solves each step as a two-variable linear program with Seidel's algorithm
 from Python, about 20 ms for the planner's 501 grid points, and the FOS re-timing solves
-up to a few dozen times per plan. Here each step is solved in closed form in one
-compiled loop: ``K_i`` is the projection of the stage's polygon in ``(u, x)`` onto
-``x``, computed by eliminating ``u`` (every pair of a lower and an upper bound on ``u``
-gives one bound on ``x``, in product form so that rows with a small ``u`` coefficient
-stay well conditioned), and the forward step is a bound on ``u`` alone.
+up to a few dozen times per plan. Here every step is solved in one compiled loop:
+``K_i`` is the projection of the stage's polygon in ``(u, x)`` onto ``x``. Its top is
+found by walking down from an upper bound to the first bound at which some ``u`` is
+feasible (:func:`_x_range`); where the walk is in doubt, ``u`` is eliminated outright
+(every pair of a lower and an upper bound on ``u`` gives one bound on ``x``, in product
+form so that rows with a small ``u`` coefficient stay well conditioned). The forward
+step is a bound on ``u`` alone. About 0.5 ms per solve against toppra's 14 ms
+(``make bench``, anchors).
 
 The kernel reads the constraint parameters that toppra's own constraint objects
 compute (:func:`stage_rows` assembles them as toppra's ``seidelWrapper`` does), and it
 follows toppra's forward pass in its numerical details (the ``x_{i+1}`` back-off by
 ``1e-8`` and the retries with ``x_i`` lowered), so that both give the same path
-velocities to about 1e-9 relative (tested against toppra on the shipped paths, with
-and without cuts). toppra stays the reference: ``solver_wrapper="seidel"`` in
+velocities (to 1e-14 on the shipped paths with joint limits, within the tests' 1e-8
+with random cuts). toppra stays the reference: ``solver_wrapper="seidel"`` in
 :func:`fosplan.planning.topp.solve_rest_to_rest`. The kernel is compiled on first use
 and cached on disk by numba.
 """

@@ -167,9 +167,9 @@ def solve_rest_to_rest(constraints: list[Any], path: GeometricPath, grid: np.nda
         Grid points in ``s``.
     solver_wrapper : {"compiled", "seidel", "hotqpoases"}, default "compiled"
         "compiled": the reachability analysis of :mod:`fosplan.planning.reachability`
-        on the constraints' own parameters (the same velocities as "seidel" to about
-        1e-9, some 50 times faster); otherwise the toppra solver wrapper of that name
-        (toppra's own algorithm, the reference).
+        on the constraints' own parameters (the same velocities as "seidel", to 1e-14
+        on the shipped paths, about 25 times faster); otherwise the toppra solver
+        wrapper of that name (toppra's own algorithm, the reference).
 
     Returns
     -------
