@@ -86,9 +86,10 @@ _CHUNK: Final = 64
 # Elements of one kernel block in the numpy std path (16 MiB of float64).
 _STD_BLOCK: Final = 2**21
 # Query rows per kernel block in the compiled std path (one triangular product each):
-# 96 to 384 rows time alike for ~300 training points, all 2400 rows of a 600-sample
-# trajectory in one block were slower.
-_STD_ROWS: Final = 256
+# for ~300 training points, 800 rows (200 waypoints x 4 edges, 2.1 MB) in one block
+# took 1.77 ms with two BLAS threads, against 1.93 ms in blocks of 256; larger blocks
+# time alike (2400 rows: 5.26 ms in blocks of 800, 5.25 ms in blocks of 1200).
+_STD_ROWS: Final = 800
 # Whether the compiled kernel block (fosplan.models.fos_kernels) can run.
 _COMPILED: Final = importlib.util.find_spec("numba") is not None
 
@@ -402,12 +403,12 @@ class FOSModel(Estimator, ArtifactFiles):
                    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Posterior mean and (optionally) std at standardized queries z (m, 4), FOS.
 
-        The mean at α = 1/2 takes one kernel row at a time
-        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled), with or without the
-        std (so that both give the same mean bit for bit); one kernel block per slice
-        of queries (:func:`~fosplan.models.fos_kernels.rq_block`) serves the std (and
-        the mean at other α). :meth:`_posterior_reference` is the numpy path they
-        are tested against.
+        At α = 1/2 without the std, the mean takes one kernel row at a time
+        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled); with the std, one
+        kernel block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`)
+        gives the mean by the same arithmetic (so both calls give the same mean bit for
+        bit) and serves the std (and the mean at other α).
+        :meth:`_posterior_reference` is the numpy path they are tested against.
         """
         if not _COMPILED:
             return self._posterior_reference(z, return_std)
@@ -417,26 +418,22 @@ class FOSModel(Estimator, ArtifactFiles):
 
         m = z.shape[0]
         mean = np.empty(m)
-        by_rows = self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES
-        if by_rows:
-            # the mean by the same kernel whether or not the std is asked for, so that
-            # both calls give the same mean bit for bit
-            rq_mean(z, self._cross, self._xnorm, self._c2, self._weights, mean)
-            if not return_std:
-                return mean, None
+        if not return_std and self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES:
+            rq_mean(z, self._cross, self._xnorm, self._c2, self._weights,
+                    np.empty(self.n_train_), mean)
+            return mean, None
         std = np.empty(m) if return_std else None
-        block_mean = np.empty(m) if by_rows else mean
         rows = _STD_ROWS if return_std else max(_CHUNK, _STD_BLOCK // self.n_train_)
         block = np.empty((min(rows, m), self.n_train_))
         for s in range(0, m, rows):
             zs = z[s:s + rows]
             k = block[:zs.shape[0]]
             if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k,
-                            self._weights, block_mean[s:s + rows]):
+                            self._weights, mean[s:s + rows]):
                 np.log1p(k, out=k)
                 k *= -self.rq_alpha_
                 np.exp(k, out=k)
-                block_mean[s:s + rows] = k @ self._weights
+                mean[s:s + rows] = k @ self._weights
             if std is not None:
                 # var = c - |L^-1 k*|^2, k* = c k (Alg. 2.1 of Rasmussen & Williams, line
                 # 5), by a triangular product (half the flops of a GEMM) that scales by c

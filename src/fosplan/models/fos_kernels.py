@@ -744,14 +744,12 @@ def _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, scale, row):  # pragma: no c
         row[k] = scale / row[k]
 
 
-@numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy")
-def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
-    """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, without
-    storing the kernel block: the kernel values of :func:`_rq_half_row` (their
-    reciprocals paired the same way) summed as they are formed, in one vectorised loop
-    per query (the compiler may reorder the sums, the squared distance's included: a
-    change of round-off, ~1e-16 of |z|^2 c2 + |x|^2 c2, as the reference's matrix
-    product makes its own).
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def rq_mean(z, cross, xnorm, c2, weights, row, out):  # pragma: no cover
+    """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, one kernel
+    row at a time in the scratch ``row``: the same arithmetic as :func:`rq_block` with
+    the mean (:func:`_rq_half_row`, then :func:`_dot`), so that a mean with the std
+    and one without agree bit for bit, without storing the kernel block.
 
     Parameters
     ----------
@@ -761,33 +759,16 @@ def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
         As for :func:`rq_block`.
     weights : ndarray, shape (n,)
         c K^-1 y, FOS.
+    row : ndarray, shape (n,)
+        Scratch, overwritten.
     out : ndarray, shape (m,)
         The mean, FOS, written in place.
     """
     n = xnorm.shape[0]
-    h = n // 2
     xnorm_max = _max(xnorm)
     for i in range(z.shape[0]):
-        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
-        acc = 0.0
-        first = 0
-        if zn + xnorm_max < _PAIR_MAX:
-            first = 2 * h
-            for k in range(h):
-                kb = k + h
-                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
-                    + z3 * cross[3, k]
-                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
-                    + z3 * cross[3, kb]
-                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
-                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
-                r = 1.0 / (a * b)
-                acc += (b * r) * weights[k] + (a * r) * weights[kb]
-        for k in range(first, n):
-            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-            acc += weights[k] / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-        out[i] = acc
+        _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, 1.0, row)
+        out[i] = _dot(row, weights, n)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
