@@ -210,8 +210,10 @@ def test_extrema_are_those_of_the_interpolant(traj: Trajectory, order: int,
     scale = 1.0 + np.abs(dense).max(axis=0)
     assert (hi >= dense.max(axis=0) - 1e-9 * scale - 1e-13 * noise).all()
     assert (lo <= dense.min(axis=0) + 1e-9 * scale + 1e-13 * noise).all()
-    assert (hi <= dense.max(axis=0) + 1e-4 * scale).all()
-    assert (lo >= dense.min(axis=0) - 1e-4 * scale).all()
+    # and not beyond them, but for the same round-off (on intervals of ~1 µs it is
+    # larger than 1e-4 of the values: found by this test, h = 1e-6 s, order 2)
+    assert (hi <= dense.max(axis=0) + 1e-4 * scale + 1e-13 * noise).all()
+    assert (lo >= dense.min(axis=0) - 1e-4 * scale - 1e-13 * noise).all()
     # the values are attained at the times given
     cols = np.arange(traj.n_joints)
     np.testing.assert_allclose(traj.sample(t_hi)[order][cols, cols], hi, rtol=1e-9,
