@@ -37,6 +37,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from fosplan.core import rotation
 from fosplan.core.checks import readonly
 from fosplan.core.io import atomic_write, read_bounded_bytes
 from fosplan.data.pointcloud import MAX_POINT_CLOUD_POINTS
@@ -159,39 +160,6 @@ def _check_rotation(r: np.ndarray, field: str) -> np.ndarray:
     return u @ vt
 
 
-def _quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the unit quaternion ``q`` = (x, y, z, w) (Hamilton convention)."""
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def _matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w), w >= 0, of the rotation ``r`` (Shepperd's method:
-    the largest of the four diagonal combinations is taken as the pivot, for accuracy)."""
-    tr = float(np.trace(r))
-    pivots = (tr, r[0, 0], r[1, 1], r[2, 2])
-    k = int(np.argmax(pivots))
-    if k == 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-    elif k == 1:
-        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q = [s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
-    elif k == 2:
-        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q = [(r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s]
-    out = np.array(q, dtype=np.float64)
-    out /= np.linalg.norm(out)
-    return -out if out[3] < 0 else out
-
-
 @dataclass(frozen=True, eq=False)
 class CameraExtrinsics:
     """A rigid transform between two frames of the cell: ``p_target = R p_source + t``.
@@ -287,7 +255,7 @@ class CameraExtrinsics:
                 f"{field}.quaternion_xyzw = {np.round(q, 9).tolist()} has norm {norm:.6g}; a "
                 f"rotation quaternion has norm 1 within {QUATERNION_NORM_TOL:g}",
                 field=f"{field}.quaternion_xyzw")
-        return cls(_quaternion_to_matrix(q / norm), translation_m, field)
+        return cls(rotation.as_matrix(q), translation_m, field)
 
     @classmethod
     def from_dict(cls, value: object, *, field: str = "transform") -> CameraExtrinsics:
@@ -310,7 +278,8 @@ class CameraExtrinsics:
 
     def as_quaternion_xyzw(self) -> np.ndarray:
         """The rotation as a unit quaternion (x, y, z, w) with w >= 0, shape (4,)."""
-        return _matrix_to_quaternion(self.rotation)
+        q = rotation.from_matrix(self.rotation)
+        return -q if q[3] < 0 else q
 
     def to_dict(self, form: Literal["matrix", "pose"] = "matrix") -> Any:
         """The JSON form: a 4 x 4 nested list, or ``{translation_m, quaternion_xyzw}``."""

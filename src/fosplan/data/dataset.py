@@ -28,9 +28,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from scipy.spatial.transform import Rotation
 
-from fosplan.core import PackageSpec, TcpMotion, Trajectory
+from fosplan.core import PackageSpec, TcpMotion, Trajectory, rotation
 from fosplan.core.io import (
     MAX_MANIFEST_BYTES,
     make_temp_dir,
@@ -117,7 +116,7 @@ def _trajectory_rows(tid: str, tr: Trajectory) -> dict[str, np.ndarray]:
 
 def _frame_rows(rec: Recording) -> dict[str, np.ndarray]:
     m = rec.tcp
-    quat = Rotation.from_matrix(m.rotation).as_quat()
+    quat = rotation.from_matrix(m.rotation)
     wrench = rec.wrench if rec.wrench is not None else np.full((rec.n_frames, 6), np.nan)
     blocks = [rec.curvature, m.position, quat, m.linear_velocity, m.angular_velocity,
               m.linear_acceleration, m.angular_acceleration, wrench]
@@ -322,7 +321,7 @@ def _arrow_frames(recordings: Sequence[Recording]) -> pa.Table:
         got = quats.get(id(m.rotation))
         if got is None or got[0] is not m.rotation:
             got = quats[id(m.rotation)] = (m.rotation,
-                                           Rotation.from_matrix(m.rotation).as_quat())
+                                           rotation.from_matrix(m.rotation))
         block = cols[:, lo:lo + n]
         block[0] = rec.t
         block[1:5] = rec.curvature.T
@@ -606,7 +605,7 @@ class Dataset:
         f = self._frames.iloc[self._frame_index[row["experiment_id"]]]
         block = f[FRAME_COLUMNS[2:]].to_numpy()
         th, pos, quat = block[:, 0:4], block[:, 4:7], block[:, 7:11]
-        tcp = TcpMotion(pos, Rotation.from_quat(quat).as_matrix(), block[:, 11:14],
+        tcp = TcpMotion(pos, rotation.as_matrix(quat), block[:, 11:14],
                         block[:, 14:17], block[:, 17:20], block[:, 20:23])
         wrench = block[:, 23:29]
         drop = float(row["drop_time_s"])

@@ -165,24 +165,24 @@ def campaign_moves(robot: Robot | None = None) -> dict[str, tuple[np.ndarray, np
     Keys: ``"{path}-roll{deg}"`` for the transports and ``"static-{axis}{deg}"`` for
     the slow tilts in place.
     """
-    from scipy.spatial.transform import Rotation, Slerp
+    from fosplan.core import rotation
 
     robot = Robot() if robot is None else robot
     seed_q = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
-    level = Rotation.from_euler("xyz", [180, 0, 0], degrees=True)
+    level = rotation.from_euler("xyz", [180, 0, 0])
     rng = np.random.default_rng(0)
 
-    def solve(pos, rot, q0, p_from=None, r_from=None, steps: int = 12):
-        # Walk the pose from (p_from, r_from) to the target in small steps, seeding each
+    def solve(pos, quat, q0, p_from=None, q_from=None, steps: int = 12):
+        # Walk the pose from (p_from, q_from) to the target in small steps, seeding each
         # solve with the last: the goal stays on the start's IK branch, so the joint
         # move between them is short and its TCP path sensible.
         p_from = np.asarray(pos if p_from is None else p_from, dtype=np.float64)
-        r_from = rot if r_from is None else r_from
-        slerp = Slerp([0.0, 1.0], Rotation.concatenate([r_from, rot]))
+        q_from = quat if q_from is None else q_from
         q = q0
         for u in np.linspace(0.0, 1.0, steps + 1)[1 if p_from is not None else 0:]:
             target = (1 - u) * p_from + u * np.asarray(pos)
-            sol = robot.ik(target, slerp([u])[0].as_matrix(), q0=q, rng=rng, restarts=0)
+            sol = robot.ik(target, rotation.as_matrix(rotation.slerp(q_from, quat, u)),
+                           q0=q, rng=rng, restarts=0)
             if not sol.success:
                 raise FosplanError(f"campaign pose {pos} is unreachable from the start: "
                                    f"{sol.reason}")
@@ -191,16 +191,17 @@ def campaign_moves(robot: Robot | None = None) -> dict[str, tuple[np.ndarray, np
 
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     home = robot.tcp_pose(seed_q)
+    home_quat = rotation.from_matrix(home[1])
     for name, (p0, p1) in MOVES_M.items():
-        q0 = solve(p0, level, seed_q, home[0], Rotation.from_matrix(home[1]))
+        q0 = solve(p0, level, seed_q, home[0], home_quat)
         for roll in ROLLS_DEG:
-            goal = level * Rotation.from_euler("x", roll, degrees=True)
+            goal = rotation.compose(level, rotation.from_euler("x", roll))
             out[f"{name}-roll{roll:g}"] = (q0, solve(p1, goal, q0, p0, level))
     p0 = MOVES_M["short"][0]
-    q0 = solve(p0, level, seed_q, home[0], Rotation.from_matrix(home[1]))
+    q0 = solve(p0, level, seed_q, home[0], home_quat)
     for axis in "xy":
         for tilt in STATIC_TILTS_DEG:
-            goal = level * Rotation.from_euler(axis, tilt, degrees=True)
+            goal = rotation.compose(level, rotation.from_euler(axis, tilt))
             out[f"static-{axis}{tilt:g}"] = (q0, solve(p0, goal, q0, p0, level))
     return out
 
