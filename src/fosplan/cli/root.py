@@ -7,6 +7,7 @@ codes of ``docs/cli.md`` (0 ok, 1 infeasible, 2 invalid input, 3 internal error)
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 from collections.abc import Sequence
@@ -95,4 +96,10 @@ def main(argv: Sequence[str] | None = None) -> NoReturn:
     SystemExit
         Always, with the exit code of :func:`fosplan.cli.common.run_cli`.
     """
-    sys.exit(run_cli(typer.main.get_command(app), argv, prog_name="fosplan"))
+    code = run_cli(typer.main.get_command(app), argv, prog_name="fosplan")
+    # The process ends here: move every live object out of the collector's reach, so that
+    # the interpreter's last collection does not walk a campaign's recordings or a
+    # model's arrays (0.15 s after `fosplan simulate --campaign training`). Files are
+    # closed and exit handlers still run.
+    gc.freeze()
+    sys.exit(code)
