@@ -96,7 +96,21 @@ def default_rows(repeats: int = 7) -> list[dict[str, object]]:
     predictor = FOSPredictor.default()
     out = planner_rows(predictor, "FOSPredictor.default()", repeats,
                        (("margin model (shipped)", "margin", None, 0.001),))
-    return out + planner_rows(predictor, "FOSPredictor.default()", repeats)
+    out += planner_rows(predictor, "FOSPredictor.default()", repeats)
+    # the posterior alone: Model 3's mean and std at the 800 inputs of those waypoints
+    robot = Robot()
+    q0 = np.deg2rad([0, 30, 0, -90, 0, 60, 0])
+    traj = min_jerk_move(q0, q0 + np.deg2rad([40, 20, 0, 20, 0, 30, 45]), robot.limits)
+    t = np.linspace(0, traj.duration, WAYPOINTS)
+    state = PackageState.from_spec(robot_spec(), np.array(THETA0))
+    feats = predictor.features(state, t, robot.tcp_motion(*traj.sample(t)))[0]
+    fos = predictor.fos
+    out.append(row(f"FOSPredictor.default() Model 3 posterior mean + std alone "
+                   f"(FOSModel.predict, {feats.size // feats.shape[-1]} inputs of "
+                   f"{WAYPOINTS} waypoints x 4 edges, {fos.n_train_} training points)",
+                   time_call(lambda: fos.predict(feats, return_std=True), repeats),
+                   target_s=0.002))
+    return out
 
 
 #: The deciding models of :func:`planner_rows`: label, fos_model, conservative z and the
