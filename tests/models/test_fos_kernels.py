@@ -334,7 +334,7 @@ def test_gpr_posterior_equals_the_numpy_reference(rq_alpha: float) -> None:
     x = np.column_stack([rng.uniform(0, 0.5, 120), rng.uniform(0, 0.2, 120),
                          rng.uniform(-20, 20, 120), rng.uniform(5, 25, 120)])
     gp = FOSModel(optimize=False, rq_alpha=rq_alpha).fit(x, 2 - (x[:, 2] / 20) ** 2)
-    # 40000 queries: 157 blocks of 256 rows in the compiled std path, three of
+    # 40000 queries: 50 blocks of 800 rows in the compiled std path, three of
     # 2^21 / 120 = 17476 rows in the reference's and in the compiled mean for α != 1/2
     z = rng.normal(size=(40000, 4)) * 1.5
     mean, std = gp._posterior(z, True)
@@ -350,6 +350,34 @@ def test_gpr_posterior_equals_the_numpy_reference(rq_alpha: float) -> None:
     for got, want in zip(gp._posterior(far, True), gp._posterior_reference(far, True),
                          strict=True):
         _close(got, want)
+    if rq_alpha == 0.5:
+        # the mean does not depend on whether its std was asked for, bit for bit
+        assert np.array_equal(gp._posterior(z, False)[0], mean)
+        assert np.array_equal(gp._posterior(far, False)[0], gp._posterior(far, True)[0])
+
+
+@pytest.mark.parametrize("n", [119, 120])
+def test_gpr_mean_with_its_block_is_the_mean_alone(n: int) -> None:
+    # the fused kernel of the std path against the mean-only kernel (bit for bit) and the
+    # generic block kernel (to 2 ulp), for an odd and an even number of training points,
+    # near queries (reciprocals paired) and far ones (one at a time)
+    from fosplan.models.fos_kernels import rq_block, rq_mean, rq_mean_block
+
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=(n, 4))
+    c2 = 0.3
+    cross = np.ascontiguousarray(x.T * (-2.0 * c2))
+    xnorm = np.einsum("ij,ij->i", x, x) * c2
+    weights = rng.normal(size=n) * 1e3
+    z = np.concatenate([rng.normal(size=(300, 4)), rng.normal(size=(20, 4)) * 1e146])
+    alone, fused, generic = np.empty(320), np.empty(320), np.empty(320)
+    block, ref = np.empty((320, n)), np.empty((320, n))
+    rq_mean(z, cross, xnorm, c2, weights, alone)
+    rq_mean_block(z, cross, xnorm, c2, weights, block, fused)
+    assert rq_block(z, cross, xnorm, c2, 0.5, 1.0, ref, weights, generic)
+    assert np.array_equal(fused, alone)
+    np.testing.assert_allclose(block, ref, rtol=4.5e-16, atol=0)
+    np.testing.assert_allclose(fused, generic, rtol=1e-12, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["wide", "long", "irregular", "two"])

@@ -403,24 +403,26 @@ class FOSModel(Estimator, ArtifactFiles):
                    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Posterior mean and (optionally) std at standardized queries z (m, 4), FOS.
 
-        At α = 1/2 without the std, the mean takes one kernel row at a time
-        (:func:`~fosplan.models.fos_kernels.rq_mean`, compiled); with the std, one
-        kernel block per slice of queries (:func:`~fosplan.models.fos_kernels.rq_block`)
-        gives the mean by the same arithmetic (so both calls give the same mean bit for
-        bit) and serves the std (and the mean at other α).
+        At α = 1/2 (the bound the fits reach) with Model 3's four inputs, the mean takes
+        one kernel row at a time without storing it
+        (:func:`~fosplan.models.fos_kernels.rq_mean`); with the std, the same loop also
+        stores the kernel block the std needs
+        (:func:`~fosplan.models.fos_kernels.rq_mean_block`), so that both calls give the
+        same mean bit for bit. At other α one kernel block per slice of queries
+        (:func:`~fosplan.models.fos_kernels.rq_block`) serves the mean and the std.
         :meth:`_posterior_reference` is the numpy path they are tested against.
         """
         if not _COMPILED:
             return self._posterior_reference(z, return_std)
         from scipy.linalg.blas import dtrmm
 
-        from fosplan.models.fos_kernels import posterior_std, rq_block, rq_mean
+        from fosplan.models.fos_kernels import posterior_std, rq_block, rq_mean, rq_mean_block
 
         m = z.shape[0]
         mean = np.empty(m)
-        if not return_std and self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES:
-            rq_mean(z, self._cross, self._xnorm, self._c2, self._weights,
-                    np.empty(self.n_train_), mean)
+        half = self.rq_alpha_ == 0.5 and z.shape[1] == N_FEATURES
+        if half and not return_std:
+            rq_mean(z, self._cross, self._xnorm, self._c2, self._weights, mean)
             return mean, None
         std = np.empty(m) if return_std else None
         rows = _STD_ROWS if return_std else max(_CHUNK, _STD_BLOCK // self.n_train_)
@@ -428,8 +430,11 @@ class FOSModel(Estimator, ArtifactFiles):
         for s in range(0, m, rows):
             zs = z[s:s + rows]
             k = block[:zs.shape[0]]
-            if not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0, k,
-                            self._weights, mean[s:s + rows]):
+            if half:
+                rq_mean_block(zs, self._cross, self._xnorm, self._c2, self._weights, k,
+                              mean[s:s + rows])
+            elif not rq_block(zs, self._cross, self._xnorm, self._c2, self.rq_alpha_, 1.0,
+                              k, self._weights, mean[s:s + rows]):
                 np.log1p(k, out=k)
                 k *= -self.rq_alpha_
                 np.exp(k, out=k)

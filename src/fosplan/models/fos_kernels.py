@@ -712,44 +712,21 @@ def _max(a):  # pragma: no cover
     return out
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
-def _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, scale, row):  # pragma: no cover
-    """``row = scale / sqrt(1 + |z_i - x|^2 c2)`` over the training points (α = 1/2,
-    four inputs), the squared distance formed as :func:`rq_block` forms it.
+@numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy")
+def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
+    """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, without
+    storing the kernel block: ``1 / sqrt(1 + |z - x|^2 c2)`` over the training points
+    (the squared distance formed as :func:`rq_block` forms it), summed as the values are
+    formed, in one vectorised loop per query (the compiler may reorder the sums, the
+    squared distance's included: a change of round-off, ~1e-16 of |z|^2 c2 + |x|^2 c2,
+    as the reference's matrix product makes its own).
 
     The square roots and divisions share one unit of the processor, which bounds the
     kernel: the reciprocals of the square roots a, b of two training points come from
     one division, 1/a = b / (a b) and 1/b = a / (a b) (within 2 ulp of 1 / sqrt), where
-    a b cannot overflow (:data:`_PAIR_MAX`). A reciprocal square root by Newton's
-    iteration (a guess from the bits, 4 steps for round-off) is slower.
-    """
-    n = xnorm.shape[0]
-    z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-    zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
-    if not zn + xnorm_max < _PAIR_MAX:
-        for k in range(n):
-            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-            row[k] = scale / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-        return
-    for k in range(n):
-        d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-        row[k] = math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-    h = n // 2
-    for k in range(h):
-        a, b = row[k], row[k + h]
-        r = scale / (a * b)
-        row[k] = b * r
-        row[k + h] = a * r
-    for k in range(2 * h, n):
-        row[k] = scale / row[k]
-
-
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
-def rq_mean(z, cross, xnorm, c2, weights, row, out):  # pragma: no cover
-    """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, one kernel
-    row at a time in the scratch ``row``: the same arithmetic as :func:`rq_block` with
-    the mean (:func:`_rq_half_row`, then :func:`_dot`), so that a mean with the std
-    and one without agree bit for bit, without storing the kernel block.
+    a b cannot overflow (:data:`_PAIR_MAX`; farther queries divide one at a time). A
+    reciprocal square root by Newton's iteration (a guess from the bits, 4 steps for
+    round-off) is slower.
 
     Parameters
     ----------
@@ -759,16 +736,89 @@ def rq_mean(z, cross, xnorm, c2, weights, row, out):  # pragma: no cover
         As for :func:`rq_block`.
     weights : ndarray, shape (n,)
         c K^-1 y, FOS.
-    row : ndarray, shape (n,)
-        Scratch, overwritten.
     out : ndarray, shape (m,)
         The mean, FOS, written in place.
     """
     n = xnorm.shape[0]
+    h = n // 2
     xnorm_max = _max(xnorm)
     for i in range(z.shape[0]):
-        _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, 1.0, row)
-        out[i] = _dot(row, weights, n)
+        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
+        acc = 0.0
+        first = 0
+        if zn + xnorm_max < _PAIR_MAX:
+            first = 2 * h
+            for k in range(h):
+                kb = k + h
+                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
+                    + z3 * cross[3, k]
+                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
+                    + z3 * cross[3, kb]
+                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
+                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
+                r = 1.0 / (a * b)
+                acc += (b * r) * weights[k] + (a * r) * weights[kb]
+        for k in range(first, n):
+            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
+            acc += weights[k] / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+        out[i] = acc
+
+
+@numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy")
+def rq_mean_block(z, cross, xnorm, c2, weights, out, mean):  # pragma: no cover
+    """:func:`rq_mean` that also stores the kernel block ``(1 + |z - x|^2 c2)^(-1/2)``
+    (α = 1/2, four inputs, scale 1) for the posterior std.
+
+    The mean is :func:`rq_mean`'s, term for term and summed in the same loop, so that a
+    mean with its std and one without agree bit for bit; the block holds the values of
+    :func:`rq_block` at that exponent, to 2 ulp (the reciprocals paired as in
+    :func:`rq_mean`). One pass over the training points serves both, where the kernel
+    block and then the mean took two.
+
+    Parameters
+    ----------
+    z : ndarray, shape (m, 4)
+        Standardized queries.
+    cross, xnorm, c2
+        As for :func:`rq_block`.
+    weights : ndarray, shape (n,)
+        c K^-1 y, FOS.
+    out : ndarray, shape (m, n)
+        The kernel block, written in place.
+    mean : ndarray, shape (m,)
+        The mean, FOS, written in place.
+    """
+    n = xnorm.shape[0]
+    h = n // 2
+    xnorm_max = _max(xnorm)
+    for i in range(z.shape[0]):
+        row = out[i]
+        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
+        acc = 0.0
+        first = 0
+        if zn + xnorm_max < _PAIR_MAX:
+            first = 2 * h
+            for k in range(h):
+                kb = k + h
+                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
+                    + z3 * cross[3, k]
+                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
+                    + z3 * cross[3, kb]
+                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
+                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
+                r = 1.0 / (a * b)
+                ra, rb = b * r, a * r
+                row[k] = ra
+                row[kb] = rb
+                acc += ra * weights[k] + rb * weights[kb]
+        for k in range(first, n):
+            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
+            s = math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+            row[k] = 1.0 / s
+            acc += weights[k] / s
+        mean[i] = acc
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
@@ -811,14 +861,8 @@ def rq_block(z, cross, xnorm, c2, exponent, scale, out, weights, mean):  # pragm
     d_feat = z.shape[1]
     half = exponent == 0.5
     one = exponent == 1.0
-    xnorm_max = _max(xnorm)
     for i in range(m):
         row = out[i]
-        if d_feat == 4 and half:
-            # Model 3's four inputs and α = 1/2 (the bound the fits reach)
-            _rq_half_row(z, i, cross, xnorm, xnorm_max, c2, scale, row)
-            mean[i] = _dot(row, weights, n)
-            continue
         zn = 0.0
         for f in range(d_feat):
             zn += z[i, f] * z[i, f]
