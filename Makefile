@@ -6,10 +6,6 @@ STAMP := $(VENV)/.installed
 # The demo needs fosplan's runtime dependencies only (about 20 s less to install on a
 # fresh checkout than the development tools); the other targets install those too.
 RUNTIME_STAMP := $(VENV)/.installed-runtime
-# pip compiles every installed module to bytecode up front (about 30 s of the 66 s
-# runtime install on the 2-core machine); Python compiles the modules a program imports
-# on their first import instead, and keeps them.
-PIP_INSTALL := $(BIN)/python -m pip install --quiet --no-compile
 
 .PHONY: demo test test-all bench lint clean default-model mutate
 
@@ -18,11 +14,11 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(PIP_INSTALL) -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP) $(RUNTIME_STAMP)
 
 $(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
-	$(PIP_INSTALL) -e .
+	$(BIN)/python -m pip install --quiet -e .
 	touch $(RUNTIME_STAMP)
 
 demo: $(RUNTIME_STAMP)
