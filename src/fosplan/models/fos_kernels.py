@@ -712,6 +712,45 @@ def _max(a):  # pragma: no cover
     return out
 
 
+@numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy", inline="always")
+def _rq_half_mean(z, cross, xnorm, c2, weights, mean, block, store):  # pragma: no cover
+    """The loop of :func:`rq_mean` and :func:`rq_mean_block`: the mean of every query
+    into ``mean``, and with ``store`` (a constant of each caller, so that the compiler
+    drops the other branch) the kernel values into ``block``."""
+    n = xnorm.shape[0]
+    h = n // 2
+    xnorm_max = _max(xnorm)
+    for i in range(z.shape[0]):
+        row = block[i if store else 0]
+        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
+        acc = 0.0
+        first = 0
+        if zn + xnorm_max < _PAIR_MAX:
+            first = 2 * h
+            for k in range(h):
+                kb = k + h
+                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
+                    + z3 * cross[3, k]
+                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
+                    + z3 * cross[3, kb]
+                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
+                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
+                r = 1.0 / (a * b)
+                ra, rb = b * r, a * r
+                if store:
+                    row[k] = ra
+                    row[kb] = rb
+                acc += ra * weights[k] + rb * weights[kb]
+        for k in range(first, n):
+            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
+            s = math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
+            if store:
+                row[k] = 1.0 / s
+            acc += weights[k] / s
+        mean[i] = acc
+
+
 @numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy")
 def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
     """GPR mean ``k(z, X) · weights`` of Model 3's four inputs at α = 1/2, without
@@ -739,30 +778,7 @@ def rq_mean(z, cross, xnorm, c2, weights, out):  # pragma: no cover
     out : ndarray, shape (m,)
         The mean, FOS, written in place.
     """
-    n = xnorm.shape[0]
-    h = n // 2
-    xnorm_max = _max(xnorm)
-    for i in range(z.shape[0]):
-        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
-        acc = 0.0
-        first = 0
-        if zn + xnorm_max < _PAIR_MAX:
-            first = 2 * h
-            for k in range(h):
-                kb = k + h
-                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
-                    + z3 * cross[3, k]
-                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
-                    + z3 * cross[3, kb]
-                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
-                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
-                r = 1.0 / (a * b)
-                acc += (b * r) * weights[k] + (a * r) * weights[kb]
-        for k in range(first, n):
-            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-            acc += weights[k] / math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-        out[i] = acc
+    _rq_half_mean(z, cross, xnorm, c2, weights, out, np.empty((1, 1)), False)
 
 
 @numba.njit(cache=True, fastmath={"reassoc"}, error_model="numpy")
@@ -789,36 +805,7 @@ def rq_mean_block(z, cross, xnorm, c2, weights, out, mean):  # pragma: no cover
     mean : ndarray, shape (m,)
         The mean, FOS, written in place.
     """
-    n = xnorm.shape[0]
-    h = n // 2
-    xnorm_max = _max(xnorm)
-    for i in range(z.shape[0]):
-        row = out[i]
-        z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-        zn = (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3) * c2
-        acc = 0.0
-        first = 0
-        if zn + xnorm_max < _PAIR_MAX:
-            first = 2 * h
-            for k in range(h):
-                kb = k + h
-                da = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] \
-                    + z3 * cross[3, k]
-                db = z0 * cross[0, kb] + z1 * cross[1, kb] + z2 * cross[2, kb] \
-                    + z3 * cross[3, kb]
-                a = math.sqrt(1.0 + max(da + xnorm[k] + zn, 0.0))
-                b = math.sqrt(1.0 + max(db + xnorm[kb] + zn, 0.0))
-                r = 1.0 / (a * b)
-                ra, rb = b * r, a * r
-                row[k] = ra
-                row[kb] = rb
-                acc += ra * weights[k] + rb * weights[kb]
-        for k in range(first, n):
-            d = z0 * cross[0, k] + z1 * cross[1, k] + z2 * cross[2, k] + z3 * cross[3, k]
-            s = math.sqrt(1.0 + max(d + xnorm[k] + zn, 0.0))
-            row[k] = 1.0 / s
-            acc += weights[k] / s
-        mean[i] = acc
+    _rq_half_mean(z, cross, xnorm, c2, weights, mean, out, True)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
