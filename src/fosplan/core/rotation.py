@@ -68,8 +68,10 @@ def from_matrix(matrix: np.ndarray) -> np.ndarray:
 
     Raises
     ------
+    ShapeError
+        Not of shape (..., 3, 3).
     ValidationError
-        Wrong shape, or a determinant <= 0 (a reflection or a degenerate frame).
+        A determinant <= 0 (a reflection or a degenerate frame).
     """
     m = np.array(matrix, dtype=np.float64)
     if m.shape[-2:] != (3, 3):
@@ -243,5 +245,6 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
     """
     if not 0.0 <= u <= 1.0:
         raise ValidationError(f"slerp fraction u = {u!r} must lie in [0, 1]")
-    step = as_rotvec(compose(inverse(normalize(q0)), normalize(q1)))
-    return compose(normalize(q0), from_rotvec(step * u))
+    start = normalize(q0)
+    step = as_rotvec(compose(inverse(start), normalize(q1)))
+    return compose(start, from_rotvec(step * u))

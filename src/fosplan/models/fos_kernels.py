@@ -23,10 +23,10 @@ loops over the samples and edges:
   :mod:`fosplan.models.swing_response` (its reference loop, step for step);
 - :func:`margin_log_fos`: the harm features of :mod:`fosplan.models.margin_harm` and
   the log-linear margin model;
-- :func:`rq_mean`, :func:`rq_block`, :func:`posterior_std`: Model 3's GPR, its mean a
-  kernel row at a time (nothing of size queries x training points is stored), or the
-  rational-quadratic kernel block with the mean, for the triangular product of the std
-  and its row norms.
+- :func:`rq_mean`, :func:`rq_mean_block`, :func:`rq_block`, :func:`posterior_std`:
+  Model 3's GPR, its mean a kernel row at a time (nothing of size queries x training
+  points is stored), or the rational-quadratic kernel block with the mean in the same
+  pass, for the triangular product of the std and its row norms.
 
 Where the time goes for the planner's 200-750 samples x 4 edges: the GPR mean is
 bounded by one square root and half a division per query and training point (the two
@@ -61,6 +61,7 @@ __all__ = [
     "posterior_std",
     "rq_block",
     "rq_mean",
+    "rq_mean_block",
     "split_terms",
     "swing_equilibrium",
     "swing_psi",
