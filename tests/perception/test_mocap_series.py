@@ -8,8 +8,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fosplan.data.mocap import MocapRun, read_mocap_run
+from fosplan.perception.base import LocalCloud
 from fosplan.perception.grasp import GraspFrame, StripGeometry
-from fosplan.perception.mocap import MocapLayout, mocap_curvature_series, quasi_static_mask
+from fosplan.perception.mocap import (
+    CurvatureSeries,
+    MocapLayout,
+    edge_reach,
+    mocap_curvature_series,
+    quasi_static_mask,
+)
 from fosplan.perception.surface import SurfaceFitEstimator
 
 ANGLES = np.array([0.30, 0.12, 0.05, 0.40])  # sag per edge, rad
@@ -132,3 +139,50 @@ def test_real_run_initial_curvature_is_repeatable_and_sagging(mocap_dir: Path) -
     # between consecutive valid frames stays below 0.01 rad.
     both = s.ok[1:, 0] & s.ok[:-1, 0]
     assert np.median(np.abs(np.diff(s.theta[:, 0]))[both]) < 0.01
+
+
+def _frame_by_frame(run: MocapRun, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """θ, its standard error, counts and validity from per-frame clouds and the per-frame fit."""
+    layout = MocapLayout()
+    grasp = GraspFrame(center=run.suction_cup_in_tool_frame(), rotation=layout.grasp_rotation)
+    strips = StripGeometry(d_c=layout.d_c, d_f=edge_reach(run, layout),
+                           sector_half_angle_rad=layout.sector_half_angle_rad)
+    clouds = [LocalCloud(f"clouds[{i}]", grasp.to_local(run.markers_in_tool_frame(int(i))), 0)
+              for i in idx]
+    res = SurfaceFitEstimator()._estimate_frames_one_by_one(clouds, strips)
+    return (np.array([r.theta for r in res]), np.array([r.stderr for r in res]),
+            np.array([r.n_points for r in res]), np.array([r.ok for r in res]))
+
+
+def _assert_series_matches(s: CurvatureSeries, ref: tuple[np.ndarray, ...]) -> None:
+    theta, stderr, n_points, ok = ref
+    np.testing.assert_array_equal(s.ok, ok)
+    np.testing.assert_array_equal(s.n_points, n_points)
+    np.testing.assert_allclose(s.theta, theta, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s.stderr, stderr, rtol=0, atol=1e-12)
+
+
+def test_surface_series_equals_the_frame_by_frame_path() -> None:
+    # the series rotates all markers at once and fits the frames in batches: the same
+    # numbers as rotating each frame's markers and fitting one frame at a time
+    run = _synthetic_run(n=120)
+    stacked = run.all_markers_in_tool_frame()
+    off = run.marker_offsets
+    for i in range(run.n_frames):
+        np.testing.assert_allclose(stacked[off[i]:off[i + 1]], run.markers_in_tool_frame(i),
+                                   rtol=0, atol=1e-15)
+    s = mocap_curvature_series(run)
+    assert s.ok.mean() > 0.5
+    _assert_series_matches(s, _frame_by_frame(run, np.arange(run.n_frames)))
+    picked = np.array([5, 0, 77, 76, 119])
+    sub = mocap_curvature_series(run, frames=picked)
+    _assert_series_matches(sub, _frame_by_frame(run, picked))
+    np.testing.assert_array_equal(sub.t, run.t[picked])
+
+
+def test_real_run_series_equals_the_frame_by_frame_path(mocap_dir: Path) -> None:
+    run = read_mocap_run(mocap_dir / "HHHLM.npz")
+    idx = np.arange(0, run.n_frames, 9)  # about 580 frames spread over the run
+    s = mocap_curvature_series(run, frames=idx)
+    assert s.ok.mean() > 0.8
+    _assert_series_matches(s, _frame_by_frame(run, idx))

@@ -39,6 +39,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: Quantile of the markers' radial distance per sector taken as the edge's reach d_f.
+_REACH_QUANTILE = 0.98
+
 
 def _vec(values: tuple[float, float, float]) -> np.ndarray:
     return np.array(values, dtype=np.float64)
@@ -160,7 +163,8 @@ class CurvatureSeries:
         return initial_curvature(self.theta, self.ok, n_frames=n_frames)
 
 
-def edge_reach(run: MocapRun, layout: MocapLayout, quantile: float = 0.98) -> np.ndarray:
+def edge_reach(run: MocapRun, layout: MocapLayout,
+               quantile: float = _REACH_QUANTILE) -> np.ndarray:
     """Distance from the grasp centre to the envelope rim per edge, from the markers, m.
 
     Returns
@@ -170,7 +174,26 @@ def edge_reach(run: MocapRun, layout: MocapLayout, quantile: float = 0.98) -> np
         edge's quarter sector (at least ``d_c`` + 0.02 m).
     """
     grasp = GraspFrame(center=run.suction_cup_in_tool_frame(), rotation=layout.grasp_rotation)
-    xy = grasp.to_local(run.all_markers_in_tool_frame())[:, :2]
+    return _edge_reach(grasp.to_local(run.all_markers_in_tool_frame())[:, :2], layout, quantile)
+
+
+def _edge_reach(xy: np.ndarray, layout: MocapLayout, quantile: float) -> np.ndarray:
+    """:func:`edge_reach` from the markers already in grasp coordinates.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (M, 2)
+        Grasp-plane coordinates of every marker of the run, m.
+    layout : MocapLayout
+        Gives ``d_c``, m.
+    quantile : float
+        Quantile of the radial distance per edge.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        As :func:`edge_reach`, m.
+    """
     geo = StripGeometry(d_c=0.0, d_f=10.0, sector_half_angle_rad=np.pi / 4)
     w, member = geo.select(xy)
     out = np.empty(N_EDGES)
@@ -212,14 +235,19 @@ def mocap_curvature_series(
     if frames is not None:
         idx = idx[frames]
     grasp = GraspFrame(center=run.suction_cup_in_tool_frame(), rotation=layout.grasp_rotation)
-    d_f = edge_reach(run, layout) if layout.d_f is None else layout.d_f
+    # every marker in the tool frame of its own frame in one rotation of the stack (the
+    # same as markers_in_tool_frame frame by frame, to round-off), then split by frame
+    tool_markers = run.all_markers_in_tool_frame()
+    d_f = (_edge_reach(grasp.to_local(tool_markers)[:, :2], layout, _REACH_QUANTILE)
+           if layout.d_f is None else layout.d_f)
     strips = StripGeometry(d_c=layout.d_c, d_f=d_f,
                            sector_half_angle_rad=layout.sector_half_angle_rad)
     if method == "surface":
         est = SurfaceFitEstimator()
     else:
         est = RobustStripEstimator(method=method, min_points=layout.min_points)
-    clouds = [run.markers_in_tool_frame(int(i)) for i in idx]
+    offsets = run.marker_offsets
+    clouds = [tool_markers[offsets[i]:offsets[i + 1]] for i in idx.tolist()]
     results = est.estimate_many(clouds, grasp, strips)
     rot = run.tool_rotation()[idx].as_matrix()
     tilt = edge_tilt(rot, layout.edge_directions_tool, layout.world_up)
