@@ -11,13 +11,42 @@ import numpy as np
 
 from fosplan.errors import ShapeError, ValidationError
 
-__all__ = ["as_array", "check_finite", "check_increasing", "check_positive", "readonly"]
+__all__ = ["as_array", "check_finite", "check_increasing", "check_positive", "kernel_input",
+           "readonly"]
 
 
 def readonly(a: np.ndarray) -> np.ndarray:
     """Return ``a`` as a float64 array that the caller cannot mutate."""
     out = np.array(a, dtype=np.float64, copy=True)
     out.setflags(write=False)
+    return out
+
+
+def kernel_input(a: object, dtype: type = np.float64) -> np.ndarray:
+    """``a`` as a read-only C-contiguous array of ``dtype``, for a compiled kernel's input.
+
+    numba compiles one variant of a kernel per argument type, and whether an array is
+    writeable is part of its type: a kernel fed writeable arrays by one caller and
+    read-only ones by another is compiled (seconds each) and cached twice. Passing every
+    input through this function keeps one variant. No copy when ``a`` already is a
+    C-contiguous array of ``dtype``: a writeable one is wrapped in a read-only view (the
+    caller's array stays writeable).
+
+    Parameters
+    ----------
+    a : array_like
+        The input.
+    dtype : numpy dtype, default float64
+
+    Returns
+    -------
+    ndarray
+        Read-only, C-contiguous, of ``dtype`` and ``a``'s shape.
+    """
+    out = np.ascontiguousarray(a, dtype=dtype)
+    if out.flags.writeable:
+        out = out.view()
+        out.flags.writeable = False
     return out
 
 

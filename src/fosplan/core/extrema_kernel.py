@@ -23,6 +23,8 @@ import math
 import numba
 import numpy as np
 
+from fosplan.core.checks import kernel_input
+
 __all__ = ["extrema"]
 
 #: Bisection steps per bracketed root (the bracket is at most [0, 1]: 2^-60 < 1e-18).
@@ -255,8 +257,7 @@ def extrema(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
     hi = np.array([x[i, cols] for x, i in zip(ends, i_hi, strict=True)])
     t_lo = np.array([t[i] for i in i_lo], dtype=np.float64)
     t_hi = np.array([t[i] for i in i_hi], dtype=np.float64)
-    f64 = np.float64
-    _extrema(np.ascontiguousarray(t, dtype=f64), np.ascontiguousarray(q, dtype=f64),
-             np.ascontiguousarray(qd, dtype=f64), np.ascontiguousarray(qdd, dtype=f64),
-             quintic, _BERN, _FAC, np.asarray(orders, dtype=np.int64), lo, t_lo, hi, t_hi)
+    ki = kernel_input  # the inputs read-only: one compiled variant whoever calls
+    _extrema(ki(t), ki(q), ki(qd), ki(qdd), ki(quintic), ki(_BERN), ki(_FAC),
+             ki(orders, np.int64), lo, t_lo, hi, t_hi)
     return {o: (lo[k], t_lo[k], hi[k], t_hi[k]) for k, o in enumerate(orders)}

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fosplan.core import TcpMotion
-from fosplan.core.checks import as_array, check_positive
+from fosplan.core.checks import as_array, check_positive, kernel_input
 from fosplan.core.constants import GRAVITY_BASE
 from fosplan.errors import ShapeError, ValidationError
 
@@ -262,8 +262,10 @@ def _paper_control(tt: np.ndarray, tcp: TcpMotion, n: int, step: float) -> np.nd
         return _paper_control_reference(tt, tcp, n, step)
     from fosplan.models.fos_kernels import paper_control
 
-    u, singular = paper_control(tt, tcp.position, tcp.rotation, tcp.linear_velocity,
-                                tcp.linear_acceleration, n, step)
+    ki = kernel_input  # read-only arrays and every argument given: one compiled variant
+    u, singular = paper_control(ki(tt), ki(tcp.position), ki(tcp.rotation),
+                                ki(tcp.linear_velocity), ki(tcp.linear_acceleration), n,
+                                step, False)
     if singular:
         return _paper_control_reference(tt, tcp, n, step)
     return u

@@ -48,7 +48,7 @@ import numpy as np
 
 from fosplan import __version__
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
-from fosplan.core.checks import as_array, check_positive, readonly
+from fosplan.core.checks import as_array, check_positive, kernel_input, readonly
 from fosplan.core.choices import FosModel
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
@@ -499,17 +499,22 @@ class FOSPredictor(ArtifactFiles):
                                                  state.edge_directions), dtype=np.float64)
             if ref.shape != (N_EDGES,):
                 return None
-        u, singular = paper_control(tt, motion.position, motion.rotation,
-                                    motion.linear_velocity, motion.linear_acceleration,
+        # every array read-only: one compiled variant of each kernel (kernel_input)
+        ki = kernel_input
+        rot, acc = ki(motion.rotation), ki(motion.linear_acceleration)
+        u, singular = paper_control(ki(tt), ki(motion.position), rot,
+                                    ki(motion.linear_velocity), acc,
                                     chain.n_waypoints, step, True)
         if singular:
             return None
         k, g = chain.terms, chain.split
-        feats, ths = motion_inputs(motion.rotation, motion.linear_acceleration, u, edges_unit,
-                                   edges, state.theta0, ref, chain.kappa, x_pkg, k.column,
-                                   k.kind, k.harmonic, g.u_part, g.x_part, g.start, g.coef,
-                                   chain.lo, chain.hi, chain.amp_max, float(state.mass_kg),
-                                   _GRAVITY)
+        i64 = np.int64
+        feats, ths = motion_inputs(rot, acc, ki(u), ki(edges_unit), ki(edges),
+                                   ki(state.theta0), ki(ref), chain.kappa, ki(x_pkg),
+                                   ki(k.column, i64), ki(k.kind, i64), ki(k.harmonic, i64),
+                                   ki(g.u_part, i64), ki(g.x_part, i64), ki(g.start, i64),
+                                   ki(g.coef), ki(chain.lo), ki(chain.hi), chain.amp_max,
+                                   float(state.mass_kg), ki(_GRAVITY))
         if not (np.isfinite(feats).all() and np.isfinite(ths).all()):
             return None
         return feats, ths, tt

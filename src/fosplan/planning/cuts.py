@@ -101,10 +101,12 @@ def _merge(key, rel, rows, new_key, new_rel, new_rows):  # pragma: no cover
     The held cuts have one row per key, sorted by key. Per key the result keeps the
     tightest cut (the smallest ``rel``); on a tie the held one, then the first given.
     """
-    n, m = key.shape[0], new_key.shape[0]
+    n, m, w = key.shape[0], new_key.shape[0], rows.shape[1]
     out_key = np.empty(n + m, dtype=np.int64)
     out_rel = np.empty(n + m)
-    out_rows = np.empty((n + m, rows.shape[1]))
+    out_rows = np.empty((n + m, w))
+    # rows are copied element by element: an array-to-row assignment costs seconds of
+    # compilation (numba's broadcasting machinery) for the same loop
     i = j = k = 0
     while i < n or j < m:
         if j < m and (i >= n or new_key[j] < key[i]):
@@ -116,16 +118,19 @@ def _merge(key, rel, rows, new_key, new_rel, new_rows):  # pragma: no cover
                     best = j
                 j += 1
             out_key[k], out_rel[k] = kk, new_rel[best]
-            out_rows[k] = new_rows[best]
+            for c in range(w):
+                out_rows[k, c] = new_rows[best, c]
         else:
             kk = key[i]
             out_key[k], out_rel[k] = kk, rel[i]
-            out_rows[k] = rows[i]
+            for c in range(w):
+                out_rows[k, c] = rows[i, c]
             i += 1
             while j < m and new_key[j] == kk:  # new cuts on a held key
                 if new_rel[j] < out_rel[k]:
                     out_rel[k] = new_rel[j]
-                    out_rows[k] = new_rows[j]
+                    for c in range(w):
+                        out_rows[k, c] = new_rows[j, c]
                 j += 1
         k += 1
     return out_key[:k], out_rel[:k], out_rows[:k]

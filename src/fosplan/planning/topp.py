@@ -92,16 +92,27 @@ def joint_limit_constraints(limits: JointLimits) -> list[Any]:
     -------
     list
         The velocity constraint and the acceleration constraint (interpolation
-        discretization), in that order.
+        discretization), in that order: a new list of constraint objects shared by
+        every call with the same limits (toppra's constructors format the limits
+        into their check messages, about 2 ms a pair; the objects hold the limits
+        only and are not changed by a solve).
     """
+    return list(_joint_limit_constraints(limits.velocity.tobytes(),
+                                         limits.acceleration.tobytes()))
+
+
+@functools.lru_cache(maxsize=32)
+def _joint_limit_constraints(velocity: bytes, acceleration: bytes) -> tuple[Any, Any]:
+    """The constraints of :func:`joint_limit_constraints`, by the limits' bytes."""
     toppra = _toppra()[0]
-    return [
-        toppra.constraint.JointVelocityConstraint(
-            np.column_stack([-limits.velocity, limits.velocity])),
+    vel = np.frombuffer(velocity, dtype=np.float64)
+    acc = np.frombuffer(acceleration, dtype=np.float64)
+    return (
+        toppra.constraint.JointVelocityConstraint(np.column_stack([-vel, vel])),
         toppra.constraint.JointAccelerationConstraint(
-            np.column_stack([-limits.acceleration, limits.acceleration]),
+            np.column_stack([-acc, acc]),
             discretization_scheme=toppra.constraint.DiscretizationType.Interpolation),
-    ]
+    )
 
 
 def fixed_constraint(constraint: Any, path: GeometricPath, grid: np.ndarray) -> Any:

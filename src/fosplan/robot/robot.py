@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fosplan.core.checks import as_array, check_finite, check_positive
+from fosplan.core.checks import as_array, check_finite, check_positive, kernel_input
 from fosplan.core.io import read_bounded_bytes
 from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
@@ -509,7 +509,8 @@ class Robot:
         if self._chain is not None:
             from fosplan.robot.chain_kernel import chain_motion
 
-            pos, rot, twist, accel = chain_motion(*self._chain, Q, V, A)
+            pos, rot, twist, accel = chain_motion(*self._chain, kernel_input(Q),
+                                                  kernel_input(V), kernel_input(A))
             return pos, rot, twist, accel
         model, data, fid = self._model, self._data, self._tcp_id
         fk, place = pin.forwardKinematics, pin.updateFramePlacement
