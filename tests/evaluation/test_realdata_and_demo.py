@@ -90,3 +90,23 @@ def test_model1_on_real_runs_in_a_worker_equals_here(mocap_dir: Path) -> None:
         assert there["model1"][key] == pytest.approx(here["model1"][key], rel=1e-9)
     assert there["kappa_world_referenced"] == pytest.approx(here["kappa_world_referenced"],
                                                             rel=1e-9)
+
+
+def _niceness() -> int:
+    import os
+
+    return os.nice(0)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "nice"), reason="no os.nice on this OS")
+def test_side_jobs_run_at_a_lower_priority_than_the_demo():
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from fosplan.evaluation.table5 import SIDE_JOB_NICENESS, lower_priority
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=lower_priority) as pool:
+        child = pool.submit(_niceness).result()
+    assert child == min(os.nice(0) + SIDE_JOB_NICENESS, 19)

@@ -61,11 +61,15 @@ def _model1_job(paths: list[str]) -> dict[str, Any]:
 
 
 def _compile_job() -> None:
-    """Plan one refined transport with both FOS models: numba compiles (or loads) the
-    planning and prediction kernels once and caches them on disk, before the Table V
-    workers start (on a fresh checkout each worker would compile them again)."""
+    """Predict FOS, then plan one refined transport with both FOS models: numba compiles
+    (or loads) the prediction and planning kernels once and caches them on disk, before
+    the models' training and the Table V workers need them (on a fresh checkout each
+    process would compile them again). The prediction kernels come first: Model 3's
+    training reaches them before Table V reaches the planning ones."""
+    import numpy as np
     from threadpoolctl import threadpool_limits
 
+    from fosplan.core.moves import joint_quintic
     from fosplan.models.predictor import FOSPredictor, PackageState
     from fosplan.planning import joint_path, plan
     from fosplan.robot import Robot
@@ -73,11 +77,16 @@ def _compile_job() -> None:
 
     with threadpool_limits(1):
         robot = Robot()
-        path = joint_path(robot, "tau1").path
         base = FOSPredictor.default()
         # heavy and curved: the margin model plans by the scaling search, the paper's
         # Model 3 by the re-timing with cuts
         state = PackageState.from_spec(table_one()["P19"], [0.35, 0.35, 0.35, 0.35])
+        move = joint_quintic(np.deg2rad([0, 30, 0, -90, 0, 60, 0]),
+                             np.deg2rad([20, 40, 0, -80, 0, 60, 0]), 1.0)
+        for model in ("margin", "paper"):
+            base.with_options(fos_model=model).predict_joint(
+                state, move.t, move.q, move.qd, move.qdd, return_std=model == "paper")
+        path = joint_path(robot, "tau1").path
         for model in ("margin", "paper"):
             plan(robot, path, base.with_options(fos_model=model).for_planning(state))
 
@@ -87,9 +96,10 @@ def _submit(stack: contextlib.ExitStack, fn: Callable[..., Any], *args: Any) -> 
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from fosplan.evaluation.table5 import stop_pool
+    from fosplan.evaluation.table5 import lower_priority, stop_pool
 
-    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=lower_priority)
 
     def stop(exc_type: object, *exc: object) -> bool:
         # a failed demo does not wait for work whose result it will not use
@@ -148,6 +158,13 @@ def run_demo(
         _submit(side, _compile_job)  # the kernels of the later stages, compiled once
     stack = contextlib.ExitStack()
     with side, stack:  # the background work ends with them, also on an error
+        # One BLAS and OpenMP thread here, as in every side process: the processes
+        # already fill the cores (two threads each only spin against one another: 15
+        # CPU-s more and 6 s longer on 2 cores), and the trained models do not depend on
+        # the machine's core count (the sums keep one order, as for the embedded model).
+        from threadpoolctl import threadpool_limits
+
+        stack.enter_context(threadpool_limits(1))
         if quick:
             stage("embedded default model (quick: no training)")
             predictor = FOSPredictor.default()

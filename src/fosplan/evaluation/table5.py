@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -91,6 +92,21 @@ def stop_pool(pool: ProcessPoolExecutor, *, kill: bool = False) -> None:
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             proc.terminate()
     pool.shutdown(wait=True, cancel_futures=True)
+
+
+#: Niceness added to the demo's side jobs (Table II, Model 1 on the real runs, the kernel
+#: compilation) while the main process trains the models: the main process is the
+#: critical path then, and keeps a core of its own.
+SIDE_JOB_NICENESS = 10
+
+
+def lower_priority() -> None:
+    """Worker initializer: lower this process's priority by :data:`SIDE_JOB_NICENESS`
+    (a no-op where the OS has no ``nice``)."""
+    try:
+        os.nice(SIDE_JOB_NICENESS)
+    except (AttributeError, OSError):  # not on this OS, or not permitted
+        logger.debug("could not lower the priority of a side job")
 
 
 def _worker_init(model_dir: str) -> None:
