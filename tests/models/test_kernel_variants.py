@@ -47,7 +47,13 @@ def _counts(kernels):
 
 def test_writeable_and_read_only_inputs_share_one_compiled_variant():
     from fosplan.core.extrema_kernel import _extrema
-    from fosplan.models.fos_kernels import motion_inputs, paper_control
+    from fosplan.models.fos_kernels import (
+        margin_log_fos,
+        motion_inputs,
+        paper_control,
+        swing_equilibrium,
+        swing_psi,
+    )
     from fosplan.robot.chain_kernel import chain_motion
 
     robot = Robot()
@@ -59,7 +65,8 @@ def test_writeable_and_read_only_inputs_share_one_compiled_variant():
     assert all(a.flags.writeable for a in writeable)
     predictor = FOSPredictor.default()
     state = PackageState.from_spec(table_one()["P12"], [0.05, 0.4, -0.02, 0.2])
-    kernels = (chain_motion, _extrema, paper_control, motion_inputs)
+    kernels = (chain_motion, _extrema, paper_control, motion_inputs, swing_equilibrium,
+               swing_psi, margin_log_fos)
     names = [k.py_func.__name__ for k in kernels]
 
     def run(arrays):
@@ -69,7 +76,10 @@ def test_writeable_and_read_only_inputs_share_one_compiled_variant():
         fos = predictor.predict_joint(state, t, q, qd, qdd).fos
         # the planner's FOS path above and the training path here reach paper_control
         # with arrays of different origins
-        u = control_features(t, robot.tcp_motion(q, qd, qdd))
+        tcp = robot.tcp_motion(q, qd, qdd)  # read-only arrays, whatever q holds
+        u = control_features(t, tcp)
+        by_tcp = predictor.predict_motion(state, t, tcp).fos
+        np.testing.assert_array_equal(by_tcp, fos)
         return kin, ext, fos, u
 
     start = _counts(kernels)  # earlier tests of this process may have compiled some

@@ -99,7 +99,7 @@ PREDICTOR_ARTIFACT_KIND: Final = "fos-predictor"
 #: FOS threshold of the paper (Sec. VI-B): a waypoint is safe when FOS >= 1.06.
 DEFAULT_THRESHOLD: Final = PAPER_FOS_THRESHOLD
 # Gravity in the base frame (z up) of the compiled chain, m/s^2.
-_GRAVITY: Final = np.array(STANDARD_GRAVITY, dtype=np.float64)
+_GRAVITY: Final = kernel_input(np.array(STANDARD_GRAVITY, dtype=np.float64))
 #: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
 #: and the margin model fitted to measured margins.
 FOS_MODELS: Final = tuple(m.value for m in FosModel)
@@ -162,8 +162,8 @@ class PackageState:
         v = np.asarray(self.edge_directions, dtype=np.float64)
         edges = check_edge_directions(v)
         unit = v / np.linalg.norm(v, axis=1, keepdims=True)
-        return (np.ascontiguousarray(x_pkg), np.ascontiguousarray(unit),
-                np.ascontiguousarray(edges))
+        # read-only: the kernels' one compiled variant (kernel_input)
+        return kernel_input(x_pkg), kernel_input(unit), kernel_input(edges)
 
     @classmethod
     def from_observation(cls, observation: PackageObservation,
@@ -349,6 +349,15 @@ class _KernelChain:
     hi: np.ndarray
     amp_max: float
 
+    @cached_property
+    def model_args(self) -> tuple[Any, ...]:
+        """The model's arguments of :func:`~fosplan.models.fos_kernels.motion_inputs`
+        (κ to the envelope cap), read-only once (:func:`~fosplan.core.checks.kernel_input`)."""
+        k, g, ki, i64 = self.terms, self.split, kernel_input, np.int64
+        return (self.kappa, ki(k.column, i64), ki(k.kind, i64), ki(k.harmonic, i64),
+                ki(g.u_part, i64), ki(g.x_part, i64), ki(g.start, i64), ki(g.coef),
+                ki(self.lo), ki(self.hi), self.amp_max)
+
 
 def _model_key(static: StaticCurvatureModel, amplitude: AmplitudeModel, n_waypoints: int,
                step_s: float) -> tuple[Any, ...]:
@@ -507,14 +516,12 @@ class FOSPredictor(ArtifactFiles):
                                     chain.n_waypoints, step, True)
         if singular:
             return None
-        k, g = chain.terms, chain.split
-        i64 = np.int64
-        feats, ths = motion_inputs(rot, acc, ki(u), ki(edges_unit), ki(edges),
-                                   ki(state.theta0), ki(ref), chain.kappa, ki(x_pkg),
-                                   ki(k.column, i64), ki(k.kind, i64), ki(k.harmonic, i64),
-                                   ki(g.u_part, i64), ki(g.x_part, i64), ki(g.start, i64),
-                                   ki(g.coef), ki(chain.lo), ki(chain.hi), chain.amp_max,
-                                   float(state.mass_kg), ki(_GRAVITY))
+        (kappa, column, kind, harmonic, u_part, x_part, start, coef, lo, hi,
+         amp_max) = chain.model_args
+        feats, ths = motion_inputs(rot, acc, ki(u), edges_unit, edges, ki(state.theta0),
+                                   ki(ref), kappa, x_pkg, column, kind, harmonic, u_part,
+                                   x_part, start, coef, lo, hi, amp_max,
+                                   float(state.mass_kg), _GRAVITY)
         if not (np.isfinite(feats).all() and np.isfinite(ths).all()):
             return None
         return feats, ths, tt
@@ -531,13 +538,14 @@ class FOSPredictor(ArtifactFiles):
         if not (math.isfinite(c) and c > 0):
             return None
         _, _, edges = state.kernel_inputs
-        eq = swing_equilibrium(motion.rotation, motion.linear_acceleration, _GRAVITY)
-        psi = swing_psi(tt, eq, 2.0 * math.pi * DEFAULT_SWING_HZ, DEFAULT_SWING_DAMPING,
+        ki = kernel_input  # one compiled variant whoever holds the motion's arrays
+        eq = swing_equilibrium(ki(motion.rotation), ki(motion.linear_acceleration), _GRAVITY)
+        psi = swing_psi(ki(tt), eq, 2.0 * math.pi * DEFAULT_SWING_HZ, DEFAULT_SWING_DAMPING,
                         SWING_MAX_STEP_S)
         weight = math.log1p(float(state.mass_kg) * abs(_GRAVITY[2]) / c)
-        log_fos = margin_log_fos(feats, state.theta0, eq, psi, edges,
-                                 np.ascontiguousarray(margin.coef_, dtype=np.float64),
-                                 float(margin.intercept_), weight, c, THETA_CLIP_RAD)
+        log_fos = margin_log_fos(ki(feats), ki(state.theta0), eq, psi, edges,
+                                 ki(margin.coef_), float(margin.intercept_), weight, c,
+                                 THETA_CLIP_RAD)
         return np.exp(log_fos) * float(np.exp(-self.margin_offset))
 
     # -- prediction -------------------------------------------------------------
