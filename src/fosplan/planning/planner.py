@@ -415,8 +415,9 @@ def plan(
 #: and its rival; ``retime_options={"max_iterations": ...}`` overrides it).
 OPTIMIZED_RETIME_ITERATIONS = 10
 #: "optimized" stops the re-timing's cut iterations at laws this many times longer than
-#: the scaling search's plan (``retime(give_up_s=...)``): relaxation shortens a law by a
-#: few per cent, so such a re-timing cannot win.
+#: the scaling search's plan (``retime(give_up_s=...)``): relaxation shortens a law by
+#: 24 % at most over Table V's plans (a law 1.5 times longer would need a third), so such
+#: a re-timing cannot win.
 GIVE_UP_RATIO = 1.5
 
 

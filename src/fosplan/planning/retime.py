@@ -173,10 +173,11 @@ def retime(
     give_up_s : float, default inf
         Stop the cut iterations (NOT_CONVERGED) as soon as a TOPP-RA law with cuts
         lasts longer than this, s. The cuts only slow the law down and the relaxation
-        speeds it up by a few per cent at most (5 % on the shipped tasks), so a caller
-        that already holds a feasible plan of duration ``D`` passes ``1.5 D``: the
-        refinement stops where it can no longer win, instead of iterating on ever
-        longer laws.
+        speeds it up by 24 % at most (measured over Table V's 540 plans with the demo's
+        trained Model 3: 0 % in the median, 24 % on one τ2 plan, 0.744 s to 0.564 s),
+        so a caller that already holds a feasible plan of duration ``D`` passes
+        ``1.5 D``: the refinement stops where it can no longer win, instead of
+        iterating on ever longer laws.
 
     Returns
     -------
