@@ -159,8 +159,8 @@ def run_demo(
     stack = contextlib.ExitStack()
     with side, stack:  # the background work ends with them, also on an error
         # One BLAS and OpenMP thread here, as in every side process: the processes
-        # already fill the cores (two threads each only spin against one another: 15
-        # CPU-s more and 6 s longer on 2 cores), and the trained models do not depend on
+        # already fill the cores (two threads each only spin against one another: about
+        # 16 CPU-s more and 7 s longer on 2 cores), and the trained models do not depend on
         # the machine's core count (the sums keep one order, as for the embedded model).
         from threadpoolctl import threadpool_limits
 

@@ -94,9 +94,10 @@ def stop_pool(pool: ProcessPoolExecutor, *, kill: bool = False) -> None:
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-#: Niceness added to the demo's side jobs (Table II, Model 1 on the real runs, the kernel
-#: compilation) while the main process trains the models: the main process is the
-#: critical path then, and keeps a core of its own.
+#: Niceness added to two of the demo's side jobs (Model 1 on the real runs, the kernel
+#: compilation): while the models train, the main process is the critical path and keeps
+#: a core of its own. Table II keeps the normal priority: niced, it starved behind the
+#: Table V workers while the report waited for it.
 SIDE_JOB_NICENESS = 10
 
 
