@@ -224,7 +224,8 @@ def _constants() -> tuple[np.ndarray, np.ndarray]:
     return fac, bern
 
 
-_FAC, _BERN = _constants()
+# read-only once here: kernel_input passes them through without a view at every call
+_FAC, _BERN = (kernel_input(a) for a in _constants())
 
 
 def extrema(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,

@@ -63,6 +63,7 @@ _QUINTIC = np.array(
         [-6.0, -3.0, -0.5, 6.0, -3.0, 0.5],
     ]
 )
+_QUINTIC.flags.writeable = False  # a constant, and the extrema kernel's read-only input
 
 
 def _unit_roots(f: np.ndarray) -> np.ndarray:
