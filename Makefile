@@ -6,6 +6,12 @@ STAMP := $(VENV)/.installed
 # The demo needs fosplan's runtime dependencies only (about 20 s less to install on a
 # fresh checkout than the development tools); the other targets install those too.
 RUNTIME_STAMP := $(VENV)/.installed-runtime
+# An editable install leaves fosplan's own modules uncompiled; with
+# PYTHONDONTWRITEBYTECODE set, every process (each demo worker, each `fosplan` command)
+# would then compile them from source again: about 0.2 s per process (65 modules for
+# `fosplan simulate`). Compiling them once at install takes 0.5 s; an edited module's
+# stale bytecode is detected by Python and recompiled in memory.
+COMPILE_SRC := $(BIN)/python -m compileall -q src
 
 .PHONY: demo test test-all bench lint clean default-model mutate
 
@@ -15,10 +21,12 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(COMPILE_SRC)
 	touch $(STAMP) $(RUNTIME_STAMP)
 
 $(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
+	$(COMPILE_SRC)
 	touch $(RUNTIME_STAMP)
 
 demo: $(RUNTIME_STAMP)

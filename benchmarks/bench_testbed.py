@@ -4,13 +4,15 @@ Run as a script to print a table, or call :func:`run` to get the rows. An experi
 a pickup (point cloud, mass estimate) plus the execution of a 2-s joint trajectory,
 recorded until 0.5 s after it ends (3,000 integrator steps at 1.2 kHz). The campaign
 rows time the training campaign (680 experiments of 0.6-3 s transports, pickups, point
-clouds, the dataset's Parquet files): in this warm process (``run_campaign`` and
-``write_dataset``), and end to end as ``fosplan simulate`` in a fresh process (imports,
-kernel loading and the campaign moves' inverse kinematics included).
+clouds, the dataset's Parquet files): in this warm process (``run_campaign`` in as many
+threads as the command runs, and ``write_dataset``), and end to end as ``fosplan
+simulate`` in a fresh process (imports, kernel loading and the campaign moves' inverse
+kinematics included), with that process's stages as its ``--json`` summary times them.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import statistics
@@ -96,31 +98,45 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
 
 def _campaign_rows(repeats: int) -> list[dict[str, object]]:
     """The training campaign in this process and as ``fosplan simulate`` in a fresh one."""
-    n = len(run_campaign("training", 0, workers=1))     # warm-up: kernels, moves, caches
+    # as many threads as `fosplan simulate` runs by default (the CPU count)
+    workers = os.cpu_count() or 1
+    n = len(run_campaign("training", 0, workers=workers))  # warm-up: kernels, moves, caches
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
 
         def warm() -> None:
-            recs = run_campaign("training", 0, workers=1)
+            recs = run_campaign("training", 0, workers=workers)
             shutil.rmtree(out, ignore_errors=True)
             write_dataset(out, recs)
 
-        def cli() -> None:
+        def cli() -> dict[str, float]:
             shutil.rmtree(out, ignore_errors=True)
-            subprocess.run([sys.executable, "-m", "fosplan.cli", "simulate", "--campaign",
-                            "training", "--out", str(out), "--json"], check=True,
-                           capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+            done = subprocess.run([sys.executable, "-m", "fosplan.cli", "simulate",
+                                   "--campaign", "training", "--out", str(out), "--json"],
+                                  check=True, capture_output=True, text=True,
+                                  env={**os.environ, "OMP_NUM_THREADS": "1"})
+            return json.loads(done.stdout.strip().splitlines()[-1])
 
         warm_times = time_call(warm, repeats)
-        cli_times = []
+        cli_times, stages = [], []
         for _ in range(repeats):
             t = time.perf_counter()
-            cli()
+            summary = cli()
             cli_times.append(time.perf_counter() - t)
-    return [_row(f"testbed: training campaign ({n} experiments) + dataset, warm process",
-                 warm_times, n),
-            _row(f"testbed: fosplan simulate --campaign training ({n} experiments), fresh "
-                 "process, OMP_NUM_THREADS=1", cli_times, n)]
+            stages.append((cli_times[-1] - summary["seconds"], summary["campaign_s"],
+                           summary["write_s"]))
+    name = f"fosplan simulate --campaign training ({n} experiments)"
+    # the fresh process's stages, as the command's --json summary times them (the start:
+    # the interpreter, the imports and the cell file, before the campaign's clock starts)
+    parts = [row(f"testbed: {name}, {what}", [s[k] for s in stages])
+             for k, what in enumerate(("stage: interpreter start and imports",
+                                       "stage: campaign (moves' IK, kernel loading, "
+                                       "pickups, executions)",
+                                       "stage: dataset files"))]
+    return [_row(f"testbed: training campaign ({n} experiments) + dataset, warm process, "
+                 f"{workers} thread(s)", warm_times, n),
+            _row(f"testbed: {name}, fresh process, OMP_NUM_THREADS=1", cli_times, n),
+            *parts]
 
 
 def main() -> None:
@@ -130,7 +146,7 @@ def main() -> None:
     print(f"{'benchmark':<{width}}  {'median_s':>10}  {'min_s':>10}  {'exp/s':>8}  repeats")
     for r in rows:
         print(f"{r['benchmark']:<{width}}  {r['median_s']:>10.4f}  {r['min_s']:>10.4f}  "
-              f"{r['experiments_per_s']:>8.1f}  {r['repeats']}")
+              f"{r.get('experiments_per_s', float('nan')):>8.1f}  {r['repeats']}")
 
 
 if __name__ == "__main__":

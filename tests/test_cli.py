@@ -152,6 +152,9 @@ def test_simulate_training_campaign_writes_a_readable_dataset(tmp_path) -> None:
     assert len(ds) == summary["experiments"] > 600
     # the campaign must contain failures for Model 3, and never in the slow tilts
     assert 0 < summary["dropped"] == int(ds.experiments["dropped"].sum())
+    # the stages the summary times add up to its total, to its rounding
+    assert 0 < summary["campaign_s"] and 0 < summary["write_s"]
+    assert abs(summary["campaign_s"] + summary["write_s"] - summary["seconds"]) <= 0.011
     fam = ds.experiments["metadata_json"].map(lambda m: json.loads(m)["family"])
     assert not ds.experiments["dropped"][fam == "static"].any()
 

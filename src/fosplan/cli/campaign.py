@@ -93,20 +93,26 @@ def simulate(
                             progress=progress, paths=with_paths, prior=prior,
                             generated=with_generated, derate=derate,
                             cell_config=config)
+    t_run = time.perf_counter()
     write_dataset(out, recs, overwrite=overwrite,
                   metadata={"campaign": campaign, "seed": seed, "source": "virtual cell",
                             "paths_family": with_paths, "generated_family": with_generated,
                             "derating": derate, "prior": prior,
                             "cell": cell_name})
-    elapsed = time.perf_counter() - t0
+    t_end = time.perf_counter()
+    elapsed = t_end - t0
+    # where the time went: the campaign (the moves' inverse kinematics, the kernels'
+    # loading, the pickups and the executions) and the dataset's files
     summary = {"campaign": campaign, "experiments": len(recs),
                "dropped": int(sum(r.dropped for r in recs)), "out": str(out),
-               "seconds": round(elapsed, 2)}
+               "seconds": round(elapsed, 2), "campaign_s": round(t_run - t0, 3),
+               "write_s": round(t_end - t_run, 3)}
     if as_json:
         typer.echo(json.dumps(summary))
     else:
         typer.echo(f"{summary['experiments']} experiments, {summary['dropped']} dropped, "
-                   f"written to {out} in {elapsed:.1f} s")
+                   f"written to {out} in {elapsed:.1f} s (campaign {t_run - t0:.1f} s, "
+                   f"dataset files {t_end - t_run:.1f} s)")
 
 
 def _check_scheduler(address: str) -> None:
