@@ -5,7 +5,8 @@ a pickup (point cloud, mass estimate) plus the execution of a 2-s joint trajecto
 recorded until 0.5 s after it ends (3,000 integrator steps at 1.2 kHz). The campaign
 rows time the training campaign (680 experiments of 0.6-3 s transports, pickups, point
 clouds, the dataset's Parquet files): in this warm process (``run_campaign`` in as many
-threads as the command runs, and ``write_dataset``), and end to end as ``fosplan
+threads as the command runs, its pickups drawn again, and ``write_dataset``), and end to
+end as ``fosplan
 simulate`` in a fresh process (imports, kernel loading and the campaign moves' inverse
 kinematics included), with that process's stages as its ``--json`` summary times them.
 """
@@ -28,7 +29,7 @@ from timing import row, time_call  # benchmarks/timing.py
 from fosplan.core.moves import joint_quintic
 from fosplan.data import write_dataset
 from fosplan.robot import Robot
-from fosplan.testbed import VirtualCell, table_one
+from fosplan.testbed import VirtualCell, campaign, table_one
 from fosplan.testbed.campaign import run_campaign
 
 BATCH = 200
@@ -105,6 +106,9 @@ def _campaign_rows(repeats: int) -> list[dict[str, object]]:
         out = Path(tmp) / "ds"
 
         def warm() -> None:
+            # the pickups drawn by the last run would serve this one (same seed): draw
+            # them again, as a campaign in a new process does
+            campaign._PICKUPS.clear()
             recs = run_campaign("training", 0, workers=workers)
             shutil.rmtree(out, ignore_errors=True)
             write_dataset(out, recs)

@@ -49,6 +49,43 @@ def test_joint_limits_alone_match_toppra(robot: Robot, paths: dict[str, JointPat
         assert got[0] == got[-1] == 0.0
 
 
+def test_joint_limit_constraints_are_toppras_own(robot: Robot,
+                                                 paths: dict[str, JointPath]) -> None:
+    # The constraints are built without toppra's constructors (whose messages cost
+    # about 1 ms a pair): they must be toppra's classes with the same attributes and the
+    # same discretised parameters, bit for bit, on scaled and random limits.
+    import toppra.constraint as tc
+
+    rng = np.random.default_rng(11)
+    path = paths["tau3"]
+    grid = np.linspace(*path.path_interval, 57)
+    for limits in (robot.limits, robot.limits.scaled(0.37),
+                   type(robot.limits)(robot.limits.lower, robot.limits.upper,
+                                      rng.uniform(0.5, 3.0, 7), rng.uniform(1.0, 20.0, 7))):
+        vel, acc = joint_limit_constraints(limits)
+        v, a = limits.velocity, limits.acceleration
+        ref_vel = tc.JointVelocityConstraint(np.column_stack([-v, v]))
+        ref_acc = tc.JointAccelerationConstraint(
+            np.column_stack([-a, a]), discretization_scheme=tc.DiscretizationType.Interpolation)
+        for got, ref in ((vel, ref_vel), (acc, ref_acc)):
+            assert isinstance(got, type(ref))
+            for attr in ("constraint_type", "discretization_type", "n_extra_vars",
+                         "identical", "dof"):
+                assert getattr(got, attr) == getattr(ref, attr), attr
+            for x, y in zip(got.compute_constraint_params(path, grid),
+                            ref.compute_constraint_params(path, grid), strict=True):
+                if y is None:
+                    assert x is None
+                else:
+                    np.testing.assert_array_equal(x, y)
+            assert f"J7: [{-float(ref_vel.vlim[6, 1])!r}" in repr(vel)
+    bad = type(robot.limits).__new__(type(robot.limits))
+    object.__setattr__(bad, "velocity", -robot.limits.velocity)
+    object.__setattr__(bad, "acceleration", robot.limits.acceleration)
+    with pytest.raises(ValidationError, match="must be positive"):
+        joint_limit_constraints(bad)
+
+
 def test_random_fos_like_cuts_match_toppra(robot: Robot, paths: dict[str, JointPath]) -> None:
     # Cuts a u + b x <= beta with beta > 0 (rest stays feasible, as for FOS cuts), a
     # few per stage on random stages, of both signs in u: braking and accelerating.

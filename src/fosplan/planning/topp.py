@@ -77,7 +77,40 @@ def _toppra() -> Any:
                                       **kwargs: Any) -> tuple[Any, ...]:
             return self._a, self._b, self._c, self._F, self._g, None, None
 
-    return toppra, FixedConstraint, CutConstraint
+    class LimitsVelocityConstraint(toppra.constraint.JointVelocityConstraint):
+        """toppra's joint velocity constraint, built without its constructor's messages.
+
+        ``JointVelocityConstraint.__init__`` formats every joint's limits through
+        numpy's array printing (about 1 ms for 7 joints); the scaling search builds a
+        pair of constraints per scale it tries. The attributes and the inherited
+        ``compute_constraint_params`` are toppra's own (tested against its constructor).
+        """
+
+        def __init__(self, vlim: np.ndarray) -> None:
+            LinearConstraint.__init__(self)
+            self.vlim = np.array(vlim, dtype=float)
+            self.dof = self.vlim.shape[0]
+            self._format_string = _limits_text("Velocity limit", self.vlim)
+
+    class LimitsAccelerationConstraint(toppra.constraint.JointAccelerationConstraint):
+        """toppra's joint acceleration constraint (interpolation), without the messages."""
+
+        def __init__(self, alim: np.ndarray) -> None:
+            LinearConstraint.__init__(self)
+            self.alim = np.array(alim, dtype=float)
+            self.dof = self.alim.shape[0]
+            self.set_discretization_type(DiscretizationType.Interpolation)
+            self._format_string = _limits_text("Acceleration limit", self.alim)
+            self.identical = True
+
+    return (toppra, FixedConstraint, CutConstraint, LimitsVelocityConstraint,
+            LimitsAccelerationConstraint)
+
+
+def _limits_text(title: str, lim: np.ndarray) -> str:
+    """The limits as toppra's constraints describe them in their repr (plain floats)."""
+    rows = "".join(f"      J{i + 1}: [{lo!r} {hi!r}]\n" for i, (lo, hi) in enumerate(lim.tolist()))
+    return f"    {title}: \n{rows}"
 
 
 def joint_limit_constraints(limits: JointLimits) -> list[Any]:
@@ -104,15 +137,15 @@ def joint_limit_constraints(limits: JointLimits) -> list[Any]:
 @functools.lru_cache(maxsize=32)
 def _joint_limit_constraints(velocity: bytes, acceleration: bytes) -> tuple[Any, Any]:
     """The constraints of :func:`joint_limit_constraints`, by the limits' bytes."""
-    toppra = _toppra()[0]
+    velocity_constraint, acceleration_constraint = _toppra()[3:5]
     vel = np.frombuffer(velocity, dtype=np.float64)
     acc = np.frombuffer(acceleration, dtype=np.float64)
-    return (
-        toppra.constraint.JointVelocityConstraint(np.column_stack([-vel, vel])),
-        toppra.constraint.JointAccelerationConstraint(
-            np.column_stack([-acc, acc]),
-            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation),
-    )
+    if not (np.all(vel > 0) and np.all(acc > 0)):
+        # JointLimits holds positive limits; toppra's constructors refuse the others
+        raise ValidationError("joint velocity and acceleration limits must be positive, "
+                              f"got {vel.tolist()} rad/s and {acc.tolist()} rad/s^2")
+    return (velocity_constraint(np.column_stack([-vel, vel])),
+            acceleration_constraint(np.column_stack([-acc, acc])))
 
 
 def fixed_constraint(constraint: Any, path: GeometricPath, grid: np.ndarray) -> Any:
