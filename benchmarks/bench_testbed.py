@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +81,15 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
     def execute_only() -> None:
         cell.execute_batch(picks, [shared[i % 20] for i in range(BATCH)], rng)
 
+    # two threads, one cell (robot) each, as `fosplan simulate` runs its chunks
+    cells = [cell, VirtualCell(Robot())]
+
+    def execute_two_threads() -> None:
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            list(pool.map(lambda c: c.execute_batch(
+                picks, [shared[i % 20] for i in range(BATCH)], np.random.default_rng(1)),
+                cells))
+
     def execute_derated() -> None:
         cell.execute_batch(picks, [shared[i % 20] for i in range(BATCH)], rng, derate=True)
 
@@ -90,6 +100,8 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
              time_call(campaign_distinct, repeats), BATCH),
         _row(f"testbed: execute only (no pickup), batch of {BATCH}",
              time_call(execute_only, repeats), BATCH),
+        _row(f"testbed: execute only, 2 threads x batch of {BATCH}",
+             time_call(execute_two_threads, repeats), 2 * BATCH),
         _row(f"testbed: execute only, derated (vacuum bisection), batch of {BATCH}",
              time_call(execute_derated, repeats), BATCH),
         _row(f"testbed: {BATCH} pickups (cloud + mass)", time_call(pickups, repeats), BATCH),
