@@ -103,7 +103,10 @@ def _unit_roots(f: np.ndarray) -> np.ndarray:
     else:
         comp = np.zeros((n_p, m, m))
         comp[:, 1:, :-1] = np.eye(m - 1)
-        comp[:, :, -1] = -f[:, :-1] / lead[:, None]
+        # an infinite or subnormal polynomial gives inf / nan here; nan_to_num below
+        # maps them into [0, 1] as the compiled kernel does, so numpy need not warn
+        with np.errstate(divide="ignore", invalid="ignore"):
+            comp[:, :, -1] = -f[:, :-1] / lead[:, None]
         try:
             roots = np.linalg.eigvals(comp).real
         except np.linalg.LinAlgError:  # no convergence: a fine grid instead of the roots
