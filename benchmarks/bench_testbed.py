@@ -6,9 +6,10 @@ recorded until 0.5 s after it ends (3,000 integrator steps at 1.2 kHz). The camp
 rows time the training campaign (680 experiments of 0.6-3 s transports, pickups, point
 clouds, the dataset's Parquet files): in this warm process (``run_campaign`` in as many
 threads as the command runs, its pickups drawn again, and ``write_dataset``), and end to
-end as ``fosplan
-simulate`` in a fresh process (imports, kernel loading and the campaign moves' inverse
-kinematics included), with that process's stages as its ``--json`` summary times them.
+end as ``fosplan simulate`` in a fresh process (imports, kernel loading and the campaign
+moves' inverse kinematics included), with that process's stages as its ``--json``
+summary times them. The execution rows run one batch in this thread, or one batch per
+thread on two threads with a cell each (as the campaign runs its chunks).
 """
 
 from __future__ import annotations
