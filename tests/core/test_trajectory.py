@@ -289,3 +289,25 @@ def test_readers_cap_the_size_of_a_trajectory(tmp_path: Path,
     monkeypatch.setattr(trajectory_module, "MAX_TRAJECTORY_FILE_BYTES", 100)
     with pytest.raises(FileFormatError, match="bytes, more than the 100 bytes"):
         Trajectory.read(tmp_path / "long.csv")
+
+
+def test_unit_roots_of_degenerate_polynomials_stay_in_the_interval_quietly() -> None:
+    # An infinite or subnormal polynomial (what a hostile or overflowing input gives the
+    # numpy reference) has no meaningful roots: every candidate must still lie in
+    # [0, 1], and numpy must not warn about the inf / nan on the way.
+    import warnings
+
+    from fosplan.core.trajectory import _unit_roots
+
+    f = np.array([[1.0, -3.0, 2.0, np.inf, 1.0],      # an infinite coefficient
+                  [1e-320, 0.0, 0.0, 0.0, 1e-320],     # subnormal: 1e-13 of it is 0
+                  [-0.25, 0.0, 1.0, 0.0, 0.0]])        # (x - 1/2)(x + 1/2), leading 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        roots = _unit_roots(f)
+    # the eigenvalue solver may refuse the infinite row: then every row gets the fine
+    # grid of candidates instead of its roots (65 points, 1/2 among them)
+    assert roots.shape in ((3, 4), (3, 65))
+    assert np.all((roots >= 0.0) & (roots <= 1.0))
+    # the well-posed row keeps its root at 1/2
+    assert np.min(np.abs(roots[2] - 0.5)) < 1e-9
