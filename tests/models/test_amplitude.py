@@ -258,9 +258,53 @@ def test_artifact_round_trip_gives_identical_predictions() -> None:
     back = AmplitudeModel.from_artifact(json.loads(json.dumps(params)), arrays)
     np.testing.assert_array_equal(back.predict(x, u), model.predict(x, u))
     assert back.active_terms_ == model.active_terms_
-    bad = dict(params, feature_names=[*params["feature_names"][:-1], "bogus"])
+    # the loaded model predicts with its compiled terms, checked against the library's
+    # values stored with it: the library is rebuilt only when a reference path needs it
+    assert back._lib_ is None
+    z = np.hstack([x, u])[:40]
+    np.testing.assert_array_equal(back._library_theta(z), model._library_theta(z))
+    names = params["feature_names"]
+    coef = arrays["coef"]
+    active = next(i for i, c in enumerate(coef) if c != 0)
+    inactive = next(i for i, c in enumerate(coef) if c == 0)
+    # an active term renamed: refused at load (its values are not the library's)
+    bad = dict(params, feature_names=[*names[:active], "bogus", *names[active + 1:]])
     with pytest.raises(ArtifactError, match="differs"):
         AmplitudeModel.from_artifact(bad, arrays)
+    # an inactive one: it cannot change a prediction; the library refuses it when built
+    odd = AmplitudeModel.from_artifact(
+        dict(params, feature_names=[*names[:inactive], "bogus", *names[inactive + 1:]]),
+        arrays)
+    np.testing.assert_array_equal(odd.predict(x, u), model.predict(x, u))
+    with pytest.raises(ArtifactError, match="differs"):
+        odd._library_theta(z)
+    # an artifact without the stored values (written before them) rebuilds the library
+    # at load and checks every name there
+    old = {k: v for k, v in arrays.items() if k != "active_probe_theta"}
+    np.testing.assert_array_equal(
+        AmplitudeModel.from_artifact(params, old).predict(x, u), model.predict(x, u))
+    with pytest.raises(ArtifactError, match="differs"):
+        AmplitudeModel.from_artifact(
+            dict(params, feature_names=[*names[:inactive], "bogus", *names[inactive + 1:]]),
+            old)
+    # stored values that the compiled terms do not reproduce: the library decides
+    wrong = dict(arrays, active_probe_theta=arrays["active_probe_theta"] + 1e-6)
+    again = AmplitudeModel.from_artifact(params, wrong)
+    assert again._lib_ is not None
+    np.testing.assert_array_equal(again.predict(x, u), model.predict(x, u))
+
+
+def test_loading_the_embedded_model_needs_no_pysindy() -> None:
+    # Loading the shipped predictor must not import PySINDy (about 0.5 s): it plans
+    # with Model 2's compiled terms, checked against the library values it stores.
+    import subprocess
+    import sys
+
+    code = ("import sys; from fosplan.models.predictor import FOSPredictor; "
+            "FOSPredictor.default(); print('pysindy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    assert out == "False"
 
 
 def test_clipped_prediction_stays_in_the_training_domain() -> None:

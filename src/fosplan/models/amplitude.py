@@ -509,7 +509,34 @@ class AmplitudeModel(Estimator, ArtifactFiles):
 
     def _library_theta(self, z: np.ndarray) -> np.ndarray:
         """Θ(z) by PySINDy's library transform (the reference of :meth:`_theta`)."""
-        return np.asarray(self._lib_.transform(z))[:, self._cols_]
+        return np.asarray(self._library().transform(z))[:, self._cols_]
+
+    def _library(self) -> Any:
+        """The fitted PySINDy library, rebuilt on first use after :meth:`from_artifact`.
+
+        A loaded model predicts with its compiled active terms, checked at load against
+        the library's values stored with it, so loading needs no PySINDy (its import
+        takes about 0.5 s). The library is rebuilt here only for the reference paths and
+        must give the stored term names and columns.
+
+        Raises
+        ------
+        ArtifactError
+            The rebuilt library's terms differ from the stored ones (another PySINDy
+            version).
+        """
+        lib = getattr(self, "_lib_", None)
+        if lib is None:
+            n_x, n_u = self.n_features_x_, self.n_features_u_
+            inputs = input_names("x", n_x) + input_names("u", n_u, self.features)
+            lib, cols, rebuilt = self._library_spec().build(np.zeros((1, n_x + n_u)), n_x,
+                                                            inputs)
+            if rebuilt != list(self.feature_names_) or not np.array_equal(self._cols_, cols):
+                raise ArtifactError("<AmplitudeModel artifact>",
+                                    "the library rebuilt from the stored parameters differs "
+                                    "from the stored term names (another PySINDy version?)")
+            self._lib_ = lib
+        return lib
 
     def _compile_library(self, names: list[str], z_check: np.ndarray) -> None:
         """Evaluate every library term directly from Z when that equals PySINDy's Θ.
@@ -776,10 +803,17 @@ class AmplitudeModel(Estimator, ArtifactFiles):
                   "amplitude_max_rad": self.amplitude_max_,
                   "validation_mse": (None if self.validation_mse_ is None else
                                      [[k, v] for k, v in self.validation_mse_.items()])}
-        return params, {"coef": np.asarray(self.coef_, dtype=np.float64),
-                        "cols": np.asarray(self._cols_, dtype=np.int64),
-                        "input_min": np.asarray(self.input_min_, dtype=np.float64),
-                        "input_max": np.asarray(self.input_max_, dtype=np.float64)}
+        arrays = {"coef": np.asarray(self.coef_, dtype=np.float64),
+                  "cols": np.asarray(self._cols_, dtype=np.int64),
+                  "input_min": np.asarray(self.input_min_, dtype=np.float64),
+                  "input_max": np.asarray(self.input_max_, dtype=np.float64)}
+        if self._active_ is not None:
+            # the library's own values of the active terms on the load-time probe: a
+            # loaded model checks its compiled terms against them without PySINDy
+            probe = _artifact_probe(self.n_features_x_ + self.n_features_u_)
+            arrays["active_probe_theta"] = np.asarray(
+                self._library_theta(probe)[:, self._active_.index], dtype=np.float64)
+        return params, arrays
 
     @classmethod
     def from_artifact(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]
@@ -840,12 +874,16 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         model.input_min_, model.input_max_ = box
         model.n_features_x_, model.n_features_u_ = n_x, n_u
         inputs = input_names("x", n_x) + input_names("u", n_u, model.features)
-        model._lib_, model._cols_, rebuilt = model._library_spec().build(
-            np.zeros((1, n_x + n_u)), n_x, inputs)
-        if rebuilt != names or not np.array_equal(model._cols_, cols):
-            raise ArtifactError(where, "the library rebuilt from the stored parameters differs "
-                                "from the stored term names (another PySINDy version?)")
+        model._cols_ = cols
         model.feature_names_ = names
+        stored_probe = arrays.get("active_probe_theta")
+        model._lib_ = None
+        if stored_probe is None:
+            # an artifact without the library's probe values: rebuild the library now
+            try:
+                model._library()
+            except ArtifactError as exc:
+                raise ArtifactError(where, exc.problem) from None
         model.coef_ = coef
         model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
         model.threshold_ = float(threshold)
@@ -854,7 +892,21 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         model.amplitude_max_ = float(a_max)
         model.n_samples_ = n_samples
         model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in pairs}
-        probe = np.random.default_rng(0).uniform(-1, 1, size=(16, n_x + n_u))
+        probe = _artifact_probe(n_x + n_u)
+        if stored_probe is None:
+            model._compile_active(inputs, probe)
+            return model
+        terms = compile_active_terms(model.active_terms_, inputs, model.coef_)
+        stored_probe = np.asarray(stored_probe, dtype=np.float64)
+        if terms.parsed and stored_probe.shape == (probe.shape[0], len(terms.index)) \
+                and np.allclose(terms.matrix(probe), stored_probe, rtol=1e-12, atol=1e-12):
+            model._active_ = terms
+            return model
+        # as _compile_active: the library itself, checked against the stored names
+        try:
+            model._library()
+        except ArtifactError as exc:
+            raise ArtifactError(where, exc.problem) from None
         model._compile_active(inputs, probe)
         return model
 
@@ -932,3 +984,9 @@ class AmplitudeModel(Estimator, ArtifactFiles):
             raise ShapeError.expected("A", a.shape, f"({pred.shape[0]},)")
         ok = np.isfinite(a)
         return float(np.sqrt(np.mean((pred[ok] - a[ok]) ** 2)))
+
+
+def _artifact_probe(n_inputs: int) -> np.ndarray:
+    """The fixed rows on which a saved model's compiled terms are checked, (16, n_inputs)."""
+    return np.random.default_rng(0).uniform(-1, 1, size=(16, n_inputs))
+
