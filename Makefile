@@ -59,8 +59,13 @@ bench: $(STAMP)
 # The model shipped in src/fosplan/models/default (used when --model is omitted):
 # the training campaign with seed 0 (with the generated paths and measured margins, so
 # that both the paper's Model 3 and the margin model are fitted), trained with seed 0.
-# One BLAS thread keeps the floating-point sums in a fixed order, so a rebuild
-# reproduces the predictions. DEFAULT_FOS_MODEL is the model that decides by default.
+# One BLAS thread keeps the floating-point sums in a fixed order, so a rebuild from the
+# same code reproduces the predictions. The shipped model was built at d76be67; the
+# planner has since timed the generated family's paths 0.5-1 % longer (636 of the 1316
+# experiments have 1-9 more frames, no outcome changed), so a rebuild today gives
+# another model (margin offset 0.550 against 0.645, measured 2026-12-18): shipping it
+# would change every figure measured with the embedded model. DEFAULT_FOS_MODEL is the
+# model that decides by default.
 DEFAULT_MODEL_OUT ?= src/fosplan/models/default
 DEFAULT_FOS_MODEL ?= margin
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
