@@ -61,7 +61,7 @@ bench: $(STAMP)
 # that both the paper's Model 3 and the margin model are fitted), trained with seed 0.
 # One BLAS thread keeps the floating-point sums in a fixed order, so a rebuild from the
 # same code reproduces the predictions. The shipped model was built at d76be67; the
-# planner has since timed the generated family's paths 0.5-1 % longer (636 of the 1316
+# planner has since timed the generated family's paths 0.1-1.1 % longer (636 of the 1316
 # experiments have 1-9 more frames, no outcome changed), so a rebuild today gives
 # another model (margin offset 0.550 against 0.645, measured 2026-12-18): shipping it
 # would change every figure measured with the embedded model. DEFAULT_FOS_MODEL is the
