@@ -876,14 +876,7 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         inputs = input_names("x", n_x) + input_names("u", n_u, model.features)
         model._cols_ = cols
         model.feature_names_ = names
-        stored_probe = arrays.get("active_probe_theta")
         model._lib_ = None
-        if stored_probe is None:
-            # an artifact without the library's probe values: rebuild the library now
-            try:
-                model._library()
-            except ArtifactError as exc:
-                raise ArtifactError(where, exc.problem) from None
         model.coef_ = coef
         model.active_terms_ = [n for n, c in zip(names, coef, strict=True) if c != 0]
         model.threshold_ = float(threshold)
@@ -893,16 +886,18 @@ class AmplitudeModel(Estimator, ArtifactFiles):
         model.n_samples_ = n_samples
         model.validation_mse_ = None if vm is None else {float(k): float(v) for k, v in pairs}
         probe = _artifact_probe(n_x + n_u)
-        if stored_probe is None:
-            model._compile_active(inputs, probe)
-            return model
-        terms = compile_active_terms(model.active_terms_, inputs, model.coef_)
-        stored_probe = np.asarray(stored_probe, dtype=np.float64)
-        if terms.parsed and stored_probe.shape == (probe.shape[0], len(terms.index)) \
-                and np.allclose(terms.matrix(probe), stored_probe, rtol=1e-12, atol=1e-12):
-            model._active_ = terms
-            return model
-        # as _compile_active: the library itself, checked against the stored names
+        stored = arrays.get("active_probe_theta")
+        if stored is not None:
+            # the library's values stored at save: the compiled terms that reproduce
+            # them need no library (and no PySINDy) at load
+            terms = compile_active_terms(model.active_terms_, inputs, model.coef_)
+            stored = np.asarray(stored, dtype=np.float64)
+            if terms.parsed and stored.shape == (probe.shape[0], len(terms.index)) \
+                    and np.allclose(terms.matrix(probe), stored, rtol=1e-12, atol=1e-12):
+                model._active_ = terms
+                return model
+        # no stored values (an older artifact), or terms that do not reproduce them: the
+        # library itself, checked against the stored names, then the terms against it
         try:
             model._library()
         except ArtifactError as exc:
