@@ -17,6 +17,7 @@ from fosplan.models import (
     edge_tilt,
     package_loads,
 )
+from fosplan.models.fos import LOWER_BOUND_Z
 from fosplan.models.predictor import FOSPredictor, PackageState
 from fosplan.planning import min_jerk_move
 from fosplan.robot import Robot
@@ -86,8 +87,9 @@ def test_prediction_shape_minimum_and_conservative_mode(predictor: FOSPredictor)
 
 
 def test_at_rest_level_package_has_no_lateral_load(predictor: FOSPredictor) -> None:
-    state = PackageState.from_spec(SPEC, [0.3, 0.1, 0.25, 0.12])
+    state = PackageState.from_spec(SPEC, [0.28, 0.1, 0.25, 0.12])  # θ0 inside Model 2's data
     pf = predictor.for_planning(state)
+    assert pf.predictor is predictor                                # the GPR mean decides
     _, rot = ROBOT.tcp_pose(Q0)
     assert abs(rot[2, 2]) > 0.999  # the suction face is horizontal at Q0
     at_rest = pf.at_rest(Q0)
@@ -133,3 +135,62 @@ def test_static_curvature_is_relative_to_the_pickup_tilt(predictor: FOSPredictor
     assert np.abs(alpha[0]).max() > 0.2   # the start is tilted toward some edge
     np.testing.assert_allclose(ths, state.theta0 + KAPPA * (alpha - alpha[0]), atol=1e-12)
     np.testing.assert_allclose(ths[0], state.theta0, atol=1e-12)
+
+
+def test_beyond_training_names_every_package_input_above_its_training_maximum(
+        predictor: FOSPredictor) -> None:
+    top = predictor.amplitude.input_max_[:3]      # m, θ0, l of Model 2's training rows
+    low = predictor.amplitude.input_min_[:3]
+    inside = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12], mass_kg=1.4)
+    assert predictor.beyond_training(inside) == ()
+    heavy = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12], mass_kg=top[0] + 0.1)
+    assert predictor.beyond_training(heavy) == (
+        f"the mass estimate {top[0] + 0.1:.4g} kg exceeds the training data's "
+        f"{top[0]:.4g} kg",)
+    loose = PackageState.from_spec(SPEC, [0.1, 0.05, top[1] + 0.05, 0.12], mass_kg=1.4)
+    (text,) = predictor.beyond_training(loose)
+    assert text.startswith("the initial curvature θ^s(0) of edge 3 ") and "rad" in text
+    long_spec = PackageSpec("long", 1.5, [0.40, 0.25], [0.16, 0.14, 0.05],
+                            [top[2] + 0.02, 0.065, 0.09, 0.065])
+    both = PackageState.from_spec(long_spec, [0.1, 0.05, top[1] + 0.05, 0.12],
+                                  mass_kg=top[0] + 0.1)
+    texts = predictor.beyond_training(both)
+    assert len(texts) == 3 and "edge distance l of edge 1" in texts[2] and " m " in texts[2]
+    # below the training range a package is lighter, tighter or shorter: not flagged
+    light = PackageState.from_spec(SPEC, [low[1] - 0.05, 0.05, 0.2, 0.12],
+                                   mass_kg=low[0] - 0.2)
+    assert predictor.beyond_training(light) == ()
+
+
+def test_the_paper_mean_decides_on_the_lower_bound_beyond_the_training_range(
+        predictor: FOSPredictor) -> None:
+    traj = _trajectory()
+    heavy = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12],
+                                   mass_kg=predictor.amplitude.input_max_[0] + 0.1)
+    assert predictor.fos_model == "paper" and predictor.conservative_z is None
+    pf = predictor.for_planning(heavy)
+    assert pf.predictor.conservative_z == LOWER_BOUND_Z
+    assert pf.threshold == predictor.threshold          # the same threshold
+    assert pf.note.startswith(f"decided on Model 3's lower bound (mean - {LOWER_BOUND_Z:g} "
+                              "std), not its mean: the mass estimate ")
+    got = pf(traj.t, traj.q, traj.qd, traj.qdd)
+    p = predictor.predict(heavy, traj, return_std=True)
+    np.testing.assert_allclose(got, p.mean - LOWER_BOUND_Z * p.std, rtol=0, atol=1e-12)
+    assert np.all(got < p.mean)
+    # inside the range, and with the lower bound asked for, the predictor is used as is
+    inside = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12], mass_kg=1.4)
+    plain = predictor.for_planning(inside)
+    assert plain.predictor is predictor and plain.note == ""
+    asked = predictor.with_options(conservative_z=1.0)
+    assert asked.for_planning(heavy).predictor is asked and asked.for_planning(heavy).note == ""
+
+
+def test_the_margin_model_is_not_switched_beyond_the_training_range() -> None:
+    default = FOSPredictor.default()
+    margin = default.with_options(fos_model="margin")
+    heavy = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12],
+                                   mass_kg=default.amplitude.input_max_[0] + 0.3)
+    assert margin.beyond_training(heavy)
+    assert margin.for_planning(heavy).predictor is margin
+    assert margin.for_planning(heavy).note == ""
+    assert default.with_options(fos_model="paper").for_planning(heavy).note != ""

@@ -504,3 +504,36 @@ def test_the_planner_keeps_the_threshold_the_fos_function_carries(
     for bad in (0.0, -1.0, float("nan"), "1.3"):
         with pytest.raises(ValidationError, match="threshold"):
             plan(robot, paths["tau5"], _WithThreshold(fos, bad), strategy="retime")
+
+
+class _WithNote:
+    """An FOS function whose ``note`` the plan's reason must carry (otherwise ``inner``)."""
+
+    def __init__(self, inner: object, note: object) -> None:
+        self.inner, self.note = inner, note
+
+    def __call__(self, t, q, qd, qdd):
+        return self.inner(t, q, qd, qdd)
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
+def test_the_reason_carries_the_note_of_the_fos_function_once(
+        robot: Robot, paths: dict[str, JointPath]) -> None:
+    note = "decided by another rule for this package"
+    fos = AccelerationFOS.with_safe_limit(robot, 3.0)
+    plain = plan(robot, paths["tau5"], fos, strategy="retime")
+    noted = plan(robot, paths["tau5"], _WithNote(fos, note), strategy="retime")
+    assert noted.ok and noted.reason == f"{plain.reason}; {note}"
+    assert noted.duration_s == plain.duration_s        # the note changes nothing else
+    jerk = plan(robot, paths["tau1"], _WithNote(fos, note), jerk_limited=True)
+    assert jerk.reason.endswith(f"; {note}") and jerk.reason.count(note) == 1
+    # infeasible: the reason why, then the note
+    weak = AccelerationFOS(robot, 2.0, fos_rest=0.97)
+    refused = plan(robot, paths["tau1"], _WithNote(weak, note))
+    assert not refused.ok and refused.reason.endswith(f"FOS 0.97 < 1.06 on edge 1; {note}")
+    assert plan(robot, paths["tau1"], _WithNote(fos, "")).reason == plan(
+        robot, paths["tau1"], fos).reason
+    with pytest.raises(ValidationError, match="note"):
+        plan(robot, paths["tau1"], _WithNote(fos, 3))

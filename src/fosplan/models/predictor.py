@@ -63,7 +63,7 @@ from fosplan.models.amplitude_inputs import check_control_inputs, default_histor
 from fosplan.models.amplitude_library import KernelTerms
 from fosplan.models.critical import waypoint_features
 from fosplan.models.estimator import ArtifactFiles, artifact_number, artifact_part
-from fosplan.models.fos import FOSModel
+from fosplan.models.fos import LOWER_BOUND_Z, FOSModel
 from fosplan.models.loads import STANDARD_GRAVITY, check_edge_directions, package_loads
 from fosplan.models.margin import THETA_CLIP_RAD, MarginModel
 from fosplan.models.margin_harm import N_INPUTS_WITH_SWING
@@ -82,6 +82,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_THRESHOLD",
     "FOS_MODELS",
+    "PACKAGE_INPUTS",
     "PREDICTOR_ARTIFACT_KIND",
     "FOSPrediction",
     "FOSPredictor",
@@ -103,6 +104,10 @@ _GRAVITY: Final = kernel_input(np.array(STANDARD_GRAVITY, dtype=np.float64))
 #: The FOS models a predictor can decide with: the paper's Model 3 (GPR on pseudo-labels)
 #: and the margin model fitted to measured margins.
 FOS_MODELS: Final = tuple(m.value for m in FosModel)
+#: Model 2's package features X_j = [m, θ_j^s(0), l_j] as :meth:`FOSPredictor.beyond_training`
+#: names them, with their units.
+PACKAGE_INPUTS: Final = (("mass estimate", "kg"), ("initial curvature θ^s(0)", "rad"),
+                         ("edge distance l", "m"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -682,8 +687,58 @@ class FOSPredictor(ArtifactFiles):
         return self.predict_joint(state, np.zeros(1), qq, z, z,
                                   reference_rotation=ref).fos[0]
 
+    def beyond_training(self, state: PackageState) -> tuple[str, ...]:
+        """The package inputs above the largest value of the training data.
+
+        The inputs are Model 2's package features X_j = [m, θ_j^s(0), l_j] (the mass
+        estimate, the initial curvature of each edge and its edge distance), and the
+        largest training values those of its training rows (``amplitude.input_max_``).
+        Only the upper side is checked: a heavier package, a looser packing (larger
+        θ^s(0)) and a longer overhang all load the cups more, while below the training
+        range a package is lighter, tighter or shorter.
+
+        Parameters
+        ----------
+        state : PackageState
+
+        Returns
+        -------
+        tuple of str
+            One description per input above its training maximum, naming the value,
+            the bound, the unit and the edge (1-4), e.g. ``"the mass estimate 2.37 kg
+            exceeds the training data's 1.88 kg"``; empty inside the range.
+        """
+        x_pkg = state.kernel_inputs[0]
+        top = np.asarray(self.amplitude.input_max_, dtype=np.float64)[:x_pkg.shape[1]]
+        out = []
+        for c, (what, unit) in enumerate(PACKAGE_INPUTS):
+            j = int(np.argmax(x_pkg[:, c]))
+            value = float(x_pkg[j, c])
+            if value > top[c]:
+                edge = "" if c == 0 else f" of edge {j + 1}"
+                out.append(f"the {what}{edge} {value:.4g} {unit} exceeds the training "
+                           f"data's {top[c]:.4g} {unit}")
+        return tuple(out)
+
     def for_planning(self, state: PackageState) -> PlannerFOS:
-        """The planner's view: ``fos(t, q, qd, qdd) -> (T, 4)`` and ``at_rest(q)``."""
+        """The planner's view: ``fos(t, q, qd, qdd) -> (T, 4)`` and ``at_rest(q)``.
+
+        With the paper's Model 3 deciding on its mean (``fos_model="paper"``,
+        ``conservative_z=None``) and a package above the training range
+        (:meth:`beyond_training`), the planner decides on the lower bound mean −
+        :data:`~fosplan.models.fos.LOWER_BOUND_Z` std instead, at the same threshold:
+        there the GPR mean reverts towards its prior and plans fast transports that
+        drop (``benchmarks/novel_packages.py``, ``docs/fos.md``), while the std grows
+        with the distance from the training data. The returned function's ``note``
+        says so, and the planner adds it to the plan's reason. The margin model and
+        the lower bound are used as they are.
+        """
+        beyond = self.beyond_training(state)
+        if beyond and self.fos_model == "paper" and self.conservative_z is None:
+            note = (f"decided on Model 3's lower bound (mean - {LOWER_BOUND_Z:g} std), not "
+                    f"its mean: {'; '.join(beyond)}")
+            logger.warning("%s: %s", state.name or "package", note)
+            return PlannerFOS(self.with_options(conservative_z=LOWER_BOUND_Z), state, note)
         return PlannerFOS(self, state)
 
     # -- persistence ------------------------------------------------------------
@@ -827,10 +882,16 @@ def default_model_dir() -> Path:
 
 @dataclass(frozen=True, eq=False)
 class PlannerFOS:
-    """An :class:`FOSPredictor` bound to one package, in the planner's calling convention."""
+    """An :class:`FOSPredictor` bound to one package, in the planner's calling convention.
+
+    ``note`` is what the planner adds to the plan's reason (empty: nothing), e.g. that
+    the decision rule changed for a package beyond the training range
+    (:meth:`FOSPredictor.for_planning`).
+    """
 
     predictor: FOSPredictor
     state: PackageState
+    note: str = ""
 
     @property
     def threshold(self) -> float:

@@ -9,7 +9,7 @@ is written against the small protocol :class:`FOSFunction`:
     sample may depend on the TCP motion at that sample and, through Model 2 (the
     oscillation amplitude), on the motion over the previous ``history_s`` seconds.
 
-Two optional members refine what the planner can do with a model:
+Optional members refine what the planner can do with a model:
 
 ``at_rest(q[, q_reference]) -> ndarray (4,)``
     FOS of the package held still in the pose ``q``; ``q_reference``, when the method
@@ -24,6 +24,9 @@ Two optional members refine what the planner can do with a model:
     :data:`DEFAULT_HISTORY_S`, the window of Model 2 in the paper). The SQP refinement
     uses it for the sparsity of its finite-difference Jacobian; the retime refinement
     spreads a slow-down over it.
+``note : str``
+    Something the plan's reason must say about the model (default empty), e.g. that it
+    decides by another rule for this package (:func:`note_of`).
 
 Two analytic models whose safe sets are known in closed form, the ground truth of the
 tests and benchmarks, are in :mod:`fosplan.planning.reference_fos`.
@@ -52,6 +55,7 @@ __all__ = [
     "TcpModel",
     "evaluate_fos",
     "history_of",
+    "note_of",
     "rest_fos",
     "threshold_of",
 ]
@@ -158,6 +162,22 @@ def threshold_of(fos: FOSFunction) -> float:
         raise ValidationError(f"the FOS function's threshold = {value!r} is not a number "
                               "(dimensionless FOS)")
     return check_positive("threshold", value, unit="(FOS)")
+
+
+def note_of(fos: FOSFunction) -> str:
+    """What the FOS function asks the plan's reason to say (``fos.note``), or "".
+
+    Raises
+    ------
+    ValidationError
+        ``note`` is present but not a string.
+    """
+    value = getattr(fos, "note", None)
+    if value is None:
+        return ""
+    if not isinstance(value, str):
+        raise ValidationError(f"the FOS function's note = {value!r} is not a string")
+    return value
 
 
 def evaluate_fos(fos: FOSFunction, t: ArrayLike, q: ArrayLike, qd: ArrayLike,

@@ -74,7 +74,7 @@ from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
-from fosplan.planning.fos import FOSFunction, evaluate_fos, rest_fos, threshold_of
+from fosplan.planning.fos import FOSFunction, evaluate_fos, note_of, rest_fos, threshold_of
 from fosplan.planning.jerk import JerkLimitResult, jerk_limit
 from fosplan.planning.limit_check import check_executed
 from fosplan.planning.paths import JointPath, TransportTask, joint_path
@@ -286,6 +286,7 @@ def plan(
     threshold = (threshold_of(fos) if threshold is None
                  else check_positive("threshold", threshold, unit="(FOS)"))
     dt = check_positive("dt", dt, unit="s")
+    note = note_of(fos)
     if strategy == "uniform":
         if scale is None:
             raise ValidationError("strategy 'uniform' needs scale, the limit factor in (0, 1]")
@@ -321,6 +322,8 @@ def plan(
                 traj = traj.with_fos(evaluate_fos(fos, traj.t, traj.q, traj.qd, traj.qdd))
             reason = f"{reason}; {jerk.reason}"
         elapsed = time.perf_counter() - t_start
+        if note:
+            reason = f"{reason}; {note}"
         level = logging.DEBUG if status is PlanStatus.OK else logging.INFO
         logger.log(level, "plan (%s): %s: %s", strategy, status.value, reason)
         if traj is None:

@@ -182,6 +182,10 @@ class MemoFOS:
     def history_s(self) -> float:
         return float(self._fos.history_s)
 
+    @property
+    def note(self) -> str:
+        return str(getattr(self._fos, "note", ""))
+
     def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
         return self._fos.at_rest(q, q_reference)
 
