@@ -64,8 +64,10 @@ bench: $(STAMP)
 # planner has since timed the generated family's paths 0.1-1.1 % longer (636 of the 1316
 # experiments have 1-9 more frames, no outcome changed), so a rebuild today gives
 # another model (margin offset 0.550 against 0.645, measured 2026-12-18): shipping it
-# would change every figure measured with the embedded model. DEFAULT_FOS_MODEL is the
-# model that decides by default.
+# would change every figure measured with the embedded model, and it is less safe (1
+# drop in 536 on the stress world's Table V seed 1, 3 in 153 on novel packages beyond
+# Table I's ranges, where the embedded model drops none: docs/fos.md). DEFAULT_FOS_MODEL
+# is the model that decides by default.
 DEFAULT_MODEL_OUT ?= src/fosplan/models/default
 DEFAULT_FOS_MODEL ?= margin
 ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
