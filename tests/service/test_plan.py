@@ -127,3 +127,23 @@ def test_paths_and_model(client) -> None:
     assert len(m["sha256"]) == 64 and m["kind"] == "fos-predictor" and m["source"] == "embedded"
     assert m["threshold"] == FOSPredictor.default().active_threshold
     assert "experiments" in m["report"]
+
+
+def test_a_package_beyond_the_training_data_is_planned_on_the_lower_bound_and_says_so(
+        client, cell_context) -> None:
+    from tests.service.conftest import observation_doc
+
+    doc, _ = observation_doc("P15")
+    top = cell_context.predictor.amplitude.input_max_[0]     # kg, Model 2's heaviest row
+    heavy = doc | {"mass_estimate_kg": float(top) + 0.3}
+    paper = {"observation": heavy, "path": "tau1", "fos_model": "paper"}
+    got = client.post("/v1/plan", json=paper).json()
+    note = "decided on Model 3's lower bound (mean - 1.645 std), not its mean: the mass estimate"
+    assert any(w.startswith(note) for w in got["warnings"])
+    assert note in got["reason"]
+    asked = client.post("/v1/plan", json=paper | {"decision": "lower-bound"}).json()
+    assert asked["status"] == got["status"] and asked["duration_s"] == got["duration_s"]
+    assert not any(w.startswith(note) for w in asked["warnings"])
+    plain = client.post("/v1/plan", json={"observation": doc, "path": "tau1",
+                                          "fos_model": "paper"}).json()
+    assert not any(w.startswith(note) for w in plain["warnings"])

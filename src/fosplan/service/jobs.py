@@ -341,7 +341,10 @@ def _inputs(ctx: CellContext, request: dict[str, Any], cloud: np.ndarray | None,
                 raise ValidationError(f"path {name!r} is not a shipped path; choose one of "
                                       f"{', '.join(ctx.paths)} or send waypoints", field="path")
             path = ctx.paths[name]
-    return _Inputs(predictor, state, MemoFOS(predictor.for_planning(state)), path, name, notes)
+    bound = predictor.for_planning(state)
+    if bound.note:  # e.g. the decision changed for a package beyond the training range
+        notes.append(bound.note)
+    return _Inputs(predictor, state, MemoFOS(bound), path, name, notes)
 
 
 def _cloud_of(request: dict[str, Any], upload: tuple[bytes, str] | None) -> np.ndarray | None:
