@@ -208,8 +208,9 @@ def plan(
              "offset); default: the model's own.")] = None,
     decision: Annotated[Decision | None, typer.Option(
         help="FOS used against the threshold: mean (the GPR mean, the paper's rule) or "
-             "lower-bound (mean - 1.645 std: safer, slower, seconds of planning); default: "
-             "the model's own.")] = None,
+             "lower-bound (mean - 1.645 std: safer, slower); default: the model's own. "
+             "The mean of the paper's model gives way to the lower bound for a package "
+             "above the training data (the reason says so).")] = None,
     allow_threshold_below_one: Annotated[bool, typer.Option(
         "--allow-threshold-below-one",
         help="Accept a --threshold below 1 (a predicted FOS below 1 predicts a drop).")
