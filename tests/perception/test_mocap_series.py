@@ -186,3 +186,46 @@ def test_real_run_series_equals_the_frame_by_frame_path(mocap_dir: Path) -> None
     s = mocap_curvature_series(run, frames=idx)
     assert s.ok.mean() > 0.8
     _assert_series_matches(s, _frame_by_frame(run, idx))
+
+
+def _resampled(run: MocapRun, frames: np.ndarray, markers: list[np.ndarray],
+               **metadata: object) -> MocapRun:
+    """``run`` with only ``frames`` and the given markers of each (a real run's variant)."""
+    keys = ("t", "tool_pos", "tool_quat_xyzw", "tool_vel", "tool_acc", "object_pos",
+            "object_vel", "object_acc")
+    arrays = {k: np.asarray(getattr(run, k))[frames] for k in keys}
+    arrays["marker_xyz"] = np.concatenate(markers)
+    arrays["marker_offsets"] = np.concatenate(
+        [[0], np.cumsum([len(m) for m in markers])]).astype(np.int64)
+    arrays["suction_cup_pos0"] = np.asarray(run.suction_cup_pos0)
+    return MocapRun(name=run.name, metadata=dict(run.metadata) | metadata, **arrays)
+
+
+def test_real_run_at_half_the_rate_or_with_an_occlusion_gap_gives_the_same_curvature(
+        mocap_dir: Path) -> None:
+    # A recording at 120 Hz instead of 240 Hz, or one whose markers are all hidden for
+    # one second, holds the same frames otherwise: the curvature of those frames is the
+    # same, and hidden frames are invalid, not fitted. The fit is per frame; only the
+    # edges' reach (a quantile of the distances of all the run's markers) moves with the
+    # markers left out, which moves θ by less than 1 mrad, the repeatability of θ over
+    # static frames of the best-seen edge (0.7 mrad).
+    run = read_mocap_run(mocap_dir / "HHHLM.npz")
+    off = run.marker_offsets
+    markers = [np.asarray(run.marker_xyz)[off[i]:off[i + 1]] for i in range(run.n_frames)]
+    full = mocap_curvature_series(run)
+    even = np.arange(0, run.n_frames, 2)
+    half = mocap_curvature_series(_resampled(run, even, [markers[i] for i in even],
+                                             frame_rate_hz=120.0, n_frames=int(even.size)))
+    np.testing.assert_array_equal(half.ok, full.ok[even])
+    np.testing.assert_allclose(half.theta[half.ok], full.theta[even][half.ok], rtol=0,
+                               atol=1e-3)
+    hidden = slice(1000, 1240)
+    gap = [m[:0] if hidden.start <= i < hidden.stop else m for i, m in enumerate(markers)]
+    occluded = mocap_curvature_series(_resampled(run, np.arange(run.n_frames), gap))
+    assert not occluded.ok[hidden].any()
+    rest = np.ones(run.n_frames, dtype=bool)
+    rest[hidden] = False
+    np.testing.assert_array_equal(occluded.ok[rest], full.ok[rest])
+    ok = occluded.ok & rest[:, None]
+    np.testing.assert_allclose(occluded.theta[ok], full.theta[ok], rtol=0, atol=1e-3)
+    np.testing.assert_allclose(occluded.initial(20)[0], full.initial(20)[0], atol=1e-3)
