@@ -259,3 +259,29 @@ def test_closed_choices_mirror_the_library() -> None:
         assert sorted(e.value for e in enum_type) == sorted(values)
     res = runner.invoke(app, ["plan", "--help"])
     assert "optimized" in res.output and "lower-bound" in res.output
+
+
+def test_plan_json_lists_the_warnings_it_was_planned_despite(pick: Path,
+                                                            tmp_path: Path) -> None:
+    import shutil
+
+    doc = json.loads((pick / "observation.json").read_text())
+    shutil.copy(pick / doc["point_cloud"], tmp_path / doc["point_cloud"])
+    (tmp_path / "ok.json").write_text(json.dumps(doc))
+    res = runner.invoke(app, ["plan", "--observation", str(tmp_path / "ok.json"), "--path",
+                              "tau1", "--out", str(tmp_path / "a.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["warnings"] == []
+    # a mass estimate 1.5 times the label: the plan sizes the loads on the estimate, says
+    # so in its JSON, and the paper's Model 3 takes its lower bound (2.1 kg is above every
+    # training package's estimate)
+    doc["mass_estimate_kg"] = 1.5 * PKG["mass_kg"]
+    (tmp_path / "heavy.json").write_text(json.dumps(doc))
+    res = runner.invoke(app, ["plan", "--observation", str(tmp_path / "heavy.json"), "--path",
+                              "tau1", "--out", str(tmp_path / "b.csv"), "--json",
+                              "--fos-model", "paper"])
+    assert res.exit_code in (0, 1), res.output
+    got = json.loads(res.stdout)["warnings"]
+    assert len(got) == 2 and "differ by a factor 1.48 (both plus 0.05 kg)" in got[0]
+    assert got[1].startswith("decided on Model 3's lower bound (mean - 1.645 std)")
+    assert got[1] in json.loads(res.stdout)["reason"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -231,7 +232,9 @@ def plan(
 
     Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
     written); 2: invalid input. ``min_fos_edge`` in the JSON output is the edge (1-4)
-    of the smallest FOS. With ``--jerk-limit`` the JSON output has ``jerk_limit``:
+    of the smallest FOS; ``warnings`` lists what the plan was made despite (a mass
+    estimate far from the label, Model 3's lower bound taken for a package beyond its
+    training data). With ``--jerk-limit`` the JSON output has ``jerk_limit``:
     the planned and the written duration, the peak jerk per joint before and after
     (rad/s^3) against the limits, the slow-down applied and the path deviation.
     """
@@ -250,20 +253,29 @@ def plan(
     model = model if model is not None else cfg.model
     if model is None:
         cfg.require_paper_gripper()
-    obs = read_observation(observation, camera_to_tcp=cfg.camera_to_tcp)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        obs = read_observation(observation, camera_to_tcp=cfg.camera_to_tcp)
+        state = PackageState.from_observation(obs, gripper=cfg.gripper)
+    notes = [str(w.message) for w in caught]   # e.g. a mass estimate far from the label
+    for note in notes:
+        logger.warning("%s", note)
     threshold = threshold if threshold is not None else cfg.threshold
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
     predictor = predictor.with_options(threshold=threshold, conservative_z=z,
                                        fos_model=fos_model)
-    state = PackageState.from_observation(obs, gripper=cfg.gripper)
+    bound = predictor.for_planning(state)
+    if bound.note:  # the decision changed for a package beyond the training data
+        notes.append(bound.note)
     task = resolve_task(path)
     # the predictor carries its threshold (its own, or --threshold); the planner reads it
-    res = plan_transport(robot_model, task, predictor.for_planning(state), strategy=strategy,
-                         scale=scale, jerk_limited=jerk_limit)
+    res = plan_transport(robot_model, task, bound, strategy=strategy, scale=scale,
+                         jerk_limited=jerk_limit)
     if res.trajectory is not None:
         _write_plan(res.trajectory, out, names, overwrite)
     info = res.to_dict()
     info["fos_model"] = predictor.fos_model
+    info["warnings"] = notes
     info["cell"] = cfg.name
     if res.trajectory is not None:
         info["out"] = str(out)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import gc
 import logging
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Annotated, NoReturn
 
@@ -58,6 +59,14 @@ def _root(
     del debug  # read by run_cli, which maps the errors
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    warnings.showwarning = _log_warning
+
+
+def _log_warning(message: Warning | str, category: type[Warning], filename: str,
+                 lineno: int, file: object = None, line: str | None = None) -> None:
+    """A Python warning as one log line (``WARNING fosplan.cli: ...``), without the
+    source file, line number and code line that the default display adds."""
+    logging.getLogger("fosplan.cli").warning("%s", message)
 
 
 #: The commands in the order ``fosplan --help`` lists them: (name, function).
