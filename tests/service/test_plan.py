@@ -142,7 +142,9 @@ def test_a_package_beyond_the_training_data_is_planned_on_the_lower_bound_and_sa
     assert any(w.startswith(note) for w in got["warnings"])
     assert note in got["reason"]
     asked = client.post("/v1/plan", json=paper | {"decision": "lower-bound"}).json()
+    # the same plan as the lower bound asked for: the same reason, with the note after it
     assert asked["status"] == got["status"] and asked["duration_s"] == got["duration_s"]
+    assert got["reason"].startswith(asked["reason"] + "; " + note)
     assert not any(w.startswith(note) for w in asked["warnings"])
     plain = client.post("/v1/plan", json={"observation": doc, "path": "tau1",
                                           "fos_model": "paper"}).json()
