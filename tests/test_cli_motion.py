@@ -285,3 +285,29 @@ def test_plan_json_lists_the_warnings_it_was_planned_despite(pick: Path,
     assert len(got) == 2 and "differ by a factor 1.48 (both plus 0.05 kg)" in got[0]
     assert got[1].startswith("decided on Model 3's lower bound (mean - 1.645 std)")
     assert got[1] in json.loads(res.stdout)["reason"]
+
+
+def test_plan_refuses_a_package_unlike_every_training_package_unless_allowed(
+        pick: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from fosplan.models.predictor import FOSPredictor
+
+    top = FOSPredictor.default().package_range.content_height_m[1]
+    doc = json.loads((pick / "observation.json").read_text())
+    shutil.copy(pick / doc["point_cloud"], tmp_path / doc["point_cloud"])
+    doc["package"]["content_m"][2] = top + 0.3
+    (tmp_path / "tall.json").write_text(json.dumps(doc))
+    args = ["plan", "--observation", str(tmp_path / "tall.json"), "--path", "tau1", "--json"]
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "a.csv")])
+    assert res.exit_code == 1, res.output
+    info = json.loads(res.stdout)
+    assert info["status"] == "infeasible" and "refused: the content height" in info["reason"]
+    assert "--allow-outside-training" in info["reason"]
+    assert not (tmp_path / "a.csv").exists()
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "b.csv"),
+                              "--allow-outside-training"])
+    assert res.exit_code == 0, res.output
+    (warning,) = json.loads(res.stdout)["warnings"]
+    assert warning.startswith("planned outside the training packages: the content height")
+    assert (tmp_path / "b.csv").exists()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fosplan.core import PackageSpec
 from fosplan.evaluation.fos import out_of_range_packages
 from fosplan.models.predictor import FOSPredictor, PackageState, PlannerFOS
 from fosplan.planning import plan
@@ -53,3 +54,22 @@ def test_inside_the_training_data_the_plan_is_the_papers(setup) -> None:
     planned = plan(robot, "tau2", paper.for_planning(state))
     assert planned.ok and planned.duration_s == published.duration_s
     np.testing.assert_array_equal(planned.trajectory.q, published.trajectory.q)
+
+
+def test_a_content_taller_than_every_training_package_is_refused(setup) -> None:
+    # 1.6 kg, l = 6.5 cm as P17, but 0.45 m high (Table I's: at most 0.084 m): its
+    # centre of mass lies far below the cups, which no model input describes
+    robot, cell, _ = setup
+    default = FOSPredictor.default()
+    spec = PackageSpec("tall", 1.6, [0.21, 0.17], [0.19, 0.15, 0.45], [0.065] * 4)
+    pick = cell.pickup(spec, np.random.default_rng(1))
+    state = PackageState.from_observation(pick.observation)
+    refused = plan(robot, "tau4", default.for_planning(state))
+    assert not refused.ok
+    assert "refused: the content height 0.45 m exceeds the training packages' " in refused.reason
+    # planned on the model anyway, it is planned as safe and drops
+    allowed = plan(robot, "tau4",
+                   default.with_options(allow_outside_training=True).for_planning(state))
+    assert allowed.ok and allowed.min_fos >= allowed.threshold
+    assert "planned outside the training packages" in allowed.reason
+    assert _drops(cell, pick, allowed.trajectory) > 0

@@ -194,3 +194,49 @@ def test_the_margin_model_is_not_switched_beyond_the_training_range() -> None:
     assert margin.for_planning(heavy).predictor is margin
     assert margin.for_planning(heavy).note == ""
     assert default.with_options(fos_model="paper").for_planning(heavy).note != ""
+
+
+def test_the_embedded_model_carries_its_training_packages_range() -> None:
+    # make default-model trains on the training campaign, Table I's P1-P10
+    from fosplan.models.package_range import PackageRange
+    from fosplan.testbed import table_one
+
+    expected = PackageRange.from_specs(table_one()[f"P{k}"] for k in range(1, 11))
+    assert FOSPredictor.default().package_range == expected
+
+
+def test_a_package_outside_the_training_packages_is_refused_unless_allowed(
+        tmp_path: Path) -> None:
+    from fosplan.models.package_range import PackageRange
+
+    default = FOSPredictor.default()
+    top = default.package_range.content_height_m[1]
+    tall_spec = PackageSpec("tall", 1.5, [0.30, 0.25], [0.16, 0.14, top + 0.2],
+                            [0.09, 0.09, 0.09, 0.09])
+    tall = PackageState.from_spec(tall_spec, [0.1, 0.05, 0.2, 0.12])
+    assert tall.content_height_m == pytest.approx(top + 0.2)
+    for model in ("margin", "paper"):
+        view = default.with_options(fos_model=model)
+        bound = view.for_planning(tall)
+        assert bound.refusal.startswith(f"refused: the content height {top + 0.2:.4g} m "
+                                        f"exceeds the training packages' {top:.4g} m")
+        assert "--allow-outside-training" in bound.refusal
+        allowed = view.with_options(allow_outside_training=True).for_planning(tall)
+        assert allowed.refusal == ""
+        assert allowed.note.startswith("planned outside the training packages: the content "
+                                       "height ")
+        # the prediction itself is the model's, refused or not
+        traj = _trajectory()
+        np.testing.assert_array_equal(allowed(traj.t, traj.q, traj.qd, traj.qdd),
+                                      bound(traj.t, traj.q, traj.qd, traj.qdd))
+    inside = PackageState.from_spec(SPEC, [0.1, 0.05, 0.2, 0.12], mass_kg=1.4)
+    assert default.for_planning(inside).refusal == ""
+    # the range is saved with the model; an artifact without one checks nothing
+    default.save(tmp_path / "m")
+    assert FOSPredictor.load(tmp_path / "m").package_range == default.package_range
+    bare = default.with_options()
+    bare.package_range = None
+    bare.save(tmp_path / "bare")
+    loaded = FOSPredictor.load(tmp_path / "bare")
+    assert loaded.package_range is None and loaded.for_planning(tall).refusal == ""
+    assert isinstance(default.package_range, PackageRange)

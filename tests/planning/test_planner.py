@@ -537,3 +537,39 @@ def test_the_reason_carries_the_note_of_the_fos_function_once(
         robot, paths["tau1"], fos).reason
     with pytest.raises(ValidationError, match="note"):
         plan(robot, paths["tau1"], _WithNote(fos, 3))
+
+
+class _WithRefusal(_WithNote):
+    """An FOS function that cannot speak for its package (``refusal``), else ``inner``."""
+
+    def __init__(self, inner: object, refusal: object, note: object = "") -> None:
+        super().__init__(inner, note)
+        self.refusal = refusal
+
+
+def test_a_refusal_of_the_fos_function_refuses_every_fos_strategy(
+        robot: Robot, paths: dict[str, JointPath]) -> None:
+    why = "refused: the content height 0.5 m exceeds the training packages' 0.084 m"
+    fos = AccelerationFOS.with_safe_limit(robot, 3.0)
+    calls = []
+
+    def counted(t, q, qd, qdd):
+        calls.append(len(t))
+        return fos(t, q, qd, qdd)
+
+    for strategy in ("optimized", "retime", "sqp"):
+        res = plan(robot, paths["tau5"], _WithRefusal(counted, why, "a note"),
+                   strategy=strategy)
+        assert not res.ok and res.status is PlanStatus.INFEASIBLE
+        assert res.reason == f"tau5: {why}; a note" and res.trajectory is None
+    assert calls == []                       # refused before the model is asked
+    # the baselines plan as they would (they do not decide on the FOS) and say it
+    for strategy, scale in (("fast", None), ("uniform", 0.5)):
+        plain = plan(robot, paths["tau5"], fos, strategy=strategy, scale=scale)
+        told = plan(robot, paths["tau5"], _WithRefusal(fos, why), strategy=strategy,
+                    scale=scale)
+        assert told.ok and told.reason == f"{plain.reason}; {why}"
+        assert told.duration_s == plain.duration_s
+    assert plan(robot, paths["tau5"], _WithRefusal(fos, "")).ok
+    with pytest.raises(ValidationError, match="refusal"):
+        plan(robot, paths["tau5"], _WithRefusal(fos, 1))

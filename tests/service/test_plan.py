@@ -149,3 +149,33 @@ def test_a_package_beyond_the_training_data_is_planned_on_the_lower_bound_and_sa
     plain = client.post("/v1/plan", json={"observation": doc, "path": "tau1",
                                           "fos_model": "paper"}).json()
     assert not any(w.startswith(note) for w in plain["warnings"])
+
+
+def test_a_package_unlike_every_training_package_is_refused_unless_allowed(
+        client, cell_context) -> None:
+    from tests.service.conftest import observation_doc
+
+    doc, _ = observation_doc("P15")
+    top = cell_context.predictor.package_range.content_height_m[1]   # m
+    tall = doc | {"package": doc["package"] | {
+        "content_m": [*doc["package"]["content_m"][:2], top + 0.3]}}
+    got = client.post("/v1/plan", json={"observation": tall, "path": "tau1"}).json()
+    assert got["status"] == "infeasible" and got["trajectory"] is None
+    assert got["reason"].startswith(f"tau1: refused: the content height {top + 0.3:.4g} m "
+                                    f"exceeds the training packages' {top:.4g} m")
+    allowed = client.post("/v1/plan", json={"observation": tall, "path": "tau1",
+                                            "allow_outside_training": True}).json()
+    note = "planned outside the training packages: the content height"
+    assert allowed["status"] == "ok" and note in allowed["reason"]
+    assert any(w.startswith(note) for w in allowed["warnings"])
+    # a FOS profile is still predicted for it, with the warning
+    plain = client.post("/v1/plan", json={"observation": doc, "path": "tau1"}).json()
+    tr = plain["trajectory"]
+    body = {"observation": tall, "trajectory": {k: tr[k] for k in ("t", "q", "qd", "qdd")}}
+    fos = client.post("/v1/fos", json=body)
+    assert fos.status_code == 200, fos.text
+    assert any("outside the training packages: the content height" in w
+               for w in fos.json()["warnings"])
+    r = client.post("/v1/plan", json={"observation": tall, "path": "tau1",
+                                      "allow_outside_training": "perhaps"})
+    assert r.status_code == 422

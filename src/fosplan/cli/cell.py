@@ -216,6 +216,11 @@ def plan(
         "--allow-threshold-below-one",
         help="Accept a --threshold below 1 (a predicted FOS below 1 predicts a drop).")
     ] = False,
+    allow_outside_training: Annotated[bool, typer.Option(
+        "--allow-outside-training",
+        help="Plan a package whose content is higher, or an edge distance shorter, than "
+             "any training package's on the model anyway (a warning says so) instead of "
+             "refusing it.")] = False,
     overwrite: Annotated[bool, typer.Option(
         help="Replace an existing --out file (never the --observation file).")] = False,
     joint_names: Annotated[str | None, typer.Option(
@@ -231,12 +236,15 @@ def plan(
     """Plan a transport: the fastest trajectory whose predicted FOS stays >= THRESHOLD.
 
     Exit code 0: planned (file written); 1: infeasible (reason printed, nothing
-    written); 2: invalid input. ``min_fos_edge`` in the JSON output is the edge (1-4)
+    written), including a package unlike every training package (a content higher, or
+    an edge distance shorter, than theirs; ``--allow-outside-training`` plans it
+    anyway); 2: invalid input. ``min_fos_edge`` in the JSON output is the edge (1-4)
     of the smallest FOS; ``warnings`` lists what the plan was made despite (a mass
     estimate far from the label, Model 3's lower bound taken for a package beyond its
-    training data). With ``--jerk-limit`` the JSON output has ``jerk_limit``:
-    the planned and the written duration, the peak jerk per joint before and after
-    (rad/s^3) against the limits, the slow-down applied and the path deviation.
+    training data, a package planned with ``--allow-outside-training``). With
+    ``--jerk-limit`` the JSON output has ``jerk_limit``: the planned and the written
+    duration, the peak jerk per joint before and after (rad/s^3) against the limits,
+    the slow-down applied and the path deviation.
     """
     from fosplan.data.observation import read_observation
     from fosplan.models.predictor import FOSPredictor, PackageState
@@ -263,9 +271,10 @@ def plan(
     threshold = threshold if threshold is not None else cfg.threshold
     predictor = FOSPredictor.load(model) if model is not None else FOSPredictor.default()
     predictor = predictor.with_options(threshold=threshold, conservative_z=z,
-                                       fos_model=fos_model)
+                                       fos_model=fos_model,
+                                       allow_outside_training=allow_outside_training)
     bound = predictor.for_planning(state)
-    if bound.note:  # the decision changed for a package beyond the training data
+    if bound.note:  # e.g. the decision changed for a package beyond the training data
         notes.append(bound.note)
     task = resolve_task(path)
     # the predictor carries its threshold (its own, or --threshold); the planner reads it

@@ -44,6 +44,7 @@ from fosplan.models.fos_calibration import (
     min_fos,
     threshold_sweep,
 )
+from fosplan.models.package_range import PackageRange
 from fosplan.models.predictor import (
     DEFAULT_THRESHOLD,
     FOSPredictor,
@@ -59,6 +60,7 @@ __all__ = [
     "evaluate_predictor",
     "evaluate_rules",
     "fit_predictor",
+    "fit_split",
     "recording_features",
 ]
 
@@ -134,6 +136,14 @@ def _split(recs: Sequence[Recording], fraction: float, seed: int) -> tuple[list[
     return [i for i in range(len(recs)) if i not in held_set], sorted(held)
 
 
+def fit_split(recs: Sequence[Recording], holdout_fraction: float, seed: int
+              ) -> tuple[list[Recording], list[Recording]]:
+    """The fitting and the held-out recordings of :func:`fit_predictor` (stratified by
+    outcome, ``holdout_fraction`` held out, drawn with ``seed``)."""
+    fit_idx, held_idx = _split(recs, holdout_fraction, seed)
+    return [recs[i] for i in fit_idx], [recs[i] for i in held_idx]
+
+
 def _choose_threshold(fos_min: np.ndarray, dropped: np.ndarray,
                       floor: float = DEFAULT_THRESHOLD) -> float:
     """The smallest grid threshold >= ``floor`` that predicts no dropped experiment safe."""
@@ -202,9 +212,7 @@ def fit_predictor(
         raise ValidationError(f"{n_drop} of {len(recs)} experiments dropped; Model 3 needs at "
                               "least 4 failures (critical points) to be fitted")
     timings: dict[str, float] = {}
-    fit_idx, held_idx = _split(recs, holdout_fraction, seed)
-    fit = [recs[i] for i in fit_idx]
-    held = [recs[i] for i in held_idx]
+    fit, held = fit_split(recs, holdout_fraction, seed)
 
     progress("Model 1: static curvature")
     t0 = time.perf_counter()
@@ -259,7 +267,9 @@ def fit_predictor(
     rule = "mean" if z is None else "lower_bound"
     threshold = thresholds[rule]
     predictor = FOSPredictor(model1, model2, cal.model, threshold=threshold, conservative_z=z,
-                             n_waypoints=n_wp, step_s=step_s)
+                             n_waypoints=n_wp, step_s=step_s,
+                             package_range=PackageRange.from_specs(
+                                 r.observation.spec for r in fit))
     held_sets = [recording_features(r, model1, model2, stride=stride) for r in held]
     held_drop = np.array([f.dropped for f in held_sets])
     held_min = {"mean": np.array([float(np.min(cal.model.predict(f.features)))

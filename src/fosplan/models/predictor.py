@@ -67,6 +67,7 @@ from fosplan.models.fos import LOWER_BOUND_Z, FOSModel
 from fosplan.models.loads import STANDARD_GRAVITY, check_edge_directions, package_loads
 from fosplan.models.margin import THETA_CLIP_RAD, MarginModel
 from fosplan.models.margin_harm import N_INPUTS_WITH_SWING
+from fosplan.models.package_range import PackageRange
 from fosplan.models.static import StaticCurvatureModel, edge_tilt
 from fosplan.models.swing_response import (
     DEFAULT_SWING_DAMPING,
@@ -125,6 +126,9 @@ class PackageState:
     edge_directions : ndarray, shape (4, 3)
         v_j in the TCP frame.
     name : str
+    content_height_m : float, optional
+        Height of the content (``PackageSpec.content_m[2]``), m: checked against the
+        training packages' (:meth:`FOSPredictor.outside_training`); None: not known.
     """
 
     theta0: np.ndarray
@@ -132,6 +136,7 @@ class PackageState:
     edge_distances_m: np.ndarray
     edge_directions: np.ndarray
     name: str = ""
+    content_height_m: float | None = None
 
     def __post_init__(self) -> None:
         th = as_array("theta0", self.theta0, (N_EDGES,), unit="rad")
@@ -142,6 +147,9 @@ class PackageState:
         object.__setattr__(self, "edge_directions",
                            readonly(as_array("edge_directions", self.edge_directions,
                                              (N_EDGES, 3))))
+        if self.content_height_m is not None:
+            object.__setattr__(self, "content_height_m", check_positive(
+                "content_height_m", self.content_height_m, unit="m"))
 
     @cached_property
     def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,7 +214,8 @@ class PackageState:
                     f"the pickup cloud of {spec.name!r} gives no curvature for edge(s) {bad} "
                     "(too few points in the strip); re-image the package")
         return cls(np.asarray(theta0, dtype=np.float64), observation.mass_estimate_kg,
-                   spec.edge_distances_m, spec.edge_directions, spec.name)
+                   spec.edge_distances_m, spec.edge_directions, spec.name,
+                   float(spec.content_m[2]))
 
     @classmethod
     def from_spec(cls, spec: PackageSpec, theta0: np.ndarray,
@@ -214,7 +223,8 @@ class PackageState:
         """State from a spec and known θ^s(0) (mass: the spec's unless given)."""
         return cls(np.asarray(theta0, dtype=np.float64),
                    spec.mass_kg if mass_kg is None else mass_kg,
-                   spec.edge_distances_m, spec.edge_directions, spec.name)
+                   spec.edge_distances_m, spec.edge_directions, spec.name,
+                   float(spec.content_m[2]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -426,6 +436,12 @@ class FOSPredictor(ArtifactFiles):
         Threshold used with the margin model (the offset already holds the margin).
     fos_model : {"paper", "margin"}, default "paper"
         Which model decides (:data:`FOS_MODELS`).
+    package_range : PackageRange, optional
+        Content heights and edge distances of the training packages
+        (:meth:`outside_training`); None (an artifact saved without it): not checked.
+    allow_outside_training : bool, default False
+        Plan for a package outside ``package_range`` on the models anyway, with a note in
+        the plan's reason, instead of refusing it (:meth:`for_planning`).
     """
 
     static: StaticCurvatureModel
@@ -441,6 +457,8 @@ class FOSPredictor(ArtifactFiles):
     margin_offset: float = 0.0
     margin_threshold: float = 1.0
     fos_model: str = "paper"
+    package_range: PackageRange | None = None
+    allow_outside_training: bool = False
 
     _artifact_kind = PREDICTOR_ARTIFACT_KIND
 
@@ -720,8 +738,26 @@ class FOSPredictor(ArtifactFiles):
                            f"data's {top[c]:.4g} {unit}")
         return tuple(out)
 
+    def outside_training(self, state: PackageState) -> tuple[str, ...]:
+        """What of the package lies outside the training packages where no model input
+        accounts for it: a content higher, or an edge distance shorter, than any training
+        package's (:meth:`fosplan.models.package_range.PackageRange.outside`).
+
+        Empty when the predictor carries no ``package_range`` (an artifact saved without
+        it), and the height is not checked when the state does not know it.
+        """
+        if self.package_range is None:
+            return ()
+        return self.package_range.outside(state.content_height_m, state.edge_distances_m)
+
     def for_planning(self, state: PackageState) -> PlannerFOS:
         """The planner's view: ``fos(t, q, qd, qdd) -> (T, 4)`` and ``at_rest(q)``.
+
+        A package outside the training packages' range (:meth:`outside_training`) is
+        refused: the returned function's ``refusal`` names what lies outside, and the
+        planner returns INFEASIBLE with it instead of planning. With
+        ``allow_outside_training`` it is planned on the models anyway and the ``note``
+        says so.
 
         With the paper's Model 3 deciding on its mean (``fos_model="paper"``,
         ``conservative_z=None``) and a package above the training range
@@ -733,13 +769,26 @@ class FOSPredictor(ArtifactFiles):
         says so, and the planner adds it to the plan's reason. The margin model and
         the lower bound are used as they are.
         """
+        who = state.name or "package"
+        outside = "; ".join(self.outside_training(state))
+        refusal, notes = "", []
+        if outside and not self.allow_outside_training:
+            refusal = (f"refused: {outside}; the FOS models were trained on no such package "
+                       "and cannot vouch for a speed: retrain them on such packages, or "
+                       "plan on them anyway (allow_outside_training, fosplan plan "
+                       "--allow-outside-training)")
+            logger.warning("%s: %s", who, refusal)
+        elif outside:
+            notes.append(f"planned outside the training packages: {outside}")
+            logger.warning("%s: %s", who, notes[-1])
+        view = self
         beyond = self.beyond_training(state)
         if beyond and self.fos_model == "paper" and self.conservative_z is None:
-            note = (f"decided on Model 3's lower bound (mean - {LOWER_BOUND_Z:g} std), not "
-                    f"its mean: {'; '.join(beyond)}")
-            logger.warning("%s: %s", state.name or "package", note)
-            return PlannerFOS(self.with_options(conservative_z=LOWER_BOUND_Z), state, note)
-        return PlannerFOS(self, state)
+            notes.append(f"decided on Model 3's lower bound (mean - {LOWER_BOUND_Z:g} std), "
+                         f"not its mean: {'; '.join(beyond)}")
+            logger.warning("%s: %s", who, notes[-1])
+            view = self.with_options(conservative_z=LOWER_BOUND_Z)
+        return PlannerFOS(view, state, "; ".join(notes), refusal)
 
     # -- persistence ------------------------------------------------------------
 
@@ -760,6 +809,8 @@ class FOSPredictor(ArtifactFiles):
                   "model2": p2, "model3": p3, "threshold": self.threshold,
                   "conservative_z": self.conservative_z, "n_waypoints": int(self.n_waypoints),
                   "step_s": self.step_s, "report": self.report, "fos_model": self.fos_model}
+        if self.package_range is not None:
+            params["package_range"] = self.package_range.to_params()
         arrays = {f"m2_{k}": v for k, v in a2.items()} | {f"m3_{k}": v for k, v in a3.items()}
         if self.margin is not None:
             p4, a4 = self.margin.to_artifact()
@@ -811,7 +862,9 @@ class FOSPredictor(ArtifactFiles):
                        step_s=float(num(w, params, "step_s", lower=0, upper=1, open_lower=True)),
                        report=dict(params.get("report") or {}), margin=margin,
                        margin_offset=offset, margin_threshold=mthr,
-                       fos_model=str(params.get("fos_model", "paper")))
+                       fos_model=str(params.get("fos_model", "paper")),
+                       package_range=None if params.get("package_range") is None
+                       else PackageRange.from_params(params["package_range"]))
         except ArtifactError:
             raise
         except (KeyError, TypeError, ValueError) as exc:
@@ -819,8 +872,10 @@ class FOSPredictor(ArtifactFiles):
 
     def with_options(self, *, threshold: float | None = None,
                      conservative_z: float | str | None = "keep",
-                     fos_model: str | None = None) -> FOSPredictor:
-        """A copy with another threshold, conservative mode (``None``: the mean) or model.
+                     fos_model: str | None = None,
+                     allow_outside_training: bool | None = None) -> FOSPredictor:
+        """A copy with another threshold, conservative mode (``None``: the mean), model or
+        rule for packages outside the training range (``None``: keep each).
 
         ``threshold`` sets the threshold of the deciding model (``fos_model``'s).
         """
@@ -836,7 +891,10 @@ class FOSPredictor(ArtifactFiles):
                             conservative_z=z, n_waypoints=self.n_waypoints, step_s=self.step_s,
                             report=self.report, robot=self.robot, margin=self.margin,
                             margin_offset=self.margin_offset, margin_threshold=mthr,
-                            fos_model=model)
+                            fos_model=model, package_range=self.package_range,
+                            allow_outside_training=(self.allow_outside_training
+                                                    if allow_outside_training is None
+                                                    else bool(allow_outside_training)))
 
     def describe(self) -> Mapping[str, Any]:
         """Short JSON-ready summary of the three models."""
@@ -846,7 +904,9 @@ class FOSPredictor(ArtifactFiles):
                 "conservative_z": self.conservative_z, "fos_model": self.fos_model,
                 "margin_offset": self.margin_offset if self.margin is not None else None,
                 "margin_threshold": (self.margin_threshold if self.margin is not None
-                                     else None)}
+                                     else None),
+                "package_range": (self.package_range.to_params()
+                                  if self.package_range is not None else None)}
 
 
 def margin_inputs(features: np.ndarray, theta0: np.ndarray,
@@ -885,13 +945,15 @@ class PlannerFOS:
     """An :class:`FOSPredictor` bound to one package, in the planner's calling convention.
 
     ``note`` is what the planner adds to the plan's reason (empty: nothing), e.g. that
-    the decision rule changed for a package beyond the training range
+    the decision rule changed for a package beyond the training range; ``refusal``
+    (non-empty) makes the planner refuse the package with it as the reason
     (:meth:`FOSPredictor.for_planning`).
     """
 
     predictor: FOSPredictor
     state: PackageState
     note: str = ""
+    refusal: str = ""
 
     @property
     def threshold(self) -> float:

@@ -27,6 +27,11 @@ Optional members refine what the planner can do with a model:
 ``note : str``
     Something the plan's reason must say about the model (default empty), e.g. that it
     decides by another rule for this package (:func:`note_of`).
+``refusal : str``
+    Non-empty: the model cannot speak for this package (e.g. a package unlike any it
+    was trained on), and the FOS strategies refuse it with this as the reason instead of
+    planning (:func:`refusal_of`); the baselines ("fast", "uniform") add it to their
+    reason.
 
 Two analytic models whose safe sets are known in closed form, the ground truth of the
 tests and benchmarks, are in :mod:`fosplan.planning.reference_fos`.
@@ -56,6 +61,7 @@ __all__ = [
     "evaluate_fos",
     "history_of",
     "note_of",
+    "refusal_of",
     "rest_fos",
     "threshold_of",
 ]
@@ -164,6 +170,22 @@ def threshold_of(fos: FOSFunction) -> float:
     return check_positive("threshold", value, unit="(FOS)")
 
 
+def _text_member(fos: FOSFunction, name: str) -> str:
+    """``fos.<name>`` as a string ("" when absent or None).
+
+    Raises
+    ------
+    ValidationError
+        The member is present but not a string.
+    """
+    value = getattr(fos, name, None)
+    if value is None:
+        return ""
+    if not isinstance(value, str):
+        raise ValidationError(f"the FOS function's {name} = {value!r} is not a string")
+    return value
+
+
 def note_of(fos: FOSFunction) -> str:
     """What the FOS function asks the plan's reason to say (``fos.note``), or "".
 
@@ -172,12 +194,18 @@ def note_of(fos: FOSFunction) -> str:
     ValidationError
         ``note`` is present but not a string.
     """
-    value = getattr(fos, "note", None)
-    if value is None:
-        return ""
-    if not isinstance(value, str):
-        raise ValidationError(f"the FOS function's note = {value!r} is not a string")
-    return value
+    return _text_member(fos, "note")
+
+
+def refusal_of(fos: FOSFunction) -> str:
+    """Why the FOS function cannot speak for its package (``fos.refusal``), or "".
+
+    Raises
+    ------
+    ValidationError
+        ``refusal`` is present but not a string.
+    """
+    return _text_member(fos, "refusal")
 
 
 def evaluate_fos(fos: FOSFunction, t: ArrayLike, q: ArrayLike, qd: ArrayLike,

@@ -74,7 +74,14 @@ from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import JointLimitError, ValidationError
-from fosplan.planning.fos import FOSFunction, evaluate_fos, note_of, rest_fos, threshold_of
+from fosplan.planning.fos import (
+    FOSFunction,
+    evaluate_fos,
+    note_of,
+    refusal_of,
+    rest_fos,
+    threshold_of,
+)
 from fosplan.planning.jerk import JerkLimitResult, jerk_limit
 from fosplan.planning.limit_check import check_executed
 from fosplan.planning.paths import JointPath, TransportTask, joint_path
@@ -287,6 +294,9 @@ def plan(
                  else check_positive("threshold", threshold, unit="(FOS)"))
     dt = check_positive("dt", dt, unit="s")
     note = note_of(fos)
+    refusal = refusal_of(fos)
+    if refusal and strategy in ("fast", "uniform"):  # the baselines plan; they say it
+        note = f"{note}; {refusal}" if note else refusal
     if strategy == "uniform":
         if scale is None:
             raise ValidationError("strategy 'uniform' needs scale, the limit factor in (0, 1]")
@@ -354,6 +364,8 @@ def plan(
         path = res_path.path
         name = path.name
     limits = robot.limits
+    if refusal and strategy not in ("fast", "uniform"):
+        return finish(PlanStatus.INFEASIBLE, f"{name}: {refusal}")
 
     # Baselines.
     if strategy == "uniform":

@@ -186,6 +186,10 @@ class MemoFOS:
     def note(self) -> str:
         return str(getattr(self._fos, "note", ""))
 
+    @property
+    def refusal(self) -> str:
+        return str(getattr(self._fos, "refusal", ""))
+
     def at_rest(self, q: np.ndarray, q_reference: np.ndarray | None = None) -> np.ndarray:
         return self._fos.at_rest(q, q_reference)
 
@@ -308,8 +312,10 @@ def _predictor(ctx: CellContext, options: dict[str, Any]) -> FOSPredictor:
     z: float | str | None = "keep"
     if decision is not None:
         z = None if decision == "mean" else LOWER_BOUND_Z
-    return ctx.predictor.with_options(threshold=options.get("threshold"), conservative_z=z,
-                                      fos_model=options.get("fos_model"))
+    return ctx.predictor.with_options(
+        threshold=options.get("threshold"), conservative_z=z,
+        fos_model=options.get("fos_model"),
+        allow_outside_training=bool(options.get("allow_outside_training", False)))
 
 
 @dataclass
@@ -344,6 +350,9 @@ def _inputs(ctx: CellContext, request: dict[str, Any], cloud: np.ndarray | None,
     bound = predictor.for_planning(state)
     if bound.note:  # e.g. the decision changed for a package beyond the training range
         notes.append(bound.note)
+    outside = predictor.outside_training(state)
+    if outside and not with_path:  # a FOS profile is predicted all the same: say so
+        notes.append(f"the package lies outside the training packages: {'; '.join(outside)}")
     return _Inputs(predictor, state, MemoFOS(bound), path, name, notes)
 
 

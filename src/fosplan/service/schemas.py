@@ -174,6 +174,9 @@ class PlanOptions(BaseModel):
     """mean or lower-bound; default the model's own."""
     jerk_limit: bool = False
     """Follow the plan under the joint jerk limits (Ruckig) and re-check its FOS."""
+    allow_outside_training: bool = False
+    """Plan a package whose content is higher, or an edge distance shorter, than any
+    training package's on the model anyway (listed in warnings) instead of refusing it."""
     output: Annotated[OutputForm, _LAX] = OutputForm.samples
     """samples (t, q, qd, qdd, fos arrays) or ros (a JointTrajectory message)."""
     joint_names: Annotated[list[Annotated[str, Field(min_length=1, max_length=64)]] | None,
