@@ -5,8 +5,10 @@ Each module exposes ``run(repeats: int) -> list[dict]`` whose rows carry at leas
 column. All rows of one table come from the same run, so ratios between them are
 meaningful; absolute times on a shared 2-core machine are not. A module that defines
 ``SECTION_TITLE`` (and optionally ``SECTION_TEXT``, Markdown) gets its own section and
-table after the main one. The header records the command and the load averages
-(``os.getloadavg``) at the start and at the end of the run.
+table after the main one. The header records the command, the CPU and its BLAS, and at
+the start and at the end of the run the load averages (``os.getloadavg``) and a speed
+probe (:func:`_speed`): the same two figures on an idle and a loaded, or a faster and a
+slower, machine tell the runs apart.
 
 Usage: ``python benchmarks/run.py [--out FILE] [--repeats N] [--only NAME]``
 """
@@ -48,6 +50,57 @@ def _loadavg() -> str:
         return "n/a"
 
 
+def _cpu() -> str:
+    """The CPU's model name and the BLAS that numpy calls (library, version, kernels)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:  # not Linux
+        pass
+    import numpy  # noqa: F401  (loads the BLAS that threadpoolctl reports)
+
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [i for i in threadpool_info() if i.get("user_api") == "blas"][:1]
+    except ImportError:  # threadpoolctl comes with scikit-learn
+        blas = []
+    if not blas:
+        return model
+    b = blas[0]
+    return (f"{model}; BLAS {b.get('internal_api')} {b.get('version')}, "
+            f"{b.get('architecture')} kernels, {b.get('num_threads')} threads")
+
+
+def _speed() -> str:
+    """A speed probe: a matrix product of the posterior's size and a Python loop.
+
+    The product is (800, 336) @ (336, 336) in float64, as the Model 3 posterior's
+    triangular product on its 336 training points, in GFLOP/s (median of 21); the
+    loop is ``sum(range(100_000))`` in ns per iteration (median of 21).
+    """
+    import statistics
+    import time
+
+    import numpy as np
+
+    a = np.random.default_rng(0).random((800, 336))
+    b = np.random.default_rng(1).random((336, 336))
+    gemm, loop = [], []
+    for _ in range(21):
+        t = time.perf_counter()
+        a @ b
+        gemm.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        sum(range(100_000))
+        loop.append(time.perf_counter() - t)
+    gflops = 2.0 * 800 * 336 * 336 / statistics.median(gemm) / 1e9
+    return f"{gflops:.0f} GFLOP/s, {statistics.median(loop) / 100_000 * 1e9:.1f} ns"
+
+
 def _table(rows: list[dict]) -> str:
     lines = ["| benchmark | median (s) | min (s) | repeats | notes |", "|---|---|---|---|---|"]
     for r in rows:
@@ -67,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     sys.path.insert(0, str(HERE))  # the modules share benchmarks/timing.py
     command = " ".join(["python benchmarks/run.py", *(sys.argv[1:] if argv is None else argv)])
-    started, load_start = _dt.datetime.now(), _loadavg()
+    started, load_start, speed_start = _dt.datetime.now(), _loadavg(), _speed()
     rows: list[dict] = []
     sections: list[str] = []
     for path in sorted(HERE.glob("bench_*.py")):
@@ -86,9 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         f"# fosplan benchmarks\n\n{started.isoformat(timespec='seconds')}, "
         f"Python {platform.python_version()}, {platform.machine()}, "
-        f"{os.cpu_count()} CPUs ({platform.platform()}). Command: `{command}` "
+        f"{os.cpu_count()} CPUs ({platform.platform()}; {_cpu()}). Command: `{command}` "
         f"({elapsed:.0f} s). Load average (1 / 5 / 15 min) at the start {load_start}, "
-        f"at the end {_loadavg()}. The machine is shared: other jobs may have run during "
+        f"at the end {_loadavg()}. Speed probe (a (800, 336) @ (336, 336) product; a "
+        f"Python loop, per iteration) at the start {speed_start}, at the end {_speed()}. "
+        "The machine is shared: other jobs may have run during "
         "the measurement, so absolute times vary between runs; ratios between rows of "
         f"one run hold better. Medians of {args.repeats} repeats unless a row says "
         "otherwise.\n\n"
