@@ -7,7 +7,7 @@ import pytest
 
 from fosplan.core import PackageSpec
 from fosplan.errors import ArtifactError, ValidationError
-from fosplan.models.package_range import PackageRange
+from fosplan.models.package_range import LENGTH_TOLERANCE_M, PackageRange
 from fosplan.testbed import table_one
 
 #: Table I's training packages (P1-P10) are the training campaign's.
@@ -36,10 +36,17 @@ def test_outside_names_a_taller_content_and_a_shorter_edge_with_value_bound_and_
     rng = PackageRange((0.026, 0.084), (0.065, 0.1025))
     assert rng.outside(0.05, np.array([0.09, 0.065, 0.09, 0.065])) == ()
     assert rng.outside(0.3, np.full(4, 0.09)) == (
-        "the content height 0.3 m exceeds the training packages' 0.084 m",)
+        "the content height 0.3 m exceeds the training packages' 0.084 m by more than 5 mm",)
     assert rng.outside(0.05, np.array([0.09, 0.034, 0.09, 0.04])) == (
         "the edge distance l of edge 2 0.034 m is shorter than the training packages' "
-        "0.065 m",)
+        "0.065 m by more than 5 mm",)
+    # within the tolerance of a package's dimensions (5 mm) a length counts as inside
+    tol = LENGTH_TOLERANCE_M
+    assert rng.outside(0.084 + tol - 1e-9, np.full(4, 0.065 - tol + 1e-9)) == ()
+    assert len(rng.outside(0.084 + tol + 1e-9, np.full(4, 0.065 - tol - 1e-9))) == 2
+    assert rng.outside(0.0845, np.full(4, 0.09), tolerance_m=0.0) != ()
+    with pytest.raises(ValidationError, match="tolerance_m"):
+        rng.outside(0.05, np.full(4, 0.09), tolerance_m=-0.001)
     assert len(rng.outside(0.3, np.array([0.09, 0.09, 0.02, 0.09]))) == 2
     # a flatter content and a longer edge are not findings of this range (a longer edge
     # is Model 2's input, checked by FOSPredictor.beyond_training); an unknown height

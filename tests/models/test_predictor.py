@@ -219,7 +219,8 @@ def test_a_package_outside_the_training_packages_is_refused_unless_allowed(
         view = default.with_options(fos_model=model)
         bound = view.for_planning(tall)
         assert bound.refusal.startswith(f"refused: the content height {top + 0.2:.4g} m "
-                                        f"exceeds the training packages' {top:.4g} m")
+                                        f"exceeds the training packages' {top:.4g} m by "
+                                        "more than 5 mm")
         assert "--allow-outside-training" in bound.refusal
         allowed = view.with_options(allow_outside_training=True).for_planning(tall)
         assert allowed.refusal == ""

@@ -31,12 +31,18 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core import PackageSpec
+from fosplan.core.checks import check_positive
 from fosplan.core.package import MAX_PACKAGE_EDGE_M
 from fosplan.errors import ArtifactError, ValidationError
 from fosplan.models.estimator import artifact_number
 
-__all__ = ["PACKAGE_RANGE_KEYS", "PackageRange"]
+__all__ = ["LENGTH_TOLERANCE_M", "PACKAGE_RANGE_KEYS", "PackageRange"]
 
+#: How far, m, a length may lie outside the training range and still count as inside:
+#: the dimensions of a soft package are known to a few millimetres (seams, bulge, a
+#: ruler or a camera), so a package 1 mm taller than the tallest training package is
+#: not a new kind of package.
+LENGTH_TOLERANCE_M: Final = 0.005
 #: The artifact's keys, each ``[lowest, highest]`` in m, with what they describe.
 PACKAGE_RANGE_KEYS: Final = (("content_height_m", "content height"),
                              ("edge_distance_m", "edge distance l"))
@@ -85,14 +91,15 @@ class PackageRange:
         return cls((float(height.min()), float(height.max())),
                    (float(edges.min()), float(edges.max())))
 
-    def outside(self, content_height_m: float | None,
-                edge_distances_m: np.ndarray) -> tuple[str, ...]:
+    def outside(self, content_height_m: float | None, edge_distances_m: np.ndarray, *,
+                tolerance_m: float = LENGTH_TOLERANCE_M) -> tuple[str, ...]:
         """What of a package lies where no model input accounts for it.
 
         A content higher than the highest training content, and an edge distance
-        shorter than the shortest training one. The other sides are inputs of the
-        models or safer: a flatter content sits closer to the cups, a longer edge
-        distance is Model 2's l_j (:meth:`FOSPredictor.beyond_training`).
+        shorter than the shortest training one, each by more than ``tolerance_m``. The
+        other sides are inputs of the models or safer: a flatter content sits closer
+        to the cups, a longer edge distance is Model 2's l_j
+        (:meth:`FOSPredictor.beyond_training`).
 
         Parameters
         ----------
@@ -100,6 +107,8 @@ class PackageRange:
             The package's content height, m (None: not known, not checked).
         edge_distances_m : ndarray, shape (4,)
             l_j, m.
+        tolerance_m : float, default :data:`LENGTH_TOLERANCE_M`
+            How far outside the range a length still counts as inside, m (>= 0).
 
         Returns
         -------
@@ -107,15 +116,18 @@ class PackageRange:
             One description per finding, naming value, bound, unit and edge (1-4); empty
             inside the range.
         """
+        tol = check_positive("tolerance_m", tolerance_m, unit="m", strict=False)
+        beyond = f" by more than {1e3 * tol:g} mm"
         out = []
-        if content_height_m is not None and content_height_m > self.content_height_m[1]:
+        top = self.content_height_m[1]
+        if content_height_m is not None and content_height_m > top + tol:
             out.append(f"the content height {content_height_m:.4g} m exceeds the training "
-                       f"packages' {self.content_height_m[1]:.4g} m")
+                       f"packages' {top:.4g} m{beyond}")
         lj = np.asarray(edge_distances_m, dtype=np.float64)
         j = int(np.argmin(lj))
-        if lj[j] < self.edge_distance_m[0]:
+        if lj[j] < self.edge_distance_m[0] - tol:
             out.append(f"the edge distance l of edge {j + 1} {lj[j]:.4g} m is shorter than "
-                       f"the training packages' {self.edge_distance_m[0]:.4g} m")
+                       f"the training packages' {self.edge_distance_m[0]:.4g} m{beyond}")
         return tuple(out)
 
     def to_params(self) -> dict[str, list[float]]:

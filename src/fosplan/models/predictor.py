@@ -771,14 +771,15 @@ class FOSPredictor(ArtifactFiles):
         """
         who = state.name or "package"
         outside = "; ".join(self.outside_training(state))
-        refusal, notes = "", []
+        notes: list[str] = []
         if outside and not self.allow_outside_training:
             refusal = (f"refused: {outside}; the FOS models were trained on no such package "
                        "and cannot vouch for a speed: retrain them on such packages, or "
                        "plan on them anyway (allow_outside_training, fosplan plan "
                        "--allow-outside-training)")
             logger.warning("%s: %s", who, refusal)
-        elif outside:
+            return PlannerFOS(self, state, refusal=refusal)
+        if outside:
             notes.append(f"planned outside the training packages: {outside}")
             logger.warning("%s: %s", who, notes[-1])
         view = self
@@ -788,7 +789,7 @@ class FOSPredictor(ArtifactFiles):
                          f"not its mean: {'; '.join(beyond)}")
             logger.warning("%s: %s", who, notes[-1])
             view = self.with_options(conservative_z=LOWER_BOUND_Z)
-        return PlannerFOS(view, state, "; ".join(notes), refusal)
+        return PlannerFOS(view, state, "; ".join(notes))
 
     # -- persistence ------------------------------------------------------------
 
