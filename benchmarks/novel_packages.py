@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/novel_packages.py [--model MODEL] [--packages 24] [--paths 4]
-        [--repeats 3] [--seed 11] [--spread table|wide] [--out novel.json]
+        [--repeats 3] [--seed 11] [--spread table|wide] [--only-out-of-range]
+        [--out novel.json]
 
 Table I's packages share one shape rule (:func:`fosplan.testbed.table_spec`: the same
 edge distance l on all four edges, a content of 750 kg/m^3 filling the envelope less
@@ -20,7 +21,8 @@ others *out of range*:
 
 ``--spread wide`` draws the out-of-range packages farther out: mass U(0.4, 3.5) kg, l
 U(0.03, 0.16) m, seam margin U(3, 30) mm and density U(200, 1500) kg/m^3 (contents up
-to about 0.7 m high). Each is picked up once; every FOS model plans τ1-τ6
+to about 0.7 m high); ``--only-out-of-range`` draws every package out of range. Each is
+picked up once; every FOS model plans τ1-τ6
 and ``--paths`` generated transport tasks (``generated_tasks(n, 1000 + seed)``, not
 the training campaign's) from the pickup's observation, as ``fosplan plan`` does,
 and every feasible plan is executed ``--repeats`` times with fresh execution noise.
@@ -118,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--spread", choices=sorted(SPREADS), default="table")
+    ap.add_argument("--only-out-of-range", action="store_true",
+                    help="draw every package out of range, none in range")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     if args.packages < 1 or args.paths < 0 or args.repeats < 1:
@@ -131,8 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     tasks += list(generated_tasks(args.paths, 1000 + args.seed, robot=robot))
     paths = [joint_path(robot, t).path for t in tasks]
     rng = np.random.default_rng(args.seed)
-    drawn = [(draw_package(f"N{k}", rng, cell.gripper, k % 2 == 0, args.spread), k % 2 == 0)
-             for k in range(args.packages)]
+    inside = [k % 2 == 0 and not args.only_out_of_range for k in range(args.packages)]
+    drawn = [(draw_package(f"N{k}", rng, cell.gripper, i, args.spread), i)
+             for k, i in enumerate(inside)]
     picks = [cell.pickup(spec, np.random.default_rng([args.seed, k]))
              for k, (spec, _) in enumerate(drawn)]
     # a cloud with too few points in an edge's strip gives no θ^s(0): the cell would
