@@ -149,3 +149,22 @@ def test_an_inertial_model_2_flows_through_training_saving_and_prediction(
     b = back.predict_motion(_state(rec), rec.t, rec.tcp).fos
     np.testing.assert_array_equal(a, b)
     assert np.isfinite(a).all()
+
+
+def test_the_fitted_predictor_carries_the_range_of_its_fitting_packages(
+        fitted, recordings) -> None:
+    from fosplan.models.package_range import PackageRange
+    from fosplan.models.pipeline import fit_split
+
+    predictor, report = fitted
+    fit, held = fit_split(recordings, 0.2, 0)       # fit_predictor's defaults, seed 0
+    assert len(fit) == report["experiments"]["fit"] and len(held) == report["experiments"][
+        "held_out"]
+    specs = [r.observation.spec for r in fit]
+    heights = [s.content_m[2] for s in specs]
+    assert predictor.package_range == PackageRange(
+        (min(heights), max(heights)),
+        (min(min(s.edge_distances_m) for s in specs), max(max(s.edge_distances_m)
+                                                           for s in specs)))
+    # P6, P9 and P10 (Table I): l of 6.5 and 10.25 cm, P10's 1.8 kg the highest content
+    assert predictor.package_range.edge_distance_m == (0.065, 0.1025)
