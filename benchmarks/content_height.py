@@ -24,13 +24,10 @@ import logging
 import sys
 
 import numpy as np
+from shape_sweep import Sweep  # benchmarks/shape_sweep.py
 
 from fosplan.core import PackageSpec
-from fosplan.models.predictor import FOSPredictor, PackageState
-from fosplan.planning import joint_path, plan
 from fosplan.planning.task import list_tasks, load_task
-from fosplan.robot import Robot
-from fosplan.testbed import VirtualCell
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,37 +42,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.pickups < 1 or args.repeats < 1:
         ap.error("--pickups and --repeats must be >= 1")
     logging.basicConfig(level=logging.ERROR)
-    robot = Robot()
-    cell = VirtualCell(robot)
-    predictor = FOSPredictor.default().with_options(allow_outside_training=True)
-    tasks = [load_task(t) for t in list_tasks()]
-    paths = [joint_path(robot, t).path for t in tasks]
-    half = np.abs(cell.gripper.cup_positions_m[:, :2]).max(axis=0)
-    env = 2.0 * (half + args.edge)
-    out = []
+    sweep = Sweep([load_task(t) for t in list_tasks()])
+    env = 2.0 * (sweep.half + args.edge)
     for h in args.heights:
         spec = PackageSpec(name="H", mass_kg=args.mass, envelope_m=env,
                            content_m=np.array([env[0] - 0.02, env[1] - 0.02, h]),
                            edge_distances_m=np.full(4, args.edge))
-        picks, trajs, where = [], [], []
-        plans = 0
-        for k in range(args.pickups):
-            pick = cell.pickup(spec, np.random.default_rng([args.seed, k]))
-            state = PackageState.from_observation(pick.observation)
-            for task, path in zip(tasks, paths, strict=True):
-                res = plan(robot, path, predictor.for_planning(state))
-                plans += 1
-                if res.ok:
-                    picks += [pick] * args.repeats
-                    trajs += [res.trajectory] * args.repeats
-                    where += [task.name] * args.repeats
-        ex = cell.run_batch(picks, trajs, args.seed) if picks else []
-        dropped = sorted({w for w, e in zip(where, ex, strict=True) if e.recording.dropped})
-        out.append({"content_height_m": h, "plans": plans, "feasible": len(picks) // args.repeats,
-                    "executions": len(ex), "drops": int(sum(e.recording.dropped for e in ex)),
-                    "smallest_true_margin": round(min(float(e.truth.margin) for e in ex), 3)
-                    if ex else None, "paths_dropped": dropped})
-        sys.stdout.write(json.dumps(out[-1]) + "\n")
+        row = sweep.row(spec, args.pickups, args.repeats, args.seed, args.seed)
+        sys.stdout.write(json.dumps({"content_height_m": h, **row}) + "\n")
     return 0
 
 

@@ -23,14 +23,11 @@ import logging
 import sys
 
 import numpy as np
+from shape_sweep import Sweep  # benchmarks/shape_sweep.py
 
 from fosplan.core import PackageSpec
-from fosplan.errors import ValidationError
-from fosplan.models.predictor import FOSPredictor, PackageState
-from fosplan.planning import joint_path, plan
 from fosplan.planning.task import list_tasks, load_task
 from fosplan.robot import Robot
-from fosplan.testbed import VirtualCell
 from fosplan.testbed.campaign import generated_tasks
 
 #: (l_x, l_y) pairs, m.
@@ -48,41 +45,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.pickups < 1 or args.repeats < 1:
         ap.error("--pickups and --repeats must be >= 1")
     logging.basicConfig(level=logging.ERROR)
-    robot = Robot()
-    cell = VirtualCell(robot)
-    predictor = FOSPredictor.default().with_options(allow_outside_training=True)
-    tasks = [load_task(t) for t in list_tasks()] + list(generated_tasks(6, 2031, robot=robot))
-    paths = [joint_path(robot, t).path for t in tasks]
-    half = np.abs(cell.gripper.cup_positions_m[:, :2]).max(axis=0)
+    sweep = Sweep([load_task(t) for t in list_tasks()]
+                  + list(generated_tasks(6, 2031, robot=Robot())))
     for mass in args.masses:
         for lx, ly in EDGE_PAIRS:
-            env = 2.0 * (half + np.array([lx, ly]))
+            env = 2.0 * (sweep.half + np.array([lx, ly]))
             foot = env - 0.02
             height = min(mass / (750.0 * foot[0] * foot[1]), 0.084)
             spec = PackageSpec(name="L", mass_kg=mass, envelope_m=env,
                                content_m=np.array([foot[0], foot[1], height]),
                                edge_distances_m=np.array([lx, ly, lx, ly]))
-            picks, trajs, where = [], [], []
-            for k in range(args.pickups):
-                pick = cell.pickup(spec, np.random.default_rng([args.seed, k]))
-                try:
-                    state = PackageState.from_observation(pick.observation)
-                except ValidationError:  # no curvature on an edge: the cell re-images
-                    continue
-                for task, path in zip(tasks, paths, strict=True):
-                    res = plan(robot, path, predictor.for_planning(state))
-                    if res.ok:
-                        picks += [pick] * args.repeats
-                        trajs += [res.trajectory] * args.repeats
-                        where += [task.name] * args.repeats
-            ex = cell.run_batch(picks, trajs, 3) if picks else []
-            sys.stdout.write(json.dumps({
-                "mass_kg": mass, "l_x_m": lx, "l_y_m": ly, "content_height_m": round(height, 4),
-                "executions": len(ex), "drops": int(sum(e.recording.dropped for e in ex)),
-                "smallest_true_margin": round(min(float(e.truth.margin) for e in ex), 3)
-                if ex else None,
-                "paths_dropped": sorted({w for w, e in zip(where, ex, strict=True)
-                                         if e.recording.dropped})}) + "\n")
+            row = sweep.row(spec, args.pickups, args.repeats, args.seed, 3)
+            sys.stdout.write(json.dumps({"mass_kg": mass, "l_x_m": lx, "l_y_m": ly,
+                                         "content_height_m": round(height, 4), **row})
+                             + "\n")
     return 0
 
 
