@@ -168,3 +168,18 @@ def test_the_fitted_predictor_carries_the_range_of_its_fitting_packages(
                                                            for s in specs)))
     # P6, P9 and P10 (Table I): l of 6.5 and 10.25 cm, P10's 1.8 kg the highest content
     assert predictor.package_range.edge_distance_m == (0.065, 0.1025)
+    assert report["package_range"] == predictor.package_range.to_params()
+
+
+def test_the_training_summary_names_the_package_range(fitted, capsys) -> None:
+    from pathlib import Path
+
+    from fosplan.cli.campaign import _print_training_report
+
+    predictor, report = fitted
+    _print_training_report({**report, "seconds": {**report["seconds"], "total": 1.0}},
+                           Path("model"))
+    (h0, h1), (l0, l1) = (predictor.package_range.content_height_m,
+                          predictor.package_range.edge_distance_m)
+    assert (f"training packages: content height {h0:.4g}-{h1:.4g} m, edge distance "
+            f"{l0:.4g}-{l1:.4g} m") in capsys.readouterr().out

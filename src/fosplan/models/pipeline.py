@@ -305,6 +305,7 @@ def fit_predictor(
                      if len(held) else None),
         "seconds": {k: round(v, 2) for k, v in timings.items()},
         "seed": seed,
+        "package_range": predictor.package_range.to_params(),
     }
     # the margin model, when the fitting experiments carry measured margins
     with_margin = [r for r in fit if getattr(r, "derating", None) is not None]
