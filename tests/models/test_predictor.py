@@ -206,7 +206,7 @@ def test_the_embedded_model_carries_its_training_packages_range() -> None:
 
 
 def test_a_package_outside_the_training_packages_is_refused_unless_allowed(
-        tmp_path: Path) -> None:
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     from fosplan.models.package_range import PackageRange
 
     default = FOSPredictor.default()
@@ -238,6 +238,14 @@ def test_a_package_outside_the_training_packages_is_refused_unless_allowed(
     bare = default.with_options()
     bare.package_range = None
     bare.save(tmp_path / "bare")
-    loaded = FOSPredictor.load(tmp_path / "bare")
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="fosplan.models.predictor"):
+        loaded = FOSPredictor.load(tmp_path / "bare")
     assert loaded.package_range is None and loaded.for_planning(tall).refusal == ""
+    assert any("carries no range of its training packages" in r.getMessage()
+               for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="fosplan.models.predictor"):
+        FOSPredictor.load(tmp_path / "m")
+    assert not any("carries no range" in r.getMessage() for r in caplog.records)
     assert isinstance(default.package_range, PackageRange)

@@ -853,6 +853,12 @@ class FOSPredictor(ArtifactFiles):
                 margin = MarginModel.from_artifact(mp["model"], artifact_part(arrays, "m4_"))
                 offset = float(num(w, mp, "offset", **fos))
                 mthr = float(num(w, mp, "threshold", **fos, open_lower=True))
+            if params.get("package_range") is None:
+                logger.warning(
+                    "this predictor carries no range of its training packages (saved before "
+                    "fosplan stored one): a package higher or with shorter edges than every "
+                    "training package is planned, not refused; retrain it ('fosplan train') "
+                    "or add the range (benchmarks/package_range.py)")
             return cls(StaticCurvatureModel.from_artifact(params["model1"], {}),
                        AmplitudeModel.from_artifact(params["model2"], artifact_part(arrays, "m2_")),
                        FOSModel.from_artifact(params["model3"], artifact_part(arrays, "m3_")),
