@@ -228,9 +228,11 @@ def _print_training_report(report: dict, out: Path) -> None:
                        f"{k} {v.get('coverage_with_offset', float('nan')):.3f}"
                        for k, v in mg["held_out"].items()))
     if report.get("package_range"):
+        from fosplan.models.package_range import LENGTH_TOLERANCE_M
+
         pr = report["package_range"]
         (h0, h1), (l0, l1) = pr["content_height_m"], pr["edge_distance_m"]
         typer.echo(f"training packages: content height {h0:.4g}-{h1:.4g} m, edge distance "
                    f"{l0:.4g}-{l1:.4g} m ('fosplan plan' refuses a higher content or a "
-                   "shorter edge, by more than 5 mm)")
+                   f"shorter edge, by more than {1e3 * LENGTH_TOLERANCE_M:g} mm)")
     typer.echo(f"wrote {out} in {report['seconds']['total']:.0f} s")
