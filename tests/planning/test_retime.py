@@ -183,6 +183,30 @@ def test_model_with_history_keeps_the_same_safe_set(robot: Robot, paths: dict[st
     assert _tcp_acc(robot, paths["tau1"], res.profile, 2000.0).max() <= a_safe * (1 + 1e-3)
 
 
+def test_relaxation_corrections_with_history_do_not_stall(
+        robot: Robot, paths: dict[str, JointPath], fast: dict[str, TimingResult]) -> None:
+    # Same safe set with and without the look-back (the class docstring), so the law
+    # found with a 0.1-s window should come close to the one found without it. On
+    # tau6 the relaxation's corrections used to cut only at the unsafe samples' own
+    # stages: the round stalled below the threshold and the result stayed at the
+    # conservative first feasible law, 47 % longer (1.676 s against 1.140 s).
+    a_safe = 2.5
+    plain = AccelerationFOS.with_safe_limit(robot, a_safe, threshold=THRESHOLD)
+    looking_back = AccelerationFOS.with_safe_limit(robot, a_safe, threshold=THRESHOLD,
+                                                   history_s=0.1)
+    ref = retime(paths["tau6"], robot.limits, plain, initial=fast["tau6"])
+    res = retime(paths["tau6"], robot.limits, looking_back, initial=fast["tau6"])
+    assert ref.success and res.success, (ref.reason, res.reason)
+    assert ref.duration_s <= res.duration_s <= 1.2 * ref.duration_s
+    relax = [h for h in res.history if h.phase == "relax"]
+    assert relax and relax[-1].min_fos >= THRESHOLD
+    # the motion the robot executes through the samples (their interpolant), densely
+    traj = res.trajectory
+    t = np.linspace(0.0, traj.duration, int(traj.duration * 2000.0) + 1)
+    acc = robot.tcp_motion(*traj.sample(t)).linear_acceleration
+    assert np.linalg.norm(acc, axis=1).max() <= a_safe * (1 + 1e-3)
+
+
 # ------------------------------------------------------------------ outcomes
 
 

@@ -11,9 +11,10 @@
 Strategies of :func:`plan`:
 
 ``"optimized"`` (default)
-    Step 3 with ``retime`` (at most ``OPTIMIZED_RETIME_ITERATIONS`` TOPP-RA solves)
-    *and* the largest uniform limit scaling whose FOS meets the threshold (a
-    bisection, about 15 timings); the faster of the two feasible results is returned.
+    Step 3 with ``retime`` (at most ``OPTIMIZED_RETIME_ITERATIONS`` cut iterations and
+    ``OPTIMIZED_RELAX_ROUNDS`` relaxation round) *and* the largest uniform limit
+    scaling whose FOS meets the threshold (a bisection, about 15 timings); the faster
+    of the two feasible results is returned.
     The scaling search runs first, and the re-timing's cut iterations stop at a law
     ``GIVE_UP_RATIO`` (1.5) times longer than its plan, which the re-timing can no
     longer beat (on Table V's 540 plans this changes no plan and cuts the planning
@@ -429,6 +430,13 @@ def plan(
 #: TOPP-RA solves of the retime half of "optimized" (the scaling search is its fallback
 #: and its rival; ``retime_options={"max_iterations": ...}`` overrides it).
 OPTIMIZED_RETIME_ITERATIONS = 10
+#: Relaxation rounds of the retime half of "optimized" (``retime``'s own default is 2).
+#: On Table V's 540 plans (embedded model, pickups of seeds 1 and 2, the two settings
+#: interleaved in one process) a second round shortened the mean plan by 2.0 and 0.9 ms
+#: (0.2 % and 0.1 %) and lengthened the planning time's 95th percentile by 12 % and
+#: 18 % (docs/planning.md, "Relaxation rounds"); ``retime_options={"relax_rounds": 2}``
+#: restores it.
+OPTIMIZED_RELAX_ROUNDS = 1
 #: "optimized" stops the re-timing's cut iterations at laws this many times longer than
 #: the scaling search's plan (``retime(give_up_s=...)``): relaxation shortens a law by
 #: 24 % at most over Table V's plans (a law 1.5 times longer would need a third), so such
@@ -444,6 +452,7 @@ def _optimized(path: GeometricPath, limits: JointLimits, fos: FOSFunction, thres
     # then stops where its laws grow so long that it cannot beat the scaling.
     scaled, why, n_eval = _scaling_search(path, limits, fos, threshold, dt)
     opts = {"max_iterations": OPTIMIZED_RETIME_ITERATIONS,
+            "relax_rounds": OPTIMIZED_RELAX_ROUNDS,
             "give_up_s": (GIVE_UP_RATIO * scaled.duration if scaled is not None
                           else math.inf), **retime_options}
     refinement = retime(path, limits, fos, threshold=threshold, initial=fast, initial_fos=F,

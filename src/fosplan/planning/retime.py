@@ -43,7 +43,12 @@ cutting-plane method on TOPP-RA's stage LPs):
    joint near a limit, FOS clearly above the target), the cuts are rebuilt from scratch
    at it (their roots now lie at or beyond it) and TOPP-RA re-run with a few
    corrections; the faster law is kept only if it is feasible too (at most
-   ``relax_rounds`` times).
+   ``relax_rounds`` times). The fresh cuts at the feasible law have no look-back
+   window (that conservatism is what the round removes); the corrections of an
+   infeasible candidate have it, as in step 3: without it, a sample whose FOS is low
+   because of the motion just before it gets cuts on its own stage only, which do not
+   raise it, and the round stalls (Table V's 540 plans: 211 of 318 rounds stalled
+   below the threshold that way, 54 of 415 with the window).
 
 Guarantee: a SUCCESS result's FOS is the model's prediction on the returned samples
 (not on the grid) and is >= ``threshold`` at every sample and edge; its joint velocity
@@ -362,6 +367,9 @@ def _relax_round(r: Retimer, feasible: Iterate, *, target: float, threshold: flo
                  history: list[RetimeIteration]) -> Iterate | str:
     """One relaxation round: fresh cuts at ``feasible``, then a few corrections.
 
+    The fresh cuts have no look-back window; the corrections have it (step 4 of the
+    module docstring).
+
     Returns the last candidate (feasible or not) or why TOPP-RA or the timing failed;
     every candidate is appended to ``history``.
     """
@@ -376,7 +384,7 @@ def _relax_round(r: Retimer, feasible: Iterate, *, target: float, threshold: flo
         history.append(RetimeIteration(cand.duration, cand.min_fos, fresh.count, "relax"))
         if cand.min_fos >= threshold:
             break
-        r.add_cuts(cand, fresh, target=target, history=False)
+        r.add_cuts(cand, fresh, target=target)
     return cand
 
 
