@@ -39,9 +39,15 @@ lint: $(STAMP)
 # Two pytest-xdist workers: 3 min 46 s / 4 min 11 s against 6 min 5 s serial on an idle
 # 2-core machine (same tests). PYTEST_WORKERS=0 runs them in one process.
 PYTEST_WORKERS ?= 2
+ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+# With several workers, one BLAS thread each: two workers of two BLAS threads on two
+# cores took 415 s for the suite, one thread each 304 s (1705 tests, the same run of a
+# slower machine, 2026-12-18); the real-data leave-one-run-out test went from 53 s to
+# under 9 s.
+TEST_ENV := $(if $(filter 0 1,$(PYTEST_WORKERS)),,$(ONE_THREAD))
 
 test: lint
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
+	$(TEST_ENV) $(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 
 test-all: lint
 	$(BIN)/python -m pytest -m ''
@@ -70,7 +76,6 @@ bench: $(STAMP)
 # is the model that decides by default.
 DEFAULT_MODEL_OUT ?= src/fosplan/models/default
 DEFAULT_FOS_MODEL ?= margin
-ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 default-model: $(STAMP)
 	rm -rf build/default-model-data
 	$(ONE_THREAD) $(BIN)/fosplan simulate --campaign training --seed 0 --workers 1 \
