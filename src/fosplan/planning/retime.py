@@ -47,8 +47,8 @@ cutting-plane method on TOPP-RA's stage LPs):
    window (that conservatism is what the round removes); the corrections of an
    infeasible candidate have it, as in step 3: without it, a sample whose FOS is low
    because of the motion just before it gets cuts on its own stage only, which do not
-   raise it, and the round stalls (Table V's 540 plans: 211 of 318 rounds stalled
-   below the threshold that way, 54 of 415 with the window).
+   raise it, and the round stalls (Table V's 540 plans: 211 of 318 rounds ended below
+   the threshold without it, 54 of 415 with it).
 
 Guarantee: a SUCCESS result's FOS is the model's prediction on the returned samples
 (not on the grid) and is >= ``threshold`` at every sample and edge; its joint velocity
