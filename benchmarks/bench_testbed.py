@@ -9,7 +9,11 @@ threads as the command runs, its pickups drawn again, and ``write_dataset``), an
 end as ``fosplan simulate`` in a fresh process (imports, kernel loading and the campaign
 moves' inverse kinematics included), with that process's stages as its ``--json``
 summary times them. The execution rows run one batch in this thread, or one batch per
-thread on two threads with a cell each (as the campaign runs its chunks).
+thread on two threads with a cell each (as the campaign runs its chunks). The start-up
+floor rows time, in fresh processes, what ``fosplan simulate`` pays before its first
+experiment whatever the experiments cost: the interpreter, the imports of the libraries
+it cannot run without, and numba's start-up at its first cached kernel; at 1000
+experiments/s the training campaign has 0.68 s for everything.
 """
 
 from __future__ import annotations
@@ -107,7 +111,60 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
              time_call(execute_derated, repeats), BATCH),
         _row(f"testbed: {BATCH} pickups (cloud + mass)", time_call(pickups, repeats), BATCH),
         *_campaign_rows(repeats),
+        *_floor_rows(repeats),
     ]
+
+
+#: A fresh process that does only what ``fosplan simulate`` cannot do without: start the
+#: interpreter, import the arrays, the Parquet writer, the robot's kinematics, the
+#: kernel compiler and fosplan's testbed, and load one cached compiled kernel (numba
+#: builds its CPU target at the first one). Prints the stages as JSON.
+_FLOOR_SCRIPT = """
+import json, time
+t0 = time.perf_counter()
+import numpy, pyarrow.parquet, pinocchio
+t1 = time.perf_counter()
+import numba
+t2 = time.perf_counter()
+from fosplan.testbed.swing_kernel import hot_samples
+t3 = time.perf_counter()
+z = numpy.zeros((1, 2, 3))
+hot_samples(z, z, z, z, numpy.zeros((3, 1)))
+t4 = time.perf_counter()
+print(json.dumps([t1 - t0, t2 - t1, t3 - t2, t4 - t3]))
+"""
+
+
+def _floor_rows(repeats: int) -> list[dict[str, object]]:
+    """The start-up that bounds ``fosplan simulate`` whatever its experiments cost.
+
+    At 1000 experiments/s the training campaign's 680 experiments have 0.68 s end to
+    end; these rows time, in fresh processes, the part of it that no experiment
+    causes: the interpreter and the imports of numpy, pyarrow.parquet and pinocchio,
+    numba's import, fosplan's testbed package, and the first cached kernel (the
+    interpreter stage is the wall time of the whole process less the stages it timed
+    itself: start-up and exit).
+    """
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run([sys.executable, "-c", _FLOOR_SCRIPT], check=True, capture_output=True,
+                   env=env)  # warm-up: the kernel's cache file exists afterwards
+    walls, stages = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", _FLOOR_SCRIPT], check=True,
+                              capture_output=True, text=True, env=env)
+        walls.append(time.perf_counter() - t)
+        stages.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    name = "testbed: start-up floor of fosplan simulate, fresh process"
+    rest = [w - sum(s) for w, s in zip(walls, stages, strict=True)]
+    return [row(f"{name} (budget of 680 experiments at 1000/s: 0.68 s)", walls),
+            row(f"{name}, stage: interpreter start and exit", rest),
+            row(f"{name}, stage: import numpy, pyarrow.parquet, pinocchio",
+                [s[0] for s in stages]),
+            row(f"{name}, stage: import numba", [s[1] for s in stages]),
+            row(f"{name}, stage: import fosplan.testbed", [s[2] for s in stages]),
+            row(f"{name}, stage: first cached kernel (numba's CPU target)",
+                [s[3] for s in stages])]
 
 
 def _campaign_rows(repeats: int) -> list[dict[str, object]]:
