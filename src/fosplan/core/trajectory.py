@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import importlib.util
 import json
@@ -187,8 +188,16 @@ class Trajectory:
         return float(self.t[-1] - self.t[0])
 
     def with_fos(self, fos: np.ndarray | None) -> Trajectory:
-        """A copy carrying per-edge FOS of shape (T, 4)."""
-        return Trajectory(self.t, self.q, self.qd, self.qdd, fos, self.limits)
+        """A copy carrying per-edge FOS of shape (T, 4).
+
+        The copy shares this trajectory's samples, which were checked when it was made;
+        only ``fos`` is checked (the planner attaches a FOS to every candidate it
+        weighs, and checking the samples again cost it about 0.2 ms each time).
+        """
+        out = copy.copy(self)
+        object.__setattr__(out, "fos", None if fos is None
+                           else as_array("fos", fos, (len(self), N_EDGES)))
+        return out
 
     def tcp_motion(self, robot: KinematicModel) -> TcpMotion:
         """TCP pose, velocity and acceleration at every sample, through ``robot``."""

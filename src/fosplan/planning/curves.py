@@ -238,8 +238,13 @@ class JointPath:
             raise ValidationError(f"s must lie in [0, 1], got range [{a.min():g}, {a.max():g}]")
         from fosplan.planning.spline_kernel import spline_derivatives
 
-        sp = self._spline
-        return spline_derivatives(sp.x, sp.c, np.clip(a, 0.0, 1.0))
+        return spline_derivatives(*self.spline_pieces, np.clip(a, 0.0, 1.0))
+
+    @property
+    def spline_pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The spline as pieces: knots (M,) and coefficients (4, M - 1, n), highest power
+        first in powers of ``s - knot`` (scipy's ``PPoly.x`` and ``PPoly.c``)."""
+        return self._spline.x, self._spline.c
 
     @property
     def dof(self) -> int:

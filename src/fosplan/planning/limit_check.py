@@ -28,6 +28,7 @@ of output periods and slows it down uniformly (``t -> c t`` divides velocities b
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 from collections.abc import Callable
@@ -48,6 +49,9 @@ from fosplan.planning.profile import (
     sample_profile,
 )
 from fosplan.robot.executable import EXECUTION_TOLERANCE, ExecutionCheck, check_executable
+
+#: The compiled dense check can run (:mod:`fosplan.planning.limit_kernel` needs numba).
+_HAS_NUMBA = importlib.util.find_spec("numba") is not None
 
 __all__ = [
     "DEFAULT_CHECK_RATE_HZ",
@@ -157,13 +161,30 @@ def check_limits(path: GeometricPath, profile: PathProfile, limits: JointLimits,
     if times is not None:
         parts.append(np.asarray(times, dtype=np.float64).ravel())
     t = np.unique(np.concatenate(parts))
-    right = sample_profile(path, profile, t, side="right")
-    left = sample_profile(path, profile, profile.times, side="left")
-    qd = np.vstack([right.qd, left.qd])
-    qdd = np.vstack([right.qdd, left.qdd])
-    return LimitCheck(readonly(np.abs(qd).max(axis=0) / limits.velocity),
-                      readonly(np.abs(qdd).max(axis=0) / limits.acceleration),
-                      int(t.shape[0] + profile.times.shape[0]))
+    n_samples = int(t.shape[0] + profile.times.shape[0])
+    peaks = _compiled_peaks(path, profile, t)
+    if peaks is None:
+        right = sample_profile(path, profile, t, side="right")
+        left = sample_profile(path, profile, profile.times, side="left")
+        peaks = (np.abs(np.vstack([right.qd, left.qd])).max(axis=0),
+                 np.abs(np.vstack([right.qdd, left.qdd])).max(axis=0))
+    return LimitCheck(readonly(peaks[0] / limits.velocity),
+                      readonly(peaks[1] / limits.acceleration), n_samples)
+
+
+def _compiled_peaks(path: GeometricPath, profile: PathProfile, t: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`check_limits`' peaks by the compiled kernel (the same values bit for bit,
+    :mod:`fosplan.planning.limit_kernel`), or None where it does not apply: a path
+    without spline pieces (not a :class:`~fosplan.planning.curves.JointPath`), a
+    smoothed law, no numba, or a path position outside [0, 1] (the numpy path raises)."""
+    pieces = getattr(path, "spline_pieces", None)
+    if not _HAS_NUMBA or pieces is None or not isinstance(profile, PathProfile):
+        return None
+    from fosplan.planning.limit_kernel import motion_peaks
+
+    return motion_peaks(profile.gridpoints, profile.sd, profile.sdd, profile.times, *pieces,
+                        t, profile.times)
 
 
 def check_executed(sample: PathSample | Trajectory, limits: JointLimits, *,
