@@ -50,7 +50,7 @@ from fosplan.planning.profile import (
 )
 from fosplan.robot.executable import EXECUTION_TOLERANCE, ExecutionCheck, check_executable
 
-#: The compiled dense check can run (:mod:`fosplan.planning.limit_kernel` needs numba).
+#: The compiled dense check can run (:mod:`fosplan.planning.motion_kernel` needs numba).
 _HAS_NUMBA = importlib.util.find_spec("numba") is not None
 
 __all__ = [
@@ -175,13 +175,13 @@ def check_limits(path: GeometricPath, profile: PathProfile, limits: JointLimits,
 def _compiled_peaks(path: GeometricPath, profile: PathProfile, t: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`check_limits`' peaks by the compiled kernel (the same values bit for bit,
-    :mod:`fosplan.planning.limit_kernel`), or None where it does not apply: a path
+    :mod:`fosplan.planning.motion_kernel`), or None where it does not apply: a path
     without spline pieces (not a :class:`~fosplan.planning.curves.JointPath`), a
     smoothed law, no numba, or a path position outside [0, 1] (the numpy path raises)."""
     pieces = getattr(path, "spline_pieces", None)
     if not _HAS_NUMBA or pieces is None or not isinstance(profile, PathProfile):
         return None
-    from fosplan.planning.limit_kernel import motion_peaks
+    from fosplan.planning.motion_kernel import motion_peaks
 
     return motion_peaks(profile.gridpoints, profile.sd, profile.sdd, profile.times, *pieces,
                         t, profile.times)

@@ -18,6 +18,7 @@ samples of the smoothed law by about 1 % (``docs/planning.md``, "The executed mo
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -40,6 +41,9 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: The compiled sampler can run (:mod:`fosplan.planning.motion_kernel` needs numba).
+_HAS_NUMBA = importlib.util.find_spec("numba") is not None
 
 
 class GeometricPath(Protocol):
@@ -300,9 +304,33 @@ def sample_profile(path: GeometricPath, profile: TimeLaw, times: ArrayLike, *,
     PathSample
     """
     t = np.clip(np.atleast_1d(np.asarray(times, dtype=np.float64)), 0.0, profile.duration)
+    fast = _compiled_sample(path, profile, t, side)
+    if fast is not None:
+        return PathSample(t, *fast)
     s, sd, sdd = profile.evaluate(t, side=side)
     derivatives = getattr(path, "derivatives", None)  # one pass (a JointPath)
     q, dq, ddq = derivatives(s) if derivatives is not None else (path(s, 0), path(s, 1),
                                                                  path(s, 2))
     return PathSample(t, s, sd, sdd, q, dq * sd[:, None],
                       ddq * (sd**2)[:, None] + dq * sdd[:, None])
+
+
+def _compiled_sample(path: GeometricPath, profile: TimeLaw, t: np.ndarray, side: str
+                     ) -> tuple[np.ndarray, ...] | None:
+    """:func:`sample_profile`'s arrays by the compiled kernel (the same values bit for bit,
+    :mod:`fosplan.planning.motion_kernel`), or None where it does not apply: a path
+    without spline pieces (not a :class:`~fosplan.planning.curves.JointPath`), another
+    kind of law, no numba, or a path position outside [0, 1] (the numpy path raises)."""
+    pieces = getattr(path, "spline_pieces", None)
+    if not _HAS_NUMBA or pieces is None or side not in ("right", "left") or t.ndim != 1:
+        return None
+    if isinstance(profile, SmoothedProfile):
+        b, integral, w = profile.base, profile._S, profile.window_s
+    elif isinstance(profile, PathProfile):
+        b, integral, w = profile, None, 0.0
+    else:
+        return None
+    from fosplan.planning.motion_kernel import sample_motion
+
+    return sample_motion(b.gridpoints, b.sd, b.sdd, b.times, integral, w, *pieces, t,
+                         side == "right")
