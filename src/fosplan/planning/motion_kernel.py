@@ -74,6 +74,22 @@ def _integral(grid, sd, sdd, times, S, t):  # pragma: no cover
     return S[i] + grid[i] * d + sd[i] * (d * d) / 2 + sdd[i] * math.pow(d, 3.0) / 6
 
 
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _piece(x, s):  # pragma: no cover
+    """``JointPath.derivatives``' spline interval of path position ``s`` and the offset
+    into it, ``s`` clipped to [0, 1]; interval -1 when ``s`` lies outside [0, 1] by more
+    than round-off (1e-9) or is not finite."""
+    if not (s >= -1e-9 and s <= 1.0 + 1e-9):
+        return -1, 0.0
+    if s < 0.0:
+        s = 0.0
+    elif s > 1.0:
+        s = 1.0
+    j = np.searchsorted(x, s, side="right") - 1
+    j = min(max(j, 0), x.shape[0] - 2)
+    return j, s - x[j]
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def _peaks(grid, sd, sdd, times, x, c, t, right, vel, acc):  # pragma: no cover
     """Fold the joint motion at times ``t`` into the running maxima ``vel`` and ``acc``.
@@ -81,20 +97,12 @@ def _peaks(grid, sd, sdd, times, x, c, t, right, vel, acc):  # pragma: no cover
     Returns False (and stops) at a path position outside [0, 1] by more than 1e-9 or
     not finite.
     """
-    n_seg = x.shape[0] - 1
     n = c.shape[2]
     for k in range(t.shape[0]):
         s, v, u = _law(grid, sd, sdd, times, t[k], right)
-        # JointPath.derivatives: positions within [0, 1] up to round-off, clipped
-        if not (s >= -1e-9 and s <= 1.0 + 1e-9):
+        j, d = _piece(x, s)
+        if j < 0:
             return False
-        if s < 0.0:
-            s = 0.0
-        elif s > 1.0:
-            s = 1.0
-        j = np.searchsorted(x, s, side="right") - 1
-        j = min(max(j, 0), n_seg - 1)
-        d = s - x[j]
         vv = v * v
         for q in range(n):
             c3, c2, c1 = c[0, j, q], c[1, j, q], c[2, j, q]
@@ -152,7 +160,6 @@ def _sample(grid, sd, sdd, times, S, w, x, c, t, right, s_out, sd_out, sdd_out, 
     ``w > 0``: the law smoothed over ``w`` (``S``: the base law's integral at its grid
     times). False at a path position outside [0, 1] or not finite."""
     g0, g_last = grid[0], grid[grid.shape[0] - 1]
-    n_seg = x.shape[0] - 1
     n = c.shape[2]
     duration = times[times.shape[0] - 1] + w if w > 0.0 else times[times.shape[0] - 1]
     for k in range(t.shape[0]):
@@ -181,16 +188,9 @@ def _sample(grid, sd, sdd, times, S, w, x, c, t, right, s_out, sd_out, sdd_out, 
         else:
             s, v, u = _law(grid, sd, sdd, times, ts, right)
         s_out[k], sd_out[k], sdd_out[k] = s, v, u
-        if not (s >= -1e-9 and s <= 1.0 + 1e-9):
+        j, d = _piece(x, s)
+        if j < 0:
             return False
-        sc = s
-        if sc < 0.0:
-            sc = 0.0
-        elif sc > 1.0:
-            sc = 1.0
-        j = np.searchsorted(x, sc, side="right") - 1
-        j = min(max(j, 0), n_seg - 1)
-        d = sc - x[j]
         vv = v * v
         for m in range(n):
             c3, c2, c1, c0 = c[0, j, m], c[1, j, m], c[2, j, m], c[3, j, m]
