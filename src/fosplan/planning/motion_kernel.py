@@ -30,6 +30,8 @@ import math
 import numba
 import numpy as np
 
+from fosplan.core.checks import kernel_input
+
 __all__ = ["motion_peaks", "sample_motion"]
 
 
@@ -143,7 +145,7 @@ def motion_peaks(gridpoints: np.ndarray, sd: np.ndarray, sdd: np.ndarray, times:
         both sets of times; None when a path position leaves [0, 1] (the caller's
         numpy path then raises).
     """
-    f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    f = kernel_input  # read-only inputs: one compiled variant whoever holds the arrays
     n = coefficients.shape[2]
     vel, acc = np.zeros(n), np.zeros(n)
     args = (f(gridpoints), f(sd), f(sdd), f(times), f(breaks), f(coefficients))
@@ -231,14 +233,14 @@ def sample_motion(gridpoints: np.ndarray, sd: np.ndarray, sdd: np.ndarray, times
         ``s, sd, sdd`` (K,) and ``q, qd, qdd`` (K, n), as ``sample_profile`` has them;
         None when a path position leaves [0, 1].
     """
-    f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    f = kernel_input  # read-only inputs: one compiled variant whoever holds the arrays
     tt = f(t)
     k, n = tt.shape[0], coefficients.shape[2]
     out = (np.empty(k), np.empty(k), np.empty(k), np.empty((k, n)), np.empty((k, n)),
            np.empty((k, n)))
     smoothed = integral is not None
     ok = _sample(f(gridpoints), f(sd), f(sdd), f(times),
-                 f(integral) if smoothed else np.zeros(1),
+                 f(integral if smoothed else np.zeros(1)),
                  float(window_s) if smoothed else 0.0, f(breaks), f(coefficients), tt,
                  bool(right), *out)
     return out if ok else None
