@@ -18,7 +18,13 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
+from fosplan.core.checks import (
+    as_array,
+    check_increasing,
+    check_positive,
+    kernel_input,
+    readonly,
+)
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning.task import TransportTask
 
@@ -243,8 +249,9 @@ class JointPath:
     @property
     def spline_pieces(self) -> tuple[np.ndarray, np.ndarray]:
         """The spline as pieces: knots (M,) and coefficients (4, M - 1, n), highest power
-        first in powers of ``s - knot`` (scipy's ``PPoly.x`` and ``PPoly.c``)."""
-        return self._spline.x, self._spline.c
+        first in powers of ``s - knot`` (scipy's ``PPoly.x`` and ``PPoly.c``), as
+        read-only views (the path's own arrays)."""
+        return kernel_input(self._spline.x), kernel_input(self._spline.c)
 
     @property
     def dof(self) -> int:
