@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import importlib.util
 import json
 import math
 from dataclasses import dataclass
@@ -14,6 +13,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fosplan.core.checks import as_array, check_increasing
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.constants import N_EDGES
 from fosplan.core.io import atomic_write
 from fosplan.core.limits import JointLimits
@@ -45,7 +45,7 @@ MAX_TRAJECTORY_DURATION_S = 600.0
 MAX_TRAJECTORY_FILE_BYTES = 256 * 2**20
 
 #: The compiled extrema kernel can run (:mod:`fosplan.core.extrema_kernel` needs numba).
-_HAS_NUMBA = importlib.util.find_spec("numba") is not None
+_HAS_NUMBA = NUMBA_AVAILABLE
 
 # Sample intervals whose interpolant extrema are computed together (bounds the memory
 # of the (K, 6, n) coefficient and (K, 4, 4) companion arrays).

@@ -23,7 +23,6 @@ library terms of :class:`~fosplan.models.amplitude.AmplitudeModel`.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 
 import numpy as np
@@ -31,6 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from fosplan.core import TcpMotion
 from fosplan.core.checks import as_array, check_positive, kernel_input
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.constants import GRAVITY_BASE
 from fosplan.errors import ShapeError, ValidationError
 
@@ -72,7 +72,7 @@ INERTIAL_CHANNELS: tuple[str, ...] = (
     "dwx", "dwy", "dwz", "dw_norm",
 )
 # Whether the compiled U (fosplan.models.fos_kernels) can run.
-_COMPILED = importlib.util.find_spec("numba") is not None
+_COMPILED = NUMBA_AVAILABLE
 #: Control feature sets of Model 2.
 CONTROL_FEATURES: tuple[str, ...] = ("paper", "inertial")
 #: Default history of the ``"inertial"`` set: (waypoints, spacing in s), 0.35 s.

@@ -23,7 +23,6 @@ Where the paper is vague, the choices are documented in ``docs/fos.md``.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from collections.abc import Mapping
 from typing import Any, Final
@@ -31,6 +30,7 @@ from typing import Any, Final
 import numpy as np
 
 from fosplan.core.checks import as_array, check_finite, check_positive, readonly
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.errors import ArtifactError, ShapeError, ValidationError
 from fosplan.models.critical import FEATURE_NAMES, N_FEATURES
 from fosplan.models.estimator import (
@@ -91,7 +91,7 @@ _STD_BLOCK: Final = 2**21
 # time alike (2400 rows: 5.26 ms in blocks of 800, 5.25 ms in blocks of 1200).
 _STD_ROWS: Final = 800
 # Whether the compiled kernel block (fosplan.models.fos_kernels) can run.
-_COMPILED: Final = importlib.util.find_spec("numba") is not None
+_COMPILED: Final = NUMBA_AVAILABLE
 
 
 def int_seed(random_state: int | np.random.Generator | None, rng: np.random.Generator) -> int:

@@ -35,7 +35,6 @@ raises :class:`~fosplan.errors.ArtifactError`.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
 from collections.abc import Callable, Mapping
@@ -50,6 +49,7 @@ from fosplan import __version__
 from fosplan.core import GripperSpec, PackageSpec, TcpMotion, Trajectory
 from fosplan.core.checks import as_array, check_positive, kernel_input, readonly
 from fosplan.core.choices import FosModel
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.constants import PAPER_FOS_THRESHOLD
 from fosplan.data.recording import N_EDGES, PackageObservation
 from fosplan.errors import ArtifactError, ValidationError
@@ -389,7 +389,7 @@ def _kernel_chain(static: StaticCurvatureModel, amplitude: AmplitudeModel,
     The kernels cover Model 2 on the ``"paper"`` control features with X = [m, θ0, l]
     and parsed active terms; anything else (and a missing numba) takes the reference.
     """
-    if importlib.util.find_spec("numba") is None or amplitude.features != "paper" \
+    if not NUMBA_AVAILABLE or amplitude.features != "paper" \
             or amplitude.n_features_x_ != 3:
         return None
     terms = amplitude.kernel_terms()

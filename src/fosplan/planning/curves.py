@@ -9,7 +9,6 @@ builds the second from the first with inverse kinematics.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from dataclasses import dataclass, field
 
@@ -25,11 +24,12 @@ from fosplan.core.checks import (
     kernel_input,
     readonly,
 )
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.planning.task import TransportTask
 
 #: The compiled spline kernel can run (:mod:`fosplan.planning.spline_kernel` needs numba).
-_HAS_NUMBA = importlib.util.find_spec("numba") is not None
+_HAS_NUMBA = NUMBA_AVAILABLE
 
 __all__ = [
     "DEFAULT_ROTATION_LENGTH_M",

@@ -28,7 +28,6 @@ of output periods and slows it down uniformly (``t -> c t`` divides velocities b
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
 from collections.abc import Callable
@@ -38,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fosplan.core.checks import check_positive, readonly
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.planning.profile import (
@@ -51,7 +51,7 @@ from fosplan.planning.profile import (
 from fosplan.robot.executable import EXECUTION_TOLERANCE, ExecutionCheck, check_executable
 
 #: The compiled dense check can run (:mod:`fosplan.planning.motion_kernel` needs numba).
-_HAS_NUMBA = importlib.util.find_spec("numba") is not None
+_HAS_NUMBA = NUMBA_AVAILABLE
 
 __all__ = [
     "DEFAULT_CHECK_RATE_HZ",

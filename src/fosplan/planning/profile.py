@@ -18,7 +18,6 @@ samples of the smoothed law by about 1 % (``docs/planning.md``, "The executed mo
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -27,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fosplan.core.checks import as_array, check_increasing, check_positive, readonly
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.limits import JointLimits
 from fosplan.core.trajectory import Trajectory
 from fosplan.errors import ShapeError, ValidationError
@@ -43,7 +43,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: The compiled sampler can run (:mod:`fosplan.planning.motion_kernel` needs numba).
-_HAS_NUMBA = importlib.util.find_spec("numba") is not None
+_HAS_NUMBA = NUMBA_AVAILABLE
 
 
 class GeometricPath(Protocol):

@@ -7,7 +7,6 @@ axis. All quantities are in the robot base frame, SI units (m, rad, s).
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 import logging
 import math
@@ -21,6 +20,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from fosplan.core.checks import as_array, check_finite, check_positive, kernel_input
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.core.io import read_bounded_bytes
 from fosplan.core.limits import JointLimits
 from fosplan.core.motion import TcpMotion
@@ -542,7 +542,7 @@ class Robot:
         None unless numba is installed, every joint is a revolute one (one position,
         one velocity) and the child of the previous one, and the TCP hangs on the last.
         """
-        if importlib.util.find_spec("numba") is None:
+        if not NUMBA_AVAILABLE:
             return None
         model = self._model
         n = self._n

@@ -8,7 +8,6 @@ accelerations given); :mod:`fosplan.testbed.interface` distributes them on the c
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
@@ -16,6 +15,7 @@ from typing import TYPE_CHECKING, Final
 import numpy as np
 
 from fosplan.core.checks import readonly
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.errors import ValidationError
 from fosplan.testbed.pendulum import SwingConstants, SwingParameters, ToolDrive, swing_dynamics
 
@@ -39,7 +39,7 @@ def use_kernel(kernel: str) -> bool:
     """
     if kernel not in KERNELS:
         raise ValidationError(f"kernel = {kernel!r}; valid: {', '.join(KERNELS)}")
-    available = importlib.util.find_spec("numba") is not None
+    available = NUMBA_AVAILABLE
     if kernel == "numba" and not available:
         raise ValidationError("kernel = 'numba' needs numba installed (pip install numba)")
     return kernel != "numpy" and available

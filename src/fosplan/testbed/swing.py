@@ -18,7 +18,6 @@ The model's inputs and equations (:class:`SwingParameters`, :class:`ToolDrive`,
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from dataclasses import dataclass
 from typing import Final
@@ -26,6 +25,7 @@ from typing import Final
 import numpy as np
 
 from fosplan.core.checks import as_array, readonly
+from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.errors import ShapeError, ValidationError
 from fosplan.testbed.pendulum import (
     SwingConstants,
@@ -150,7 +150,7 @@ KERNELS: Final = ("auto", "numba", "numpy")
 
 def kernel_available() -> bool:
     """True when numba is installed (the compiled kernel of :mod:`.swing_kernel` can run)."""
-    return importlib.util.find_spec("numba") is not None
+    return NUMBA_AVAILABLE
 
 
 #: Integration schemes of :func:`simulate_swing`.
