@@ -4,11 +4,11 @@
 numpy step at a time: each step is a few dozen array operations on B numbers, so for
 the cell's batches (tens to a few hundred experiments) the time goes to numpy's call
 overhead, not to arithmetic. The two swing angles of one experiment need about 200
-floating-point operations per evaluation; this module integrates every experiment's
-whole transport in one compiled loop instead (the campaign runs batches in parallel
-processes, or threads: the kernels release the GIL). The functions are compiled on
-first use and cached on disk by numba, so a new process loads them instead of
-compiling them again.
+floating-point operations per evaluation; this module advances the whole batch in one
+compiled loop instead, step by step and experiment by experiment within a step (the
+campaign runs batches in parallel threads: the kernels release the GIL). The
+functions are compiled on first use and cached on disk by numba, so a new process
+loads them instead of compiling them again.
 
 The arithmetic is that of :func:`fosplan.testbed.pendulum.swing_accelerations`,
 term for term and in the same order, and the drive is interpolated the same way, so
@@ -32,10 +32,11 @@ logger = logging.getLogger(__name__)
 
 
 @numba.njit(cache=True, fastmath=False)
-def _accel(a, b, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
+def _accel(a, b, sa, ca, sb, cb, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
            L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free, inv_mb):  # pragma: no cover
-    """(ä, b̈) of one pendulum: :func:`fosplan.testbed.pendulum.swing_accelerations`."""
-    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+    """(ä, b̈) of one pendulum: :func:`fosplan.testbed.pendulum.swing_accelerations`,
+    with the sines and cosines of the angles given (the caller takes them: about 15 %
+    faster than taking them here, same values)."""
     ux, uz = sa * cb, ca * cb
     ssb, csb = sa * sb, ca * sb
     vx = uz * ad - ssb * bd
@@ -70,59 +71,80 @@ def _accel(a, b, ad, bd, c0x, c0y, c0z, wx, wy, wz, ex, ey, ez,
     return qa / ma * free, qb * inv_mb
 
 
-@numba.njit(cache=True, fastmath=False, nogil=True)
-def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
-    """The midpoint rule of every experiment of the batch, one after the other."""
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _drive_at(hot, i, per_sample, out):  # pragma: no cover
+    """The drive channels at fine index ``i`` for every experiment, into ``out`` (9, B):
+    linear between samples, held after the last (``at`` of :func:`.swing.simulate_swing`)."""
     n_k, _, n_b = hot.shape
     last_k = n_k - 1
+    k = i // per_sample
+    r = i - k * per_sample
+    if k >= last_k:
+        for c in range(9):
+            for j in range(n_b):
+                out[c, j] = hot[last_k, c, j]
+    elif r == 0:
+        for c in range(9):
+            for j in range(n_b):
+                out[c, j] = hot[k, c, j]
+    else:
+        f = r / per_sample
+        for c in range(9):
+            for j in range(n_b):
+                y0 = hot[k, c, j]
+                out[c, j] = y0 + f * (hot[k + 1, c, j] - y0)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _run(hot, const, state, total, every, per_sample, h):  # pragma: no cover
+    """The midpoint rule of every experiment of the batch, all advanced step by step.
+
+    Each step depends on the one before, and one step of one experiment (two
+    evaluations of :func:`_accel`, sines and divisions among them) is a chain of
+    dependent operations; the experiments of the batch are independent chains. So the
+    loop over the experiments runs inside the loop over the steps: the processor
+    overlaps the chains of consecutive experiments. Integrating one experiment's whole
+    transport after the other took about 1.3 times longer on the training campaign's
+    batches (248-258 against 190-203 ns per experiment step, one core, 2026-12-18),
+    with the same arithmetic in the same order: the states are the same bit for bit.
+    """
+    n_b = hot.shape[2]
     n_store = total // every + 1
     store = np.empty((n_store, 6, n_b))
     h2 = h / 2.0
-    for j in range(n_b):
-        L, Ix, Iy, Iz = const[0, j], const[1, j], const[2, j], const[3, j]
-        mL, kx, ky, cx, cy = const[4, j], const[5, j], const[6, j], const[7, j], const[8, j]
-        mLLy, free, inv_mb = const[9, j], const[10, j], const[11, j]
-        a, b, ad, bd = state[0, j], state[1, j], state[2, j], state[3, j]
-        d = np.empty(9)
-        dm = np.empty(9)
-        for n in range(total + 1):
-            for which in range(2):
-                i = 2 * n + which
-                k = i // per_sample
-                r = i - k * per_sample
-                out = d if which == 0 else dm
-                if k >= last_k:
-                    for c in range(9):
-                        out[c] = hot[last_k, c, j]
-                elif r == 0:
-                    for c in range(9):
-                        out[c] = hot[k, c, j]
-                else:
-                    f = r / per_sample
-                    for c in range(9):
-                        y0 = hot[k, c, j]
-                        out[c] = y0 + f * (hot[k + 1, c, j] - y0)
-                if n == total:
-                    break
-            k1a, k1b = _accel(a, b, ad, bd, d[0], d[1], d[2], d[3], d[4], d[5], d[6],
-                              d[7], d[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free,
-                              inv_mb)
-            if n == total:
-                s = n_store - 1
+    a_, b_, ad_, bd_ = state[0].copy(), state[1].copy(), state[2].copy(), state[3].copy()
+    d = np.empty((9, n_b))
+    dm = np.empty((9, n_b))
+    for n in range(total + 1):
+        _drive_at(hot, 2 * n, per_sample, d)
+        last = n == total
+        if not last:
+            _drive_at(hot, 2 * n + 1, per_sample, dm)
+        keep = last or n % every == 0
+        s = n_store - 1 if last else n // every
+        for j in range(n_b):
+            L, Ix, Iy, Iz = const[0, j], const[1, j], const[2, j], const[3, j]
+            mL, kx, ky, cx, cy = const[4, j], const[5, j], const[6, j], const[7, j], const[8, j]
+            mLLy, free, inv_mb = const[9, j], const[10, j], const[11, j]
+            a, b, ad, bd = a_[j], b_[j], ad_[j], bd_[j]
+            sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+            k1a, k1b = _accel(a, b, sa, ca, sb, cb, ad, bd, d[0, j], d[1, j], d[2, j],
+                              d[3, j], d[4, j], d[5, j], d[6, j], d[7, j], d[8, j], L, Ix,
+                              Iy, Iz, mL, kx, ky, cx, cy, mLLy, free, inv_mb)
+            if keep:
                 store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
                 store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
-                break
-            if n % every == 0:
-                s = n // every
-                store[s, 0, j], store[s, 1, j], store[s, 2, j] = a, b, ad
-                store[s, 3, j], store[s, 4, j], store[s, 5, j] = bd, k1a, k1b
+            if last:
+                continue
             a2, b2 = a + h2 * ad, b + h2 * bd
             ad2, bd2 = ad + h2 * k1a, bd + h2 * k1b
-            k2a, k2b = _accel(a2, b2, ad2, bd2, dm[0], dm[1], dm[2], dm[3], dm[4], dm[5],
-                              dm[6], dm[7], dm[8], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy,
-                              free, inv_mb)
-            a, b = a + h * ad2, b + h * bd2
-            ad, bd = ad + h * k2a, bd + h * k2b
+            sa, ca, sb, cb = math.sin(a2), math.cos(a2), math.sin(b2), math.cos(b2)
+            k2a, k2b = _accel(a2, b2, sa, ca, sb, cb, ad2, bd2, dm[0, j], dm[1, j],
+                              dm[2, j], dm[3, j], dm[4, j], dm[5, j], dm[6, j], dm[7, j],
+                              dm[8, j], L, Ix, Iy, Iz, mL, kx, ky, cx, cy, mLLy, free,
+                              inv_mb)
+            a_[j], b_[j] = a + h * ad2, b + h * bd2
+            ad_[j], bd_[j] = ad + h * k2a, bd + h * k2b
     return store
 
 
