@@ -12,20 +12,31 @@ RUNTIME_STAMP := $(VENV)/.installed-runtime
 # `fosplan simulate`). Compiling them once at install takes 0.5 s; an edited module's
 # stale bytecode is detected by Python and recompiled in memory.
 COMPILE_SRC := $(BIN)/python -m compileall -q src
+# Installs go through uv (installed into .venv by the venv's own pip) and fall back to
+# pip when uv cannot be installed or fails. Both take the version ranges of
+# pyproject.toml and, on the same package index, resolve the same versions; uv
+# downloads and unpacks in parallel. The runtime install of a fresh checkout took 23 s
+# with uv (venv and uv included, its cache empty) against 87 s with pip (its cache
+# warm; 2026-12-18, README "Quick start").
+UV_VERSION := uv>=0.13,<0.14
+install = { $(BIN)/python -m pip install --quiet '$(UV_VERSION)' \
+	  && $(BIN)/uv pip install --quiet --python $(BIN)/python $(1); } \
+	|| { echo "uv failed; installing with pip" >&2; \
+	  $(BIN)/python -m pip install --quiet --upgrade pip \
+	  && $(BIN)/python -m pip install --quiet $(1); }
 
 .PHONY: demo test test-all bench lint clean default-model mutate
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(call install,-e '.[dev]')
 	$(COMPILE_SRC)
 	touch $(STAMP) $(RUNTIME_STAMP)
 
 $(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(call install,-e .)
 	$(COMPILE_SRC)
 	touch $(RUNTIME_STAMP)
 
