@@ -12,6 +12,13 @@ RUNTIME_STAMP := $(VENV)/.installed-runtime
 # `fosplan simulate`). Compiling them once at install takes 0.5 s; an edited module's
 # stale bytecode is detected by Python and recompiled in memory.
 COMPILE_SRC := $(BIN)/python -m compileall -q src
+# numba compiles each kernel at its first call and caches it beside its module. On a
+# fresh checkout `make demo` compiled some kernels in three processes at once (466 CPU-s
+# against 251 with the cache warm); `fosplan compile-kernels` fills the cache once, in
+# two processes (about 40 s, seconds when already cached). If it fails, the kernels
+# compile on first use as before.
+COMPILE_KERNELS := $(BIN)/fosplan compile-kernels \
+	|| echo "fosplan compile-kernels failed: the kernels compile on first use" >&2
 # Installs go through uv (installed into .venv by the venv's own pip) and fall back to
 # pip when uv cannot be installed or fails. Both take the version ranges of
 # pyproject.toml and, on the same package index, resolve the same versions; uv
@@ -33,11 +40,13 @@ $(BIN)/python:
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(call install,-e '.[dev]')
 	$(COMPILE_SRC)
+	$(COMPILE_KERNELS)
 	touch $(STAMP) $(RUNTIME_STAMP)
 
 $(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
 	$(call install,-e .)
 	$(COMPILE_SRC)
+	$(COMPILE_KERNELS)
 	touch $(RUNTIME_STAMP)
 
 demo: $(RUNTIME_STAMP)

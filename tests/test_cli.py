@@ -206,7 +206,7 @@ def test_every_command_goes_through_the_one_error_mapping() -> None:
     commands = {info.name: info.callback for info in app.registered_commands}
     assert list(commands) == ["robot", "curvature", "model1", "amplitude", "calibrate",
                               "simulate", "train", "evaluate", "pickup", "plan", "execute",
-                              "demo", "testbed-check", "serve"]
+                              "demo", "testbed-check", "compile-kernels", "serve"]
     for name, callback in commands.items():
         caught = getattr(callback, "reports_errors", ())
         assert FosplanError in caught and OSError in caught, name

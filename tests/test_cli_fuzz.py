@@ -78,6 +78,7 @@ LONG_WORK = (
     ("fosplan.evaluation.amplitude", "evaluate_on_mocap"),
     ("fosplan.evaluation.amplitude", "evaluate_on_recordings"),
     ("fosplan.planning", "plan"),
+    ("fosplan.evaluation.warmup", "compile_kernels"),
 )
 
 
@@ -284,6 +285,10 @@ COMMANDS: dict[str, dict[str, st.SearchStrategy]] = {
     "testbed-check": {
         "--seed": number(INTS), "--prior": choice("paper", "stress"),
         "--repeats": number(INTS), "--plot": out_path("check.png", "check.svg"),
+    },
+    "compile-kernels": {
+        "--workers": number(INTS),
+        "--group": choice("planning-margin", "testbed", "planning-paper"),
     },
 }
 

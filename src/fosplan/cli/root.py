@@ -17,7 +17,7 @@ from typing import Annotated, NoReturn
 import typer
 
 from fosplan import __version__
-from fosplan.cli import campaign, cell, imports, realdata, reporting, serve
+from fosplan.cli import campaign, cell, imports, kernels, realdata, reporting, serve
 from fosplan.cli.common import DEBUG_ENV, run_cli
 
 __all__ = ["app", "main"]
@@ -84,6 +84,7 @@ COMMANDS = (
     ("execute", cell.execute),
     ("demo", reporting.demo),
     ("testbed-check", reporting.testbed_check),
+    ("compile-kernels", kernels.compile_kernels),
     ("serve", serve.serve),
 )
 
