@@ -12,19 +12,12 @@ RUNTIME_STAMP := $(VENV)/.installed-runtime
 # `fosplan simulate`). Compiling them once at install takes 0.5 s; an edited module's
 # stale bytecode is detected by Python and recompiled in memory.
 COMPILE_SRC := $(BIN)/python -m compileall -q src
-# numba compiles each kernel at its first call and caches it beside its module. On a
-# fresh checkout `make demo` compiled some kernels in three processes at once (466 CPU-s
-# against 251 with the cache warm); `fosplan compile-kernels` fills the cache once, in
-# two processes (about 40 s, seconds when already cached). If it fails, the kernels
-# compile on first use as before.
-COMPILE_KERNELS := $(BIN)/fosplan compile-kernels \
-	|| echo "fosplan compile-kernels failed: the kernels compile on first use" >&2
 # Installs go through uv (installed into .venv by the venv's own pip) and fall back to
 # pip when uv cannot be installed or fails. Both take the version ranges of
 # pyproject.toml and, on the same package index, resolve the same versions; uv
-# downloads and unpacks in parallel. The runtime install of a fresh checkout took 23 s
-# with uv (venv and uv included, its cache empty) against 87 s with pip (its cache
-# warm; 2026-12-18, README "Quick start").
+# downloads and unpacks in parallel. The runtime install of a fresh checkout, venv
+# included, took 17 s with uv (its cache warm; 27 s with it empty, pip upgraded first)
+# against 87 and 94 s with pip (its cache warm; 2026-12-18, README "Quick start").
 UV_VERSION := uv>=0.13,<0.14
 install = { $(BIN)/python -m pip install --quiet '$(UV_VERSION)' \
 	  && $(BIN)/uv pip install --quiet --python $(BIN)/python $(1); } \
@@ -40,13 +33,11 @@ $(BIN)/python:
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(call install,-e '.[dev]')
 	$(COMPILE_SRC)
-	$(COMPILE_KERNELS)
 	touch $(STAMP) $(RUNTIME_STAMP)
 
 $(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
 	$(call install,-e .)
 	$(COMPILE_SRC)
-	$(COMPILE_KERNELS)
 	touch $(RUNTIME_STAMP)
 
 demo: $(RUNTIME_STAMP)

@@ -1,7 +1,7 @@
 """``fosplan compile-kernels``: compile (or load) every numba kernel once, in parallel.
 
-The work is :func:`fosplan.evaluation.warmup.compile_kernels`; ``make`` runs this
-command after every install, so that the first real command does not compile them.
+The work is :func:`fosplan.evaluation.warmup.compile_kernels`: after an install, so that
+the first plan or campaign does not compile them.
 """
 
 from __future__ import annotations

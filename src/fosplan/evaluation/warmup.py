@@ -2,19 +2,21 @@
 
 numba compiles a kernel at its first call, for the types of the arguments it is given,
 and caches the machine code on disk (beside the module, in ``__pycache__``), so that a
-later process loads it in milliseconds. On a fresh install nothing is cached. The first
-``fosplan plan`` then compiles the planning kernels (about 45 s of one core of a 2-core
-machine, 2026-12-18), and ``make demo``, whose background processes start together,
-compiled some kernels in up to three processes at once: on a fresh clone its user time
-was 466 s against 251 s with the cache warm, and it ran 247 s against 138 s.
+later process loads it in milliseconds. On a fresh install nothing is cached: the first
+``fosplan plan`` then compiles the planning kernels, about 45 s of one core of a 2-core
+machine (2026-12-18), and the first campaign the testbed's, about 25 s.
 
 :func:`compile_kernels` runs small real workloads, one per group of kernels
 (:data:`GROUPS`), each in its own process: a short campaign on the virtual cell, and the
 planning of one transport with each of the embedded model's FOS models. The kernels are
 then compiled for exactly the argument types the library passes them, and cached. A
 group whose kernels are all cached takes about its imports and its workload (a few
-seconds); nothing is compiled twice. ``fosplan compile`` is the command; ``make`` runs it
-after every install.
+seconds). ``fosplan compile-kernels`` is the command: for an install whose first plan
+must not wait (an image build, a cell's controller before its first shift).
+
+It does not shorten ``make demo`` on a fresh clone: in four alternated runs (2026-12-18,
+16:25-16:44) the install followed by the warm-up and the demo took 265 and 277 s, without
+the warm-up 263 and 272 s; the demo compiles its kernels while its other process works.
 """
 
 from __future__ import annotations
