@@ -15,12 +15,15 @@ COMPILE_SRC := $(BIN)/python -m compileall -q src
 # Installs go through uv (installed into .venv by the venv's own pip) and fall back to
 # pip when uv cannot be installed or fails. Both take the version ranges of
 # pyproject.toml and, on the same package index, resolve the same versions; uv
-# downloads and unpacks in parallel. The runtime install of a fresh checkout, venv
-# included, took 17 s with uv (its cache warm; 27 s with it empty, pip upgraded first)
-# against 87 and 94 s with pip (its cache warm; 2026-12-18, README "Quick start").
+# downloads and unpacks in parallel. pip byte-compiles what it installs, uv only when
+# asked (--compile-bytecode): without it, and with PYTHONDONTWRITEBYTECODE set, every
+# process compiled numpy, scipy, numba and the rest from source again at import. The
+# runtime install of a fresh checkout, venv included, took 49 s with uv (its cache
+# warm; 17 s without the byte-compilation) against 87 and 94 s with pip (its cache
+# warm; 2026-12-18, README "Quick start").
 UV_VERSION := uv>=0.13,<0.14
 install = { $(BIN)/python -m pip install --quiet '$(UV_VERSION)' \
-	  && $(BIN)/uv pip install --quiet --python $(BIN)/python $(1); } \
+	  && $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python $(1); } \
 	|| { echo "uv failed; installing with pip" >&2; \
 	  $(BIN)/python -m pip install --quiet --upgrade pip \
 	  && $(BIN)/python -m pip install --quiet $(1); }
