@@ -288,7 +288,7 @@ COMMANDS: dict[str, dict[str, st.SearchStrategy]] = {
     },
     "compile-kernels": {
         "--workers": number(INTS),
-        "--group": choice("planning-margin", "testbed", "planning-paper"),
+        "--group": choice("planning", "testbed"),
     },
 }
 

@@ -14,7 +14,7 @@ needs_numba = pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba is not insta
 
 def test_unknown_groups_and_bad_worker_counts_are_refused() -> None:
     with pytest.raises(ValidationError, match=r"unknown kernel group\(s\) 'nope'.*valid: "
-                                              r"planning-margin, testbed, planning-paper"):
+                                              r"planning, testbed"):
         warmup.compile_kernels(["testbed", "nope"])
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValidationError, match="must be a positive integer"):
@@ -46,7 +46,7 @@ def test_the_testbed_group_leaves_its_kernels_compiled() -> None:
 
 @needs_numba
 def test_compile_kernels_reports_every_group_it_ran() -> None:
-    res = warmup.compile_kernels(["planning-paper"], workers=1)
-    assert list(res.seconds) == ["planning-paper"]
+    res = warmup.compile_kernels(["planning"], workers=1)
+    assert list(res.seconds) == ["planning"]
     assert res.workers == 1
-    assert 0 < res.seconds["planning-paper"] <= res.total_s
+    assert 0 < res.seconds["planning"] <= res.total_s

@@ -18,8 +18,8 @@ __all__ = ["compile_kernels"]
 
 logger = logging.getLogger(__name__)
 
-#: Processes of the warm-up: the groups are three, and more would only contend.
-MAX_KERNEL_WORKERS = 3
+#: Processes of the warm-up: one per group of kernels.
+MAX_KERNEL_WORKERS = 2
 
 
 @reports_errors()
@@ -27,15 +27,14 @@ def compile_kernels(
     workers: Annotated[int, typer.Option(
         help=f"Processes at once, 1 to {MAX_KERNEL_WORKERS}.")] = 2,
     group: Annotated[list[str] | None, typer.Option(
-        help="A group of kernels (repeatable; default all): planning-margin, testbed, "
-             "planning-paper.")] = None,
+        help="A group of kernels (repeatable; default both): planning, testbed.")] = None,
     as_json: JsonOption = False,
 ) -> None:
     """Compile the numba kernels once, so that the first plan or campaign does not.
 
     numba compiles each kernel at its first call and caches it on disk; this runs a
-    short campaign and one plan per FOS model in parallel processes to fill the cache
-    (about 40 s on a fresh install of a 2-core machine; seconds once cached).
+    short campaign, and a prediction and a plan per FOS model, in parallel processes to
+    fill the cache (about 40 s on a fresh install of a 2-core machine).
     """
     from fosplan.errors import ValidationError
     from fosplan.evaluation.warmup import compile_kernels as warm

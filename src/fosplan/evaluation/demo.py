@@ -60,37 +60,6 @@ def _model1_job(paths: list[str]) -> dict[str, Any]:
         return model1_on_runs([Path(p) for p in paths]).to_dict()
 
 
-def _compile_job() -> None:
-    """Predict FOS, then plan one refined transport with both FOS models: numba compiles
-    (or loads) the prediction and planning kernels once and caches them on disk, before
-    the models' training and the Table V workers need them (on a fresh checkout each
-    process would compile them again). The prediction kernels come first: Model 3's
-    training reaches them before Table V reaches the planning ones."""
-    import numpy as np
-    from threadpoolctl import threadpool_limits
-
-    from fosplan.core.moves import joint_quintic
-    from fosplan.models.predictor import FOSPredictor, PackageState
-    from fosplan.planning import joint_path, plan
-    from fosplan.robot import Robot
-    from fosplan.testbed import table_one
-
-    with threadpool_limits(1):
-        robot = Robot()
-        base = FOSPredictor.default()
-        # heavy and curved: the margin model plans by the scaling search, the paper's
-        # Model 3 by the re-timing with cuts
-        state = PackageState.from_spec(table_one()["P19"], [0.35, 0.35, 0.35, 0.35])
-        move = joint_quintic(np.deg2rad([0, 30, 0, -90, 0, 60, 0]),
-                             np.deg2rad([20, 40, 0, -80, 0, 60, 0]), 1.0)
-        for model in ("margin", "paper"):
-            base.with_options(fos_model=model).predict_joint(
-                state, move.t, move.q, move.qd, move.qdd, return_std=model == "paper")
-        path = joint_path(robot, "tau1").path
-        for model in ("margin", "paper"):
-            plan(robot, path, base.with_options(fos_model=model).for_planning(state))
-
-
 def _submit(stack: contextlib.ExitStack, fn: Callable[..., Any], *args: Any) -> Any:
     """``fn(*args)`` in a one-process pool that ``stack`` shuts down; its future."""
     import multiprocessing
@@ -155,7 +124,11 @@ def run_demo(
         # Model 1 on the real recordings needs nothing else: in its own process from now
         model1_real = _submit(side, _model1_job, [str(p) for p in chosen])
     if not quick and workers > 1:
-        _submit(side, _compile_job)  # the kernels of the later stages, compiled once
+        from fosplan.evaluation.warmup import planning_kernels
+
+        # the kernels of the later stages, compiled once: on a fresh checkout each
+        # process would compile them again
+        _submit(side, planning_kernels)
     stack = contextlib.ExitStack()
     with side, stack:  # the background work ends with them, also on an error
         # One BLAS and OpenMP thread here, as in every side process: the processes

@@ -7,8 +7,9 @@ later process loads it in milliseconds. On a fresh install nothing is cached: th
 machine (2026-12-18), and the first campaign the testbed's, about 25 s.
 
 :func:`compile_kernels` runs small real workloads, one per group of kernels
-(:data:`GROUPS`), each in its own process: a short campaign on the virtual cell, and the
-planning of one transport with each of the embedded model's FOS models. The kernels are
+(:data:`GROUPS`), each in its own process: a short campaign on the virtual cell, and a
+prediction and a plan with each of the embedded model's FOS models (the demo runs the
+latter, :func:`planning_kernels`, beside its training campaign). The kernels are
 then compiled for exactly the argument types the library passes them, and cached. A
 group whose kernels are all cached takes about its imports and its workload (a few
 seconds). ``fosplan compile-kernels`` is the command: for an install whose first plan
@@ -32,7 +33,7 @@ from typing import Final
 from fosplan.core.compiled import NUMBA_AVAILABLE
 from fosplan.errors import ValidationError
 
-__all__ = ["GROUPS", "KernelWarmup", "compile_kernels"]
+__all__ = ["GROUPS", "KernelWarmup", "compile_kernels", "planning_kernels"]
 
 logger = logging.getLogger(__name__)
 
@@ -48,40 +49,42 @@ def _testbed() -> None:
     run_experiments(specs[:1], 0, workers=1, derate=True)
 
 
-def _planning(fos_model: str, task_index: int) -> None:
-    """One transport planned (re-timing, scaling search, checks) with ``fos_model``, and
-    with the paper's model also its posterior std (the lower-bound decision)."""
-    from fosplan.evaluation.table5 import package_pickups
+def planning_kernels() -> None:
+    """Predict FOS, then plan one refined transport with both FOS models of the embedded
+    model: numba compiles (or loads) the prediction and planning kernels and caches them.
+    The prediction kernels come first: the demo runs this beside its training campaign,
+    and Model 3's training reaches them before Table V reaches the planning ones."""
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+
+    from fosplan.core.moves import joint_quintic
     from fosplan.models.predictor import FOSPredictor, PackageState
-    from fosplan.planning import joint_path, list_tasks, plan
+    from fosplan.planning import joint_path, plan
     from fosplan.robot import Robot
-    from fosplan.testbed import VirtualCell, table_one
+    from fosplan.testbed import table_one
 
-    robot = Robot()
-    pickup = package_pickups(VirtualCell(robot), table_one()["P19"], 1, 0, "P19")[0]
-    state = PackageState.from_observation(pickup.observation)
-    predictor = FOSPredictor.default().with_options(fos_model=fos_model)
-    path = joint_path(robot, list_tasks()[task_index]).path
-    result = plan(robot, path, predictor.for_planning(state))
-    if fos_model == "paper" and result.trajectory is not None:
-        predictor.predict(state, result.trajectory, return_std=True)
-
-
-def _margin() -> None:
-    _planning("margin", 3)
-
-
-def _paper() -> None:
-    _planning("paper", 3)
+    with threadpool_limits(1):
+        robot = Robot()
+        base = FOSPredictor.default()
+        # heavy and curved: the margin model plans by the scaling search, the paper's
+        # Model 3 by the re-timing with cuts
+        state = PackageState.from_spec(table_one()["P19"], [0.35, 0.35, 0.35, 0.35])
+        move = joint_quintic(np.deg2rad([0, 30, 0, -90, 0, 60, 0]),
+                             np.deg2rad([20, 40, 0, -80, 0, 60, 0]), 1.0)
+        for model in ("margin", "paper"):
+            base.with_options(fos_model=model).predict_joint(
+                state, move.t, move.q, move.qd, move.qdd, return_std=model == "paper")
+        path = joint_path(robot, "tau1").path
+        for model in ("margin", "paper"):
+            plan(robot, path, base.with_options(fos_model=model).for_planning(state))
 
 
-#: The groups of kernels, by name: the workload that compiles them. The planning groups
-#: share the path, limit-check, cut and kinematics kernels; the first to compile one
-#: caches it for the other when it comes to it.
+#: The groups of kernels, by name: the workload that compiles them. Both reach the
+#: kinematics and the trajectory checks; the first to compile one caches it for the
+#: other when it comes to it.
 GROUPS: Final[dict[str, Callable[[], None]]] = {
-    "planning-margin": _margin,
+    "planning": planning_kernels,
     "testbed": _testbed,
-    "planning-paper": _paper,
 }
 
 
