@@ -44,7 +44,7 @@ def _testbed() -> None:
     from fosplan.testbed.campaign import build_campaign, run_experiments
 
     specs = build_campaign("training")
-    # the two shortest transports of the first package (any of them runs every kernel)
+    # the campaign's first two transports: every transport runs every testbed kernel
     run_experiments(specs[:2], 0, workers=1)
     run_experiments(specs[:1], 0, workers=1, derate=True)
 
@@ -127,7 +127,8 @@ def compile_kernels(groups: Sequence[str] | None = None, *, workers: int = 2,
         Processes run at once (1: every group in turn, in new processes all the same,
         so that this process's state cannot leak into a workload).
     progress : callable, optional
-        Called as ``progress(group, seconds)`` as each group finishes.
+        Called as ``progress(group, seconds)`` for every group once it has finished,
+        in the order of ``groups``.
 
     Returns
     -------
