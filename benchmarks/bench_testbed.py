@@ -118,9 +118,12 @@ def run(repeats: int = 3) -> list[dict[str, object]]:
 #: A fresh process that does only what ``fosplan simulate`` cannot do without: start the
 #: interpreter, import the arrays, the Parquet writer, the robot's kinematics, the
 #: kernel compiler and fosplan's testbed, and load one cached compiled kernel (numba
-#: builds its CPU target at the first one). Prints the stages as JSON.
+#: builds its CPU target at the first one). Prints the stages as JSON, then ends as
+#: ``fosplan``'s console script does (:func:`fosplan.cli.root.main`): its live objects
+#: frozen out of the collector's reach, so that the interpreter's last collections do not
+#: walk numba's CPU target (0.35 s on 2026-12-18 without the freeze).
 _FLOOR_SCRIPT = """
-import json, time
+import gc, json, time
 t0 = time.perf_counter()
 import numpy, pyarrow.parquet, pinocchio
 t1 = time.perf_counter()
@@ -132,6 +135,7 @@ z = numpy.zeros((1, 2, 3))
 hot_samples(z, z, z, z, numpy.zeros((3, 1)))
 t4 = time.perf_counter()
 print(json.dumps([t1 - t0, t2 - t1, t3 - t2, t4 - t3]))
+gc.freeze()
 """
 
 
