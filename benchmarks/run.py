@@ -101,6 +101,81 @@ def _speed() -> str:
     return f"{gflops:.0f} GFLOP/s, {statistics.median(loop) / 100_000 * 1e9:.1f} ns"
 
 
+#: The performance targets (docs/performance.md), checked against this run's
+#: rows: (what, the start of the row's name, the figure (``median_s`` or a notes key),
+#: the bound, ``"max"`` or ``"min"``, the unit's scale and name).
+TARGETS: tuple[tuple[str, str, str, float, str, float, str], ...] = (
+    ("Table V planning p95 (540 plans)", "Table V planning: 540 plans", "p95_s", 0.150,
+     "max", 1e3, "ms"),
+    ("FOS prediction, 200 waypoints x 4 edges, margin model (default)",
+     "FOSPredictor.default() for_planning, margin model (shipped), 200 waypoints",
+     "median_s", 0.001, "max", 1e3, "ms"),
+    ("FOS prediction, 200 waypoints x 4 edges, Model 3 GPR mean",
+     "FOSPredictor.default() for_planning, Model 3 GPR mean, 200 waypoints", "median_s",
+     0.001, "max", 1e3, "ms"),
+    ("Model 3 posterior mean + std, 800 inputs",
+     "FOSPredictor.default() Model 3 posterior mean + std alone", "median_s", 0.002, "max",
+     1e3, "ms"),
+    ("`fosplan simulate --campaign training`, end to end",
+     "testbed: fosplan simulate --campaign training (680 experiments), fresh process",
+     "experiments_per_s", 1000.0, "min", 1.0, "experiments/s"),
+)
+
+#: Ratios to the independent anchors: (what, the row's start, its notes key).
+ANCHOR_RATIOS: tuple[tuple[str, str, str], ...] = (
+    ("swing: MuJoCo RK4 time over the testbed kernel's", "anchor swing: MuJoCo 4.1.0 RK4, mj_step",
+     "ratio_to_kernel"),
+    ("FOS: embedded GPR mean over scikit-learn's predict",
+     "anchor FOS: embedded Model 3 GPR mean, 800", "ratio_to_sklearn"),
+    ("FOS: embedded GPR mean + std over scikit-learn's predict",
+     "anchor FOS: embedded Model 3 GPR mean + std", "ratio_to_sklearn"),
+    ("TOPP-RA: compiled solve over toppra's Seidel solve",
+     "anchor TOPP-RA: compiled reachability kernel", "ratio_to_toppra_seidel"),
+)
+
+
+def _find(rows: list[dict], start: str) -> dict | None:
+    return next((r for r in rows if str(r["benchmark"]).startswith(start)), None)
+
+
+def _targets(rows: list[dict]) -> str:
+    """The targets section: every target's figure in this run, met or missed, and the
+    ratios to the anchors (among them Table V's p95 over the bare toppra solve)."""
+    t5 = _find(rows, "Table V planning: 540 plans")
+    lines = ["## Targets\n", "The performance targets (docs/performance.md), read off the rows of "
+             "this run below (a missing row: that module was not run).\n",
+             "| target | bound | this run | verdict |", "|---|---|---|---|"]
+    for what, start, key, bound, sense, scale, unit in TARGETS:
+        r = _find(rows, start)
+        value = None if r is None else r.get(key)
+        if value is None:
+            lines.append(f"| {what} | {'<=' if sense == 'max' else '>='} {bound * scale:g} "
+                         f"{unit} | not run | - |")
+            continue
+        ok = value <= bound if sense == "max" else value >= bound
+        lines.append(f"| {what} | {'<=' if sense == 'max' else '>='} {bound * scale:g} {unit} "
+                     f"| {value * scale:.4g} {unit} | {'met' if ok else '**missed**'} |")
+    if t5 is not None and "mean_duration_s" in t5:
+        lines += ["", f"Table V's plans in this run: mean transport time "
+                  f"{float(t5['mean_duration_s']):.4f} s, {t5.get('infeasible', '?')} "
+                  f"infeasible, refined: {t5.get('refined', '?')} (the planning target "
+                  "holds only without a loss of transport time)."]
+    lines += ["", "The fifth target, `make demo` on a fresh clone in 3 minutes, "
+              "install included, is not a row: it is timed on a fresh clone "
+              "(docs/performance.md)."]
+    lines += ["", "| ratio in this run | value |", "|---|---|"]
+    for what, start, key in ANCHOR_RATIOS:
+        r = _find(rows, start)
+        if r is not None and key in r:
+            lines.append(f"| {what} | {_fmt(float(r[key]))} |")
+    bare = _find(rows, "anchor planning: bare toppra")
+    if t5 is not None and bare is not None:
+        lines.append(f"| Table V planning p95 over one bare toppra solve of tau1 "
+                     f"({_fmt(bare['median_s'] * 1e3)} ms) | "
+                     f"{_fmt(float(t5['p95_s']) / bare['median_s'])} |")
+    return "\n".join(lines) + "\n\n"
+
+
 def _table(rows: list[dict]) -> str:
     lines = ["| benchmark | median (s) | min (s) | repeats | notes |", "|---|---|---|---|---|"]
     for r in rows:
@@ -122,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python benchmarks/run.py", *(sys.argv[1:] if argv is None else argv)])
     started, load_start, speed_start = _dt.datetime.now(), _loadavg(), _speed()
     rows: list[dict] = []
+    every: list[dict] = []   # the rows of every table, for the targets section
     sections: list[str] = []
     for path in sorted(HERE.glob("bench_*.py")):
         if args.only and args.only not in path.stem:
@@ -129,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         logger.info("running %s", path.name)
         mod = _load(path)
         got = mod.run(repeats=args.repeats)
+        every.extend(got)
         title = getattr(mod, "SECTION_TITLE", None)
         if title is None:
             rows.extend(got)
@@ -148,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         f"one run hold better. Medians of {args.repeats} repeats unless a row says "
         "otherwise.\n\n"
     )
-    text = header + "\n".join(([_table(rows)] if rows else []) + sections)
+    text = header + _targets(every) + "\n".join(([_table(rows)] if rows else []) + sections)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(text)
     tmp.replace(args.out)
