@@ -21,6 +21,7 @@ import importlib.util
 import logging
 import os
 import platform
+import re
 import sys
 from pathlib import Path
 
@@ -101,47 +102,50 @@ def _speed() -> str:
     return f"{gflops:.0f} GFLOP/s, {statistics.median(loop) / 100_000 * 1e9:.1f} ns"
 
 
-#: The performance targets (docs/performance.md), checked against this run's
-#: rows: (what, the start of the row's name, the figure (``median_s`` or a notes key),
-#: the bound, ``"max"`` or ``"min"``, the unit's scale and name).
+#: The start of the name of Table V's planning row (bench_table5_planning.py).
+TABLE5_ROW = "Table V planning: 540 plans"
+#: The performance targets (docs/performance.md), checked against this run's rows:
+#: (what, a pattern the row's name starts with (a regular expression), the figure
+#: (``median_s`` or a notes key), the bound, ``"max"`` or ``"min"``, the unit's scale
+#: and name).
 TARGETS: tuple[tuple[str, str, str, float, str, float, str], ...] = (
-    ("Table V planning p95 (540 plans)", "Table V planning: 540 plans", "p95_s", 0.150,
-     "max", 1e3, "ms"),
+    ("Table V planning p95 (540 plans)", TABLE5_ROW, "p95_s", 0.150, "max", 1e3, "ms"),
     ("FOS prediction, 200 waypoints x 4 edges, margin model (default)",
-     "FOSPredictor.default() for_planning, margin model (shipped), 200 waypoints",
+     r"FOSPredictor\.default\(\) for_planning, margin model \(shipped\), 200 waypoints",
      "median_s", 0.001, "max", 1e3, "ms"),
     ("FOS prediction, 200 waypoints x 4 edges, Model 3 GPR mean",
-     "FOSPredictor.default() for_planning, Model 3 GPR mean, 200 waypoints", "median_s",
+     r"FOSPredictor\.default\(\) for_planning, Model 3 GPR mean, 200 waypoints", "median_s",
      0.001, "max", 1e3, "ms"),
     ("Model 3 posterior mean + std, 800 inputs",
-     "FOSPredictor.default() Model 3 posterior mean + std alone", "median_s", 0.002, "max",
+     r"FOSPredictor\.default\(\) Model 3 posterior mean \+ std alone", "median_s", 0.002, "max",
      1e3, "ms"),
     ("`fosplan simulate --campaign training`, end to end",
-     "testbed: fosplan simulate --campaign training (680 experiments), fresh process",
+     r"testbed: fosplan simulate --campaign training \(680 experiments\), fresh process",
      "experiments_per_s", 1000.0, "min", 1.0, "experiments/s"),
 )
 
-#: Ratios to the independent anchors: (what, the row's start, its notes key).
+#: Ratios to the independent anchors: (what, the row's pattern, its notes key).
 ANCHOR_RATIOS: tuple[tuple[str, str, str], ...] = (
-    ("swing: MuJoCo RK4 time over the testbed kernel's", "anchor swing: MuJoCo 4.1.0 RK4, mj_step",
-     "ratio_to_kernel"),
+    ("swing: MuJoCo RK4 time over the testbed kernel's",
+     r"anchor swing: MuJoCo [\d.]+ RK4, mj_step", "ratio_to_kernel"),
     ("FOS: embedded GPR mean over scikit-learn's predict",
      "anchor FOS: embedded Model 3 GPR mean, 800", "ratio_to_sklearn"),
     ("FOS: embedded GPR mean + std over scikit-learn's predict",
-     "anchor FOS: embedded Model 3 GPR mean + std", "ratio_to_sklearn"),
+     r"anchor FOS: embedded Model 3 GPR mean \+ std", "ratio_to_sklearn"),
     ("TOPP-RA: compiled solve over toppra's Seidel solve",
      "anchor TOPP-RA: compiled reachability kernel", "ratio_to_toppra_seidel"),
 )
 
 
-def _find(rows: list[dict], start: str) -> dict | None:
-    return next((r for r in rows if str(r["benchmark"]).startswith(start)), None)
+def _find(rows: list[dict], pattern: str) -> dict | None:
+    """The first row whose name starts with ``pattern`` (a regular expression)."""
+    return next((r for r in rows if re.match(pattern, str(r["benchmark"]))), None)
 
 
 def _targets(rows: list[dict]) -> str:
     """The targets section: every target's figure in this run, met or missed, and the
     ratios to the anchors (among them Table V's p95 over the bare toppra solve)."""
-    t5 = _find(rows, "Table V planning: 540 plans")
+    t5 = _find(rows, TABLE5_ROW)
     lines = ["## Targets\n", "The performance targets (docs/performance.md), read off the rows of "
              "this run below (a missing row: that module was not run).\n",
              "| target | bound | this run | verdict |", "|---|---|---|---|"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 
 import pytest
@@ -20,12 +21,17 @@ def run_module():
     return mod
 
 
+def _name(pattern: str) -> str:
+    """A row name that ``pattern`` matches: its escapes undone, a version for a number."""
+    return re.sub(r"\\(.)", r"\1", pattern.replace(r"[\d.]+", "4.1.0")) + " (test)"
+
+
 def _rows(mod, values: dict[str, float]) -> list[dict[str, object]]:
     """One row per target, whose figure is ``values[what]`` (targets not in it: no row)."""
     rows = []
-    for what, start, key, *_ in mod.TARGETS:
+    for what, pattern, key, *_ in mod.TARGETS:
         if what in values:
-            rows.append({"benchmark": start + " (test)", "median_s": 1.0, "min_s": 1.0,
+            rows.append({"benchmark": _name(pattern), "median_s": 1.0, "min_s": 1.0,
                          "repeats": 1, key: values[what]})
     return rows
 
@@ -78,7 +84,12 @@ def test_results_have_a_row_for_every_target(run_module) -> None:
         pytest.skip("benchmarks/results.md not written yet")
     names = [line.split("|")[1].strip() for line in RESULTS.read_text().splitlines()
              if line.startswith("| ") and line.count("|") >= 6]
-    for what, start, *_ in run_module.TARGETS:
-        assert any(n.startswith(start) for n in names), what
-    for what, start, _ in run_module.ANCHOR_RATIOS:
-        assert any(n.startswith(start) for n in names), what
+    for what, pattern, *_ in run_module.TARGETS:
+        assert any(re.match(pattern, n) for n in names), what
+    for what, pattern, _ in run_module.ANCHOR_RATIOS:
+        assert any(re.match(pattern, n) for n in names), what
+
+
+def test_every_pattern_matches_its_own_example(run_module) -> None:
+    for _, pattern, *_ in run_module.TARGETS + run_module.ANCHOR_RATIOS:
+        assert re.match(pattern, _name(pattern)), pattern
