@@ -64,11 +64,15 @@ def test_demo_with_an_empty_recordings_folder_is_an_error(tmp_path: Path) -> Non
 @pytest.mark.slow
 def test_table_two_in_a_worker_equals_table_two_here() -> None:
     # the worker simulates the training campaign again from its seed: the same
-    # recordings, so the same Table II as from the demo's own recordings
+    # recordings, so the same Table II as from the demo's own recordings. Both sides run
+    # BLAS on one thread, as the demo's processes do: Model 2's fit sums in another
+    # order on two threads (its errors then differ in the 16th digit).
+    from threadpoolctl import threadpool_limits
+
     from fosplan.evaluation.report import BackgroundTableTwo, _table_two
     from fosplan.testbed.campaign import run_campaign
 
-    with BackgroundTableTwo(0, quick=True) as bg:
+    with BackgroundTableTwo(0, quick=True) as bg, threadpool_limits(1):
         here = _table_two(run_campaign("training", 0, workers=2), quick=True)
         there = bg.result()
     for table in (here, there):  # a measured time, not a result
