@@ -66,13 +66,16 @@ def _cpu() -> str:
     try:
         from threadpoolctl import threadpool_info
 
-        blas = [i for i in threadpool_info() if i.get("user_api") == "blas"][:1]
+        blas = [i for i in threadpool_info() if i.get("user_api") == "blas"]
     except ImportError:  # threadpoolctl comes with scikit-learn
         blas = []
-    if not blas:
+    # numpy's own (the posterior's products run there), not the first one loaded: by
+    # the end of a run scipy, pinocchio and others have loaded theirs too
+    mine = [i for i in blas if "numpy" in str(i.get("filepath", ""))] or blas
+    if not mine:
         return model
-    b = blas[0]
-    return (f"{model}; BLAS {b.get('internal_api')} {b.get('version')}, "
+    b = mine[0]
+    return (f"{model}; numpy's BLAS {b.get('internal_api')} {b.get('version')}, "
             f"{b.get('architecture')} kernels, {b.get('num_threads')} threads")
 
 
