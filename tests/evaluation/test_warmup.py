@@ -16,6 +16,8 @@ def test_unknown_groups_and_bad_worker_counts_are_refused() -> None:
     with pytest.raises(ValidationError, match=r"unknown kernel group\(s\) 'nope'.*valid: "
                                               r"planning, testbed"):
         warmup.compile_kernels(["testbed", "nope"])
+    with pytest.raises(ValidationError, match="no kernel group given; valid: planning"):
+        warmup.compile_kernels([])
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValidationError, match="must be a positive integer"):
             warmup.compile_kernels(["testbed"], workers=bad)
@@ -46,7 +48,7 @@ def test_the_testbed_group_leaves_its_kernels_compiled() -> None:
 
 @needs_numba
 def test_compile_kernels_reports_every_group_it_ran() -> None:
-    res = warmup.compile_kernels(["planning"], workers=1)
+    res = warmup.compile_kernels(["planning", "planning"], workers=2)  # runs once
     assert list(res.seconds) == ["planning"]
     assert res.workers == 1
     assert 0 < res.seconds["planning"] <= res.total_s

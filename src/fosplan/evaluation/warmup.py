@@ -122,7 +122,7 @@ def compile_kernels(groups: Sequence[str] | None = None, *, workers: int = 2,
     Parameters
     ----------
     groups : sequence of str, optional
-        Names in :data:`GROUPS`; default all of them.
+        Names in :data:`GROUPS` (a name given twice runs once); default all of them.
     workers : int, default 2
         Processes run at once (1: every group in turn, in new processes all the same,
         so that this process's state cannot leak into a workload).
@@ -137,13 +137,16 @@ def compile_kernels(groups: Sequence[str] | None = None, *, workers: int = 2,
     Raises
     ------
     ValidationError
-        numba is not installed (the numpy paths need no compilation), a group is
-        unknown, or ``workers`` is not a positive integer.
+        numba is not installed (the numpy paths need no compilation), no group is
+        given, a group is unknown, or ``workers`` is not a positive integer.
     """
     if not NUMBA_AVAILABLE:
         raise ValidationError("numba is not installed: there are no kernels to compile "
                               "(every kernel has a numpy path)")
-    names = list(GROUPS) if groups is None else list(groups)
+    # each group once, in the order first given
+    names = list(GROUPS) if groups is None else list(dict.fromkeys(groups))
+    if not names:
+        raise ValidationError(f"no kernel group given; valid: {', '.join(GROUPS)}")
     unknown = [g for g in names if g not in GROUPS]
     if unknown:
         raise ValidationError(f"unknown kernel group(s) {', '.join(map(repr, unknown))}; "
@@ -153,7 +156,7 @@ def compile_kernels(groups: Sequence[str] | None = None, *, workers: int = 2,
     t0 = time.perf_counter()
     seconds: dict[str, float] = {}
     # "spawn": each group starts from a clean interpreter, whatever this process holds
-    with ProcessPoolExecutor(max_workers=min(workers, len(names)) or 1,
+    with ProcessPoolExecutor(max_workers=min(workers, len(names)),
                              mp_context=get_context("spawn")) as pool:
         futures = {name: pool.submit(_run_group, name) for name in names}
         for name, future in futures.items():
